@@ -1,0 +1,1 @@
+"""terresoro.sim"""
