@@ -1,0 +1,181 @@
+"""The gait library file: load, validate, hash.
+
+The gait library (JSON, format ``terresoro-gait-library/1``) is the single source from which the
+firmware's gait table is generated and with which the host plans. The firmware and the host meet
+only in ``proto/`` and in this file, so both compute the same *library hash* over what the
+firmware carries (names and states, in file order) and the host refuses to plan against a
+firmware that carries another library. The motions are the host's business only: two libraries
+with the same gaits but other measured motions (the reference robot, the simulated one) share a
+hash.
+
+Hash (see docs/protocol.md): CRC-32 (zlib's, IEEE 802.3) of the bytes, for each gait in order,
+``name (ASCII) 0x00 n_states state_0 ... state_{n-1}``.
+
+This module sits below the ground floors (plan, link, localize) and imports none of them.
+"""
+from __future__ import annotations
+
+import json
+import math
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "terresoro-gait-library/1"
+KINDS = ("rotation", "translation")
+MAX_NAME_LEN = 8       # proto/terresoro.options: Step.gait max_size
+MAX_STATES = 16        # a simple cycle visits each of the 16 states at most once
+DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "gaits" / "reference.json"
+
+
+class GaitLibraryError(ValueError):
+    """A gait library file that cannot be used; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Gait:
+    name: str
+    kind: str                      # "rotation" or "translation"
+    states: tuple[int, ...]        # a simple cycle of curl states
+    period_s: float                # one full cycle
+    dx_cm: float                   # mean motion per cycle, body frame at the cycle's start
+    dy_cm: float
+    dtheta_deg: float
+    covariance: np.ndarray | None  # 3x3 over (dx_cm, dy_cm, dtheta_deg), or None if unknown
+    extra: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def motion(self) -> tuple[float, float, float]:
+        """Mean motion per cycle as (dx_cm, dy_cm, dtheta_rad)."""
+        return (self.dx_cm, self.dy_cm, math.radians(self.dtheta_deg))
+
+
+@dataclass(frozen=True)
+class GaitLibrary:
+    name: str
+    transition_ms: int
+    gaits: tuple[Gait, ...]
+    path: Path | None = None
+    description: str = ""
+    provenance: str = ""
+
+    def __getitem__(self, name: str) -> Gait:
+        for g in self.gaits:
+            if g.name == name:
+                return g
+        raise KeyError(f"no gait named {name!r} in gait library {self.name!r}"
+                       f" ({', '.join(g.name for g in self.gaits)})")
+
+    def names(self) -> list[str]:
+        return [g.name for g in self.gaits]
+
+    def by_kind(self, kind: str) -> list[Gait]:
+        return [g for g in self.gaits if g.kind == kind]
+
+    @property
+    def hash(self) -> int:
+        return library_hash((g.name, g.states) for g in self.gaits)
+
+    def to_json(self) -> dict:
+        out = {"format": FORMAT, "name": self.name, "description": self.description,
+               "provenance": self.provenance, "transition_ms": self.transition_ms,
+               "units": {"dx_cm": "cm, body frame at the start of the cycle", "dy_cm": "cm",
+                         "dtheta_deg": "deg, counter-clockwise positive",
+                         "covariance": "3x3 over (dx_cm, dy_cm, dtheta_deg)"},
+               "gaits": []}
+        for g in self.gaits:
+            entry = {"name": g.name, "kind": g.kind, **g.extra, "states": list(g.states),
+                     "period_s": g.period_s,
+                     "motion_per_cycle": {"dx_cm": g.dx_cm, "dy_cm": g.dy_cm,
+                                          "dtheta_deg": g.dtheta_deg},
+                     "covariance": None if g.covariance is None else g.covariance.tolist()}
+            out["gaits"].append(entry)
+        return out
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_json(), indent=2) + "\n")
+
+
+def library_hash(entries) -> int:
+    """CRC-32 over (name, states) pairs, exactly as the firmware's generated table reports it."""
+    buf = bytearray()
+    for name, states in entries:
+        buf += name.encode("ascii") + b"\x00" + bytes([len(states)]) + bytes(states)
+    return zlib.crc32(bytes(buf)) & 0xFFFFFFFF
+
+
+def _require(obj: dict, key: str, where: str, path):
+    if not isinstance(obj, dict) or key not in obj:
+        raise GaitLibraryError(f"{path}: missing field '{where}{key}'")
+    return obj[key]
+
+
+def _number(value, where: str, path) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise GaitLibraryError(f"{path}: field '{where}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary:
+    """Validate a decoded gait library document; every error names the file and the field."""
+    if not isinstance(doc, dict):
+        raise GaitLibraryError(f"{path}: expected a JSON object at the top level")
+    fmt = doc.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise GaitLibraryError(f"{path}: field 'format' is {fmt!r}, expected {FORMAT!r}")
+    name = _require(doc, "name", "", path)
+    transition_ms = _require(doc, "transition_ms", "", path)
+    if not isinstance(transition_ms, int) or transition_ms <= 0:
+        raise GaitLibraryError(f"{path}: field 'transition_ms' must be a positive integer")
+    raw = _require(doc, "gaits", "", path)
+    if not isinstance(raw, list) or not raw:
+        raise GaitLibraryError(f"{path}: field 'gaits' must be a non-empty list")
+    gaits, seen = [], set()
+    for i, g in enumerate(raw):
+        w = f"gaits[{i}]."
+        gname = _require(g, "name", w, path)
+        if not isinstance(gname, str) or not gname or len(gname) > MAX_NAME_LEN or not gname.isascii():
+            raise GaitLibraryError(f"{path}: field '{w}name' must be 1..{MAX_NAME_LEN} ASCII characters")
+        if gname in seen:
+            raise GaitLibraryError(f"{path}: field '{w}name': gait {gname!r} appears twice")
+        seen.add(gname)
+        kind = _require(g, "kind", w, path)
+        if kind not in KINDS:
+            raise GaitLibraryError(f"{path}: field '{w}kind' must be one of {KINDS}, got {kind!r}")
+        states = _require(g, "states", w, path)
+        if (not isinstance(states, list) or not 2 <= len(states) <= MAX_STATES
+                or not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 15 for s in states)):
+            raise GaitLibraryError(f"{path}: field '{w}states' must be a list of 2..{MAX_STATES} states 0..15")
+        if len(set(states)) != len(states):
+            raise GaitLibraryError(f"{path}: field '{w}states' repeats a state: a gait is a simple cycle")
+        period = _number(g.get("period_s", transition_ms * len(states) / 1000.0), w + "period_s", path)
+        m = _require(g, "motion_per_cycle", w, path)
+        dx = _number(_require(m, "dx_cm", w + "motion_per_cycle.", path), w + "motion_per_cycle.dx_cm", path)
+        dy = _number(_require(m, "dy_cm", w + "motion_per_cycle.", path), w + "motion_per_cycle.dy_cm", path)
+        dth = _number(_require(m, "dtheta_deg", w + "motion_per_cycle.", path), w + "motion_per_cycle.dtheta_deg", path)
+        cov = g.get("covariance")
+        if cov is not None:
+            cov = np.asarray(cov, dtype=float)
+            if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+                raise GaitLibraryError(f"{path}: field '{w}covariance' must be a 3x3 matrix of numbers or null")
+        known = {"name", "kind", "states", "period_s", "motion_per_cycle", "covariance", "bits"}
+        extra = {k: v for k, v in g.items() if k not in known}
+        gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra))
+    return GaitLibrary(name=str(name), transition_ms=transition_ms, gaits=tuple(gaits),
+                       path=Path(path) if not str(path).startswith("<") else None,
+                       description=str(doc.get("description", "")),
+                       provenance=str(doc.get("provenance", "")))
+
+
+def load_library(path: str | Path | None = None) -> GaitLibrary:
+    """Load and validate a gait library file (default: the repo's reference library)."""
+    path = Path(path) if path is not None else DEFAULT_LIBRARY
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise GaitLibraryError(f"{path}: gait library file not found") from None
+    except json.JSONDecodeError as exc:
+        raise GaitLibraryError(f"{path}: not valid JSON ({exc})") from None
+    return parse_library(doc, path)
