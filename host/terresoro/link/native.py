@@ -1,0 +1,165 @@
+"""NativeFirmware: the firmware's native build run as a process that serves a pty.
+
+The native program (`.pio/build/native/program`) is the real firmware with a host HAL: with
+`--pty` it opens a pseudo-terminal, prints one line `PTY /dev/pts/N` and serves it until
+SIGTERM. Anything that takes a serial port (RobotLink, `terresoro send`) can then talk to it as
+to the robot. The simulator, `terresoro firmware-sim` and the tests use this class.
+"""
+from __future__ import annotations
+
+import os
+import re
+import select
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from terresoro.link.errors import FirmwareNotFound, LinkError
+
+REPO = Path(__file__).resolve().parents[3]
+DEFAULT_BINARY = REPO / ".pio" / "build" / "native" / "program"
+ENV_VAR = "TERRESORO_FIRMWARE"
+BUILD_HINT = "make firmware  (or: .venv/bin/pio run -e native, from the repo root)"
+_PTY_LINE = re.compile(r"^PTY (\S+)\s*$")
+
+
+def find_binary(path: str | Path | None = None) -> Path:
+    """The native firmware binary: `path`, else $TERRESORO_FIRMWARE, else the PlatformIO build."""
+    if path is not None:
+        candidate, source = Path(path), "the given path"
+    elif os.environ.get(ENV_VAR):
+        candidate, source = Path(os.environ[ENV_VAR]), f"${ENV_VAR}"
+    else:
+        candidate, source = DEFAULT_BINARY, "the default build output"
+    if not candidate.is_file() or not os.access(candidate, os.X_OK):
+        raise FirmwareNotFound(f"native firmware binary {candidate} ({source}) does not exist or is"
+                               f" not executable; build it with: {BUILD_HINT}")
+    return candidate
+
+
+class NativeFirmware:
+    """Start the native firmware on a pty; `port` is the device path to open.
+
+        with NativeFirmware(speed=20, trace="/tmp/trace.txt") as fw:
+            link = RobotLink.open(fw.port)
+    """
+
+    def __init__(self, binary: str | Path | None = None, *, speed: float | None = None,
+                 trace: str | Path | None = None, watchdog_ms: int | None = None,
+                 extra_args: list[str] | None = None, start_timeout: float = 5.0):
+        self.binary = find_binary(binary)
+        self.args = [str(self.binary), "--pty"]
+        if speed is not None:
+            self.args += ["--speed", f"{speed:g}"]
+        if trace is not None:
+            self.args += ["--trace", str(trace)]
+        if watchdog_ms is not None:
+            self.args += ["--watchdog-ms", str(int(watchdog_ms))]
+        self.args += list(extra_args or [])
+        self.trace = Path(trace) if trace is not None else None
+        self.start_timeout = start_timeout
+        self.proc: subprocess.Popen | None = None
+        self.port: str | None = None
+
+    def start(self) -> str:
+        """Start the process and return the pty path it serves."""
+        self.proc = subprocess.Popen(self.args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     stdin=subprocess.DEVNULL)
+        deadline = time.monotonic() + self.start_timeout
+        seen = b""
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.05)
+            if ready:
+                line = self.proc.stdout.readline()
+                seen += line
+                m = _PTY_LINE.match(line.decode(errors="replace"))
+                if m:
+                    self.port = m.group(1)
+                    self._start_drains()
+                    return self.port
+                if not line:   # EOF: the program ended
+                    break
+            elif self.proc.poll() is not None:
+                break
+        err = self._stop_and_collect()
+        raise LinkError(f"native firmware {self.binary} did not announce its pty (`PTY /dev/pts/N`)"
+                        f" within {self.start_timeout:g} s; args {' '.join(self.args[1:])};"
+                        f" exit code {self.proc.returncode}; stdout {seen!r}; stderr {err!r}")
+
+    def _start_drains(self) -> None:
+        # Nobody reads the program's output after the PTY line; drain it so a chatty build can
+        # never block on a full pipe, and keep stderr's tail for error messages.
+        self._stderr_tail = bytearray()
+
+        def drain(stream, keep):
+            for line in iter(stream.readline, b""):
+                if keep is not None:
+                    keep += line
+                    del keep[:-4096]
+
+        for stream, keep in ((self.proc.stdout, None), (self.proc.stderr, self._stderr_tail)):
+            threading.Thread(target=drain, args=(stream, keep), daemon=True).start()
+
+    @property
+    def stderr_tail(self) -> str:
+        return bytes(getattr(self, "_stderr_tail", b"")).decode(errors="replace")
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc else None
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def stop(self, timeout: float = 3.0) -> int | None:
+        """SIGTERM, wait, SIGKILL if it lingers; returns the exit code."""
+        if self.proc is None:
+            return None
+        self._stop_and_collect(timeout)
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        """SIGKILL at once (tests: the firmware dies mid-plan)."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait(timeout=5)
+
+    def _stop_and_collect(self, timeout: float = 3.0) -> bytes:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+        err = b""
+        if self.port is None and self.proc.stderr is not None:   # no drain threads yet
+            err = self.proc.stderr.read() or b""
+        return err
+
+    def read_trace(self) -> list[tuple[int, str, tuple]]:
+        """The trace file as [(t_ms, 'L', (limb, 'F'|'R'|'C')) | (t_ms, 'S', (state,))]."""
+        if self.trace is None:
+            raise LinkError("this firmware was started without --trace")
+        return parse_trace(self.trace.read_text())
+
+    def __enter__(self):
+        self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def parse_trace(text: str) -> list[tuple[int, str, tuple]]:
+    """Trace lines `<t_ms> L <limb> <F|R|C>` and `<t_ms> S <state>`; other lines are skipped."""
+    out = []
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[1] == "L" and parts[0].isdigit():
+            out.append((int(parts[0]), "L", (int(parts[2]), parts[3])))
+        elif len(parts) == 3 and parts[1] == "S" and parts[0].isdigit():
+            out.append((int(parts[0]), "S", (int(parts[2]),)))
+    return out

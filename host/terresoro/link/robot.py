@@ -1,0 +1,487 @@
+"""RobotLink: the host's end of the serial line to the TerreSoRo firmware.
+
+One background thread reads the port, cuts it into frames and sorts what arrives: the reply to
+the command in flight, firmware events (queued with their host receive time, and handed to
+listeners), and stray frames. A second thread feeds the firmware's watchdog with Pings while a
+plan runs. Commands go one at a time: each waits for its reply and is resent with the *same*
+seq if the reply does not come, so the firmware can tell a resend from a new command and never
+executes one twice.
+
+Failure is always an exception, never a hang: LinkTimeout (no reply after the resends),
+CommandRejected (a Nack), FirmwareReset (BOOT while a plan runs), PortLost (EOF, I/O error,
+the firmware process died), LibraryMismatch (handshake).
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+import time
+
+import serial
+
+from terresoro import gaitlib
+from terresoro.link.errors import (CommandRejected, FirmwareReset, LibraryMismatch, LinkError,
+                                   LinkTimeout, PortLost)
+from terresoro.link.frame import FrameError, FrameSplitter, encode_frame
+from terresoro.link.messages import LinkEvent, decode_envelope, encode_command, mode_value, pb
+
+log = logging.getLogger("terresoro.link")
+
+DEFAULT_LIBRARY = object()   # sentinel: the repo's gaits/reference.json
+TERMINAL_EVENTS = ("PLAN_DONE", "STOPPED")
+# Nacks the firmware sends with seq 0 because it could not read the frame at all: the command in
+# flight was damaged on the way (resend it) or is one the firmware can never take (too long).
+_LINE_ERRORS = (pb.ERROR_BAD_CRC, pb.ERROR_UNDECODABLE)
+
+
+def _steps_pb(steps) -> list:
+    """[('T1', 3), {'gait': 'R', 'cycles': 2}, pb.Step] -> [pb.Step]; checks only the types."""
+    out = []
+    for i, s in enumerate(steps):
+        if isinstance(s, pb.Step):
+            out.append(s)
+            continue
+        if isinstance(s, dict):
+            gait, cycles = s.get("gait"), s.get("cycles")
+        else:
+            gait, cycles = s
+        if not isinstance(gait, str) or isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 0:
+            raise ValueError(f"step {i}: expected a gait name and a whole number of cycles, got {s!r}")
+        out.append(pb.Step(gait=gait, cycles=cycles))
+    return out
+
+
+class RobotLink:
+    """A handshaken connection to the firmware. Use RobotLink.open(port, ...)."""
+
+    def __init__(self, port: serial.SerialBase, *, timeout: float = 1.0, retries: int = 3,
+                 first_seq: int | None = None):
+        self.port = port
+        self.port_name = getattr(port, "name", None) or getattr(port, "port", "?")
+        self.timeout = timeout
+        self.retries = retries
+        self.info: pb.Info | None = None
+        # Seq numbers only need to differ from the last command the firmware saw; starting from
+        # the wall clock keeps a new session's first seq away from the previous session's last.
+        self._seq = first_seq if first_seq is not None else (int(time.time() * 1000) % 0x3FFF_FFFF) + 1
+        self._next_plan_id = 1
+        self._cmd_lock = threading.Lock()
+        self._cond = threading.Condition()
+        self._pending: int | None = None      # seq of the command in flight
+        self._reply: pb.Envelope | None = None
+        self._line_nack: pb.Nack | None = None
+        self._events: collections.deque[LinkEvent] = collections.deque()
+        self._event_count = 0
+        self._listeners: list = []
+        self.stray: collections.deque[pb.Envelope] = collections.deque(maxlen=64)
+        self.rx_bad_frames = 0
+        self._lost: PortLost | None = None     # sticky: the port is gone
+        self._reset: FirmwareReset | None = None  # raised once, then cleared
+        self._active_plan: int | None = None
+        self._stream_error: LinkError | None = None
+        self._stream_cancel = threading.Event()
+        self._streamer: threading.Thread | None = None
+        self._last_tx = time.monotonic()
+        self._closing = threading.Event()
+        self._reader = threading.Thread(target=self._read_loop, name="terresoro-link-reader", daemon=True)
+        self._keeper = threading.Thread(target=self._keep_alive, name="terresoro-link-watchdog", daemon=True)
+        self._reader.start()
+        self._keeper.start()
+
+    # ---- opening and closing -----------------------------------------------------------
+    @classmethod
+    def open(cls, port: str, library=DEFAULT_LIBRARY, *, timeout: float = 1.0, retries: int = 3,
+             baudrate: int = 115200, first_seq: int | None = None) -> "RobotLink":
+        """Open a device path or pyserial URL, handshake, and check the gait library.
+
+        library: a path to a gait library file, a gaitlib.GaitLibrary, DEFAULT_LIBRARY (the
+        repo's gaits/reference.json) or None to skip the check (e.g. to just read Info).
+        """
+        try:
+            ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.05, write_timeout=timeout)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise PortLost(f"cannot open serial port {port}: {exc}") from None
+        link = cls(ser, timeout=timeout, retries=retries, first_seq=first_seq)
+        try:
+            link.handshake(library)
+        except BaseException:
+            link.close()
+            raise
+        return link
+
+    def handshake(self, library=DEFAULT_LIBRARY) -> pb.Info:
+        # A lone delimiter ends whatever half frame the firmware's receiver may hold.
+        self._write(b"\x00")
+        info = self.hello()
+        if library is not None:
+            if library is DEFAULT_LIBRARY:
+                library = gaitlib.DEFAULT_LIBRARY
+            lib = library if isinstance(library, gaitlib.GaitLibrary) else gaitlib.load_library(library)
+            source = f"host gait library file {lib.path}" if lib.path else f"host gait library {lib.name!r}"
+            if lib.hash != info.library_hash:
+                raise LibraryMismatch(source, lib.hash, info.library_hash)
+        status = self.status()
+        self._next_plan_id = status.plan_id + 1 if status.plan_id < 0xFFFF_FFFF else 1
+        with self._cond:
+            self._events.clear()   # BOOT and whatever came before we were listening
+        return info
+
+    def close(self) -> None:
+        self._stream_cancel.set()
+        self._closing.set()
+        for t in (self._reader, self._keeper, self._streamer):
+            if t is not None and t.is_alive() and t is not threading.current_thread():
+                t.join(timeout=1.0)
+        try:
+            self.port.close()
+        except Exception:  # closing a port that is already gone
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ---- the reader thread -------------------------------------------------------------
+    def _read_loop(self) -> None:
+        splitter = FrameSplitter()
+        while not self._closing.is_set():
+            try:
+                data = self.port.read(self.port.in_waiting or 1)
+            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+                # TypeError/AttributeError: pyserial's fd is gone because close() raced us.
+                if not self._closing.is_set():
+                    self._fail(PortLost(f"serial port {self.port_name} lost: {exc}"))
+                return
+            if not data:
+                continue
+            now = time.monotonic()
+            for item in splitter.feed(data):
+                if isinstance(item, FrameError):
+                    self.rx_bad_frames += 1
+                    log.warning("bad frame from firmware: %s", item)
+                    continue
+                try:
+                    env = decode_envelope(item)
+                except ValueError as exc:
+                    self.rx_bad_frames += 1
+                    log.warning("%s", exc)
+                    continue
+                self._dispatch(env, now)
+
+    def _dispatch(self, env: pb.Envelope, now: float) -> None:
+        body = env.WhichOneof("body")
+        if body == "event":
+            ev = LinkEvent.from_pb(env.event, now)
+            with self._cond:
+                if ev.kind == "BOOT" and self._active_plan is not None:
+                    self._reset = FirmwareReset(f"firmware on {self.port_name} restarted while plan"
+                                                f" {self._active_plan} was running; the plan is lost")
+                    self._active_plan = None
+                elif ev.kind in TERMINAL_EVENTS and ev.plan_id == self._active_plan:
+                    self._active_plan = None
+                self._events.append(ev)
+                self._event_count += 1
+                self._cond.notify_all()
+            for fn in list(self._listeners):
+                try:
+                    fn(ev)
+                except Exception:  # a listener's bug must not kill the reader
+                    log.exception("event listener %r failed", fn)
+            return
+        with self._cond:
+            if self._pending is not None and env.seq == self._pending:
+                self._reply = env
+                self._cond.notify_all()
+            elif (self._pending is not None and env.seq == 0 and body == "nack"):
+                self._line_nack = env.nack
+                self._cond.notify_all()
+            else:
+                self.stray.append(env)   # a late duplicate reply, or a Nack for raw bytes
+                self._cond.notify_all()
+
+    def _fail(self, exc: PortLost) -> None:
+        with self._cond:
+            if self._lost is None:
+                self._lost = exc
+            self._cond.notify_all()
+
+    def _check(self) -> None:
+        """Raise what went wrong in the background (called with self._cond held or not)."""
+        if self._lost is not None:
+            raise self._lost
+        if self._reset is not None:
+            exc, self._reset = self._reset, None
+            raise exc
+        if self._stream_error is not None:
+            exc, self._stream_error = self._stream_error, None
+            raise exc
+
+    # ---- commands ----------------------------------------------------------------------
+    def _write(self, data: bytes) -> None:
+        try:
+            self.port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self._fail(PortLost(f"serial port {self.port_name} lost while writing: {exc}"))
+            raise self._lost from None
+        self._last_tx = time.monotonic()
+
+    def write_raw(self, data: bytes) -> None:
+        """Write bytes as they are (tests: corrupted or truncated frames)."""
+        with self._cmd_lock:
+            self._write(data)
+
+    def command(self, body: str, msg=None, *, timeout: float | None = None) -> pb.Envelope:
+        """Send one command and return its reply envelope; raises on Nack, timeout, lost port."""
+        timeout = self.timeout if timeout is None else timeout
+        with self._cond:
+            if self._lost is not None:
+                raise self._lost
+        with self._cmd_lock:
+            seq = self._seq
+            self._seq = self._seq + 1 if self._seq < 0xFFFF_FFFF else 1
+            frame = encode_frame(encode_command(seq, body, msg))
+            line_nack = None
+            for attempt in range(1 + self.retries):
+                with self._cond:
+                    self._pending, self._reply, self._line_nack = seq, None, None
+                self._write(frame)
+                reply, line_nack = self._wait_reply(seq, timeout)
+                if reply is not None:
+                    break
+                if line_nack is not None and line_nack.error not in _LINE_ERRORS:
+                    break     # e.g. FRAME_TOO_LONG: the same bytes will never fit
+                if attempt < self.retries:
+                    log.info("resending %s seq %d (%s)", body, seq,
+                             "line error" if line_nack is not None else "no reply")
+            with self._cond:
+                self._pending = None
+        if reply is None:
+            if line_nack is not None:
+                raise CommandRejected(body, line_nack.error, line_nack.detail, 0)
+            raise LinkTimeout(f"no reply to {body} (seq {seq}) on {self.port_name} within"
+                              f" {timeout:g} s, sent {1 + self.retries} times")
+        if reply.WhichOneof("body") == "nack":
+            raise CommandRejected(body, reply.nack.error, reply.nack.detail, seq)
+        return reply
+
+    def _wait_reply(self, seq: int, timeout: float):
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                if self._lost is not None:
+                    raise self._lost
+                if self._reply is not None:
+                    return self._reply, None
+                if self._line_nack is not None:
+                    return None, self._line_nack
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None, None
+                self._cond.wait(left)
+
+    def hello(self) -> pb.Info:
+        reply = self.command("hello")
+        if reply.WhichOneof("body") != "info":
+            raise LinkError(f"firmware answered Hello with {reply.WhichOneof('body')}, not Info")
+        self.info = reply.info
+        return reply.info
+
+    def status(self) -> pb.Status:
+        reply = self.command("get_status")
+        if reply.WhichOneof("body") != "status":
+            raise LinkError(f"firmware answered GetStatus with {reply.WhichOneof('body')}, not Status")
+        return reply.status
+
+    def ping(self) -> None:
+        self.command("ping")
+
+    def configure(self, watchdog_ms: int) -> None:
+        self.command("configure", pb.Configure(watchdog_ms=watchdog_ms))
+        if self.info is not None:
+            self.info.watchdog_ms = watchdog_ms
+
+    def _new_plan_id(self, plan_id, mode: int) -> int:
+        if plan_id is not None:
+            return plan_id
+        if mode == pb.APPEND and self._active_plan is not None:
+            return self._active_plan
+        plan_id = self._next_plan_id
+        self._next_plan_id = plan_id + 1 if plan_id < 0xFFFF_FFFF else 1
+        return plan_id
+
+    def send_plan(self, steps, mode="now", plan_id: int | None = None) -> int:
+        """Send gait steps [(gait, cycles), ...]; mode 'now' | 'after_cycle' | 'after_step' |
+        'append'. Returns the plan_id its events will carry (append: the running plan's)."""
+        self._check()
+        mode = mode_value(mode)
+        plan_id = self._new_plan_id(plan_id, mode)
+        self.command("plan", pb.Plan(plan_id=plan_id, mode=mode, steps=_steps_pb(steps)))
+        with self._cond:
+            self._active_plan = plan_id
+            self._cond.notify_all()
+        return plan_id
+
+    def stop(self) -> None:
+        """Release all limbs at once and drop the plan (and any state stream)."""
+        self._stream_cancel.set()
+        self.command("stop")
+        with self._cond:
+            self._active_plan = None
+
+    # ---- state sequences, streamed in chunks --------------------------------------------
+    def send_states(self, states, mode="now", plan_id: int | None = None) -> int:
+        """Run an ad-hoc sequence of curl states of any length. The first chunk (what fits the
+        firmware's buffer) is sent now; a background thread appends the rest as the buffer
+        frees up. Returns the plan_id; errors of the streamer surface from the next call."""
+        self._check()
+        states = bytes(states)
+        if any(s > 15 for s in states):
+            i = next(i for i, s in enumerate(states) if s > 15)
+            raise ValueError(f"states[{i}] = {states[i]} is not a curl state 0..15")
+        if self._streamer is not None and self._streamer.is_alive():
+            self._stream_cancel.set()
+            self._streamer.join(timeout=2 * self.timeout)
+        mode = mode_value(mode)
+        plan_id = self._new_plan_id(plan_id, mode)
+        cap = self.chunk_capacity()
+        first = states[:cap]
+        self.command("states", pb.StateSequence(plan_id=plan_id, mode=mode, states=first))
+        with self._cond:
+            self._active_plan = plan_id
+        if len(first) < len(states):
+            self._stream_cancel = threading.Event()
+            self._streamer = threading.Thread(target=self._stream, args=(plan_id, states, len(first), cap),
+                                              name="terresoro-link-states", daemon=True)
+            self._streamer.start()
+        return plan_id
+
+    def chunk_capacity(self) -> int:
+        """States per StateSequence: the firmware's buffer, bounded by the wire schema's 64."""
+        return max(1, min(self.info.max_states if self.info and self.info.max_states else 64, 64))
+
+    @property
+    def streaming(self) -> bool:
+        return self._streamer is not None and self._streamer.is_alive()
+
+    def _stream(self, plan_id: int, states: bytes, sent: int, cap: int) -> None:
+        cancel = self._stream_cancel
+        wall_transition = self._wall_transition_s()
+        try:
+            while sent < len(states) and not cancel.is_set() and not self._closing.is_set():
+                st = self.status()
+                if st.plan_id != plan_id or st.run != pb.RUN_STATES:
+                    log.info("state stream of plan %d ended by the firmware after %d states", plan_id, sent)
+                    return
+                free = cap - st.queued
+                want = min(len(states) - sent, cap)
+                # Append in batches of at least half the buffer: fewer frames, still far ahead.
+                if free >= min(want, max(1, cap // 2)):
+                    chunk = states[sent:sent + min(free, want)]
+                    try:
+                        self.command("states", pb.StateSequence(plan_id=plan_id, mode=pb.APPEND, states=chunk))
+                    except CommandRejected as exc:
+                        if exc.error == "QUEUE_FULL":
+                            continue
+                        raise
+                    sent += len(chunk)
+                    continue
+                with self._cond:
+                    seen = self._event_count
+                    self._cond.wait_for(lambda: self._event_count != seen or cancel.is_set(),
+                                        timeout=wall_transition)
+        except LinkError as exc:
+            if not cancel.is_set():
+                self._stream_error = exc
+
+    def _wall_transition_s(self) -> float:
+        info = self.info
+        speed = info.clock_speed if info and info.clock_speed else 1
+        return (info.transition_ms if info and info.transition_ms else 450) / speed / 1000.0
+
+    # ---- the watchdog keeper ------------------------------------------------------------
+    def feed_interval(self) -> float | None:
+        """Wall seconds between Pings: a quarter of the watchdog's wall time; None if it is off."""
+        if self.info is None or not self.info.watchdog_ms:
+            return None
+        return max(0.002, self.info.watchdog_ms / (self.info.clock_speed or 1) / 1000.0 / 4)
+
+    def _keep_alive(self) -> None:
+        while not self._closing.is_set():
+            interval = self.feed_interval()
+            self._closing.wait(interval / 2 if interval else 0.05)
+            if interval is None or self._active_plan is None or self._lost is not None:
+                continue
+            if time.monotonic() - self._last_tx < interval:
+                continue
+            # Any command feeds the watchdog: if one is in flight there is nothing to do.
+            if not self._cmd_lock.acquire(blocking=False):
+                continue
+            self._cmd_lock.release()
+            try:
+                self.command("ping")
+            except LinkTimeout as exc:
+                log.warning("watchdog ping: %s", exc)
+            except LinkError:
+                pass   # PortLost is reported by the reader to whoever waits
+
+    # ---- events ------------------------------------------------------------------------
+    @property
+    def plan_running(self) -> bool:
+        """True from a plan's Ack until its PLAN_DONE/STOPPED (what the host knows)."""
+        return self._active_plan is not None
+
+    def add_listener(self, fn) -> None:
+        """fn(LinkEvent) is called from the reader thread for every event; keep it short."""
+        self._listeners.append(fn)
+
+    def next_event(self, timeout: float | None = None) -> LinkEvent | None:
+        """The next event, or None after timeout seconds (None: wait as long as it takes).
+        Events that arrived before a failure are delivered first, then the failure is raised."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._cond:
+            while True:
+                if self._events:
+                    return self._events.popleft()
+                self._check()
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return None
+                self._cond.wait(left if left is not None else 0.5)
+
+    def events(self, timeout: float | None = None):
+        """Iterate over events; ends when none arrives for `timeout` seconds (None: never)."""
+        while True:
+            ev = self.next_event(timeout)
+            if ev is None:
+                return
+            yield ev
+
+    def wait_for(self, predicate, timeout: float) -> tuple[LinkEvent, list[LinkEvent]]:
+        """Consume events until predicate(event); returns (that event, all events consumed).
+        LinkTimeout if it does not come within timeout seconds."""
+        deadline = time.monotonic() + timeout
+        seen = []
+        while True:
+            left = deadline - time.monotonic()
+            ev = self.next_event(max(0.0, left)) if left > 0 else None
+            if ev is None:
+                raise LinkTimeout(f"awaited event did not arrive within {timeout:g} s on {self.port_name}"
+                                  f" (saw {len(seen)} events, last: {seen[-1] if seen else 'none'})")
+            seen.append(ev)
+            if predicate(ev):
+                return ev, seen
+
+    def wait_plan_end(self, plan_id: int, timeout: float) -> tuple[LinkEvent, list[LinkEvent]]:
+        """Wait for PLAN_DONE or STOPPED of plan_id; returns (that event, all events consumed)."""
+        return self.wait_for(lambda e: e.plan_id == plan_id and e.kind in TERMINAL_EVENTS, timeout)
+
+    def plan_wall_time(self, steps) -> float:
+        """Wall seconds the steps take at the firmware's clock (needs the library's state counts
+        from Info); for timeouts."""
+        lengths = {g.name: len(g.states) for g in self.info.gaits}
+        ms = sum(lengths.get(s.gait, 0) * s.cycles for s in _steps_pb(steps)) * self.info.transition_ms
+        return ms / (self.info.clock_speed or 1) / 1000.0
+
