@@ -1,0 +1,131 @@
+"""Commands that talk to the firmware: `info`, `send`, `firmware-sim`."""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+from terresoro import gaitlib
+from terresoro.cli import CommandError
+from terresoro.link import (LinkError, NativeFirmware, RobotLink, load_plan_file, run_plan)
+from terresoro.link.errors import LibraryMismatch
+from terresoro.link.planfile import PlanFileError
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("info", help="show the firmware's version, gait library hash and gaits")
+    _port_args(p)
+    p.add_argument("--library", default=str(gaitlib.DEFAULT_LIBRARY),
+                   help="host gait library file to compare with (default: %(default)s)")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("send", help="send a plan file to the robot and show its progress until done")
+    _port_args(p)
+    p.add_argument("--plan", required=True, help="plan file written by `terresoro plan --out`")
+    p.add_argument("--mode", default="now", choices=["now", "after_cycle", "after_step", "append"],
+                   help="how the plan takes over from what runs (default: now)")
+    p.set_defaults(func=cmd_send)
+
+    p = sub.add_parser("firmware-sim", help="run the native firmware on a pty and print the port")
+    p.add_argument("--binary", help="native firmware program (default: $TERRESORO_FIRMWARE or"
+                                    " .pio/build/native/program)")
+    p.add_argument("--speed", type=float, help="firmware ms per wall ms (default: the program's, 1)")
+    p.add_argument("--trace", help="write the limb/state trace to this file")
+    p.add_argument("--watchdog-ms", type=int, help="watchdog timeout, firmware ms (0 = off)")
+    p.set_defaults(func=cmd_firmware_sim)
+
+
+def _port_args(p) -> None:
+    p.add_argument("--port", required=True, help="serial device or pyserial URL, e.g. /dev/ttyACM0")
+    p.add_argument("--baud", type=int, default=115200, help="baud rate (default: %(default)s)")
+    p.add_argument("--timeout", type=float, default=1.0, help="seconds to wait for each reply")
+
+
+def _open(args, library=None) -> RobotLink:
+    try:
+        return RobotLink.open(args.port, library=library, timeout=args.timeout, baudrate=args.baud)
+    except (LinkError, gaitlib.GaitLibraryError) as exc:
+        raise CommandError(str(exc)) from None
+
+
+def cmd_info(args) -> int:
+    try:
+        lib = gaitlib.load_library(args.library)
+    except gaitlib.GaitLibraryError as exc:
+        raise CommandError(str(exc)) from None
+    with _open(args) as link:
+        info = link.info
+        match = "matches" if info.library_hash == lib.hash else "DIFFERS from"
+        print(f"firmware      {info.firmware_version} on {info.board or '?'} ({args.port})")
+        print(f"library hash  0x{info.library_hash:08x} ({match} {lib.path}: 0x{lib.hash:08x})")
+        print(f"transition    {info.transition_ms} ms, clock x{info.clock_speed or 1}")
+        print(f"capacity      {info.max_steps} steps, {info.max_states} states, frames <= {info.max_frame} bytes")
+        print(f"watchdog      {info.watchdog_ms} ms" if info.watchdog_ms else "watchdog      off")
+        print("gaits")
+        for g in info.gaits:
+            print(f"  {g.name:<8} {' '.join(f'{s:04b}' for s in g.states)}")
+    return 0 if match == "matches" else 1
+
+
+def cmd_send(args) -> int:
+    try:
+        plan = load_plan_file(args.plan)
+    except PlanFileError as exc:
+        raise CommandError(str(exc)) from None
+    with _open(args) as link:
+        if plan.library_hash != link.info.library_hash:
+            raise CommandError(str(LibraryMismatch(f"plan file {plan.path} (gait library"
+                                                   f" {plan.library_name!r})", plan.library_hash,
+                                                   link.info.library_hash)))
+        n = len(plan.steps)
+        print(f"sending {plan.path}: {n} steps, {plan.total_cycles} cycles, about"
+              f" {link.plan_wall_time(plan.steps):.1f} s", flush=True)
+
+        def progress(run, ev):
+            if ev.kind == "CYCLE_DONE" and ev.step_index < n:
+                gait, cycles = plan.steps[ev.step_index]
+                print(f"  step {ev.step_index + 1}/{n} {gait}: cycle {ev.cycle_index + 1}/{cycles}"
+                      f"  (t={ev.time_ms} ms)", flush=True)
+            elif ev.kind == "STEP_DONE" and ev.step_index < n:
+                print(f"  step {ev.step_index + 1}/{n} {plan.steps[ev.step_index][0]} done", flush=True)
+
+        try:
+            run = run_plan(link, plan.steps, mode=args.mode, on_event=progress)
+        except KeyboardInterrupt:
+            link.stop()
+            print("interrupted: robot stopped, limbs released", file=sys.stderr)
+            return 130
+        except LinkError as exc:
+            raise CommandError(str(exc)) from None
+        if not run.done:
+            print(f"plan {run.plan_id} stopped early: {run.end.reason}", file=sys.stderr)
+            return 1
+        print(f"plan {run.plan_id} done at t={run.end.time_ms} ms")
+    return 0
+
+
+def cmd_firmware_sim(args) -> int:
+    try:
+        fw = NativeFirmware(args.binary, speed=args.speed, trace=args.trace, watchdog_ms=args.watchdog_ms)
+        port = fw.start()
+    except LinkError as exc:
+        raise CommandError(str(exc)) from None
+    # SIGTERM ends the simulator as Ctrl-C does, so the firmware process never outlives us.
+    signal.signal(signal.SIGTERM, _interrupt)
+    print(port, flush=True)
+    print(f"firmware-sim: native firmware pid {fw.pid} serves {port}; e.g. `terresoro info --port {port}`."
+          f" Ctrl-C stops it.", file=sys.stderr, flush=True)
+    try:
+        while fw.alive():
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        code = fw.stop()
+    if code not in (0, None, -signal.SIGTERM):
+        raise CommandError(f"native firmware exited with code {code}: {fw.stderr_tail.strip()}")
+    return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt

@@ -1,0 +1,66 @@
+"""Run a whole gait plan to its end, however long: what `terresoro send` and the closed loop use.
+
+A plan longer than the firmware's step queue (Info.max_steps) is sent as a first part that
+fits, and the rest is appended (mode APPEND, same plan_id) as finished steps free the queue.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from terresoro.link.errors import CommandRejected, LinkTimeout
+from terresoro.link.messages import LinkEvent
+from terresoro.link.robot import TERMINAL_EVENTS, RobotLink
+
+
+@dataclass
+class PlanRun:
+    plan_id: int
+    steps: tuple
+    events: list[LinkEvent] = field(default_factory=list)
+    end: LinkEvent | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.end is not None and self.end.kind == "PLAN_DONE"
+
+
+def run_plan(link: RobotLink, steps, *, mode="now", on_event=None, slack_s: float = 5.0) -> PlanRun:
+    """Send `steps` [(gait, cycles), ...] and follow the plan's events until PLAN_DONE or STOPPED.
+
+    on_event(run, event) is called for each event of this plan. Gives up with LinkTimeout if the
+    firmware goes silent for longer than the longest step plus slack_s (wall seconds).
+    """
+    steps = tuple((g, c) for g, c in steps)
+    cap = max(1, link.info.max_steps or len(steps))
+    plan_id = link.send_plan(steps[:cap], mode=mode)
+    run = PlanRun(plan_id, steps)
+    sent = min(cap, len(steps))
+    quiet = max([link.plan_wall_time([s]) for s in steps] or [0.0]) + slack_s
+    while True:
+        ev = link.next_event(timeout=quiet)
+        if ev is None:
+            raise LinkTimeout(f"plan {plan_id}: no event from the firmware for {quiet:.1f} s")
+        if ev.plan_id != plan_id:
+            continue
+        run.events.append(ev)
+        if on_event is not None:
+            on_event(run, ev)
+        if ev.kind in TERMINAL_EVENTS:
+            run.end = ev
+            return run
+        if ev.kind == "STEP_DONE" and sent < len(steps):
+            sent += _append_what_fits(link, plan_id, steps[sent:])
+
+
+def _append_what_fits(link: RobotLink, plan_id: int, rest) -> int:
+    """Append as many of `rest` as the queue takes; returns how many were sent."""
+    n = len(rest)
+    while n > 0:
+        try:
+            link.send_plan(rest[:n], mode="append", plan_id=plan_id)
+            return n
+        except CommandRejected as exc:
+            if exc.error != "QUEUE_FULL":
+                raise
+            n = min(n - 1, exc.detail)   # detail = free slots
+    return 0
