@@ -26,15 +26,39 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
+# ---- nanopb C runtime (pb_encode.c, pb_decode.c, pb_common.c) --------------------------
+# Debian ships the runtime sources only in its source package; the generator (package nanopb)
+# is the same 0.4.7 release, so generated code and runtime always match.
+NANOPB_DIR="$top/.deps/nanopb"
+if [ ! -f "$NANOPB_DIR/pb_decode.c" ]; then
+  log "nanopb runtime: apt-get source nanopb -> .deps/nanopb"
+  if ! grep -rqs "^Types: deb-src" /etc/apt/sources.list.d/ && ! grep -qs "^deb-src" /etc/apt/sources.list; then
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+    printf 'Types: deb-src\nURIs: http://deb.debian.org/debian\nSuites: bookworm\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' \
+      | $SUDO tee /etc/apt/sources.list.d/terresoro-deb-src.sources >/dev/null
+    $SUDO apt-get update -qq
+  fi
+  tmp=$(mktemp -d)
+  (cd "$tmp" && apt-get source -qq --download-only nanopb >/dev/null 2>&1 && dpkg-source -x --skip-patches nanopb_*.dsc src >/dev/null 2>&1)
+  mkdir -p "$NANOPB_DIR"
+  cp "$tmp"/src/pb.h "$tmp"/src/pb_common.[ch] "$tmp"/src/pb_encode.[ch] "$tmp"/src/pb_decode.[ch] "$NANOPB_DIR"/
+  cp "$tmp"/src/LICENSE.txt "$NANOPB_DIR"/ 2>/dev/null || true
+  rm -rf "$tmp"
+fi
+
 # ---- Python virtual environment ----------------------------------------------------------
 VENV="$top/.venv"
 stamp="$VENV/.terresoro-setup"
-want="$(cat host/pyproject.toml scripts/setup.sh | sha1sum | cut -d' ' -f1)"
+PIP_TOOLS=("platformio==6.2.0" "scons==4.11.1")   # pinned together: see tools/pio-offline/README.md
+want="$( (cat host/pyproject.toml; echo "${PIP_TOOLS[*]}") | sha1sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   log "python venv in .venv"
   [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
-  "$VENV/bin/pip" install -q --upgrade pip
-  "$VENV/bin/pip" install -q -e "host[plot,optimize,dev]" "platformio==6.2.0" "scons==4.11.1"
+  pip_log="$VENV/pip-install.log"
+  if ! { "$VENV/bin/pip" install -q --upgrade pip &&
+         "$VENV/bin/pip" install -q -e "host[plot,optimize,dev]" "${PIP_TOOLS[@]}"; } >"$pip_log" 2>&1; then
+    cat "$pip_log" >&2; echo "[setup] pip install failed (log above)" >&2; exit 1
+  fi
   echo "$want" > "$stamp"
 fi
 
@@ -46,5 +70,14 @@ if [ ! -f "$pb_out/terresoro_pb2.py" ] || [ proto/terresoro.proto -nt "$pb_out/t
   "$VENV/bin/python" -m grpc_tools.protoc -Iproto --python_out="$pb_out" proto/terresoro.proto
   : > "$pb_out/__init__.py"
 fi
+
+# ---- PlatformIO without its registry: the offline overlay (tools/pio-offline/README.md) ------
+core="$top/.pio-core"
+mkdir -p "$core/packages" "$top/.pio-offline"
+if ! cmp -s tools/pio-offline/tool-scons/package.json "$core/packages/tool-scons/package.json"; then
+  rm -rf "$core/packages/tool-scons"
+  cp -r tools/pio-offline/tool-scons "$core/packages/tool-scons"
+fi
+cp tools/pio-offline/offline.ini "$top/.pio-offline/offline.ini"
 
 log "ready"
