@@ -1,0 +1,38 @@
+# The project's two entry points (see README.md):
+#   make run    set up, build, and run the main job: the closed loop in simulation, default world
+#   make test   set up, build every firmware environment, run every test
+# Both set up everything on a fresh Debian 12 machine first (scripts/setup.sh, idempotent).
+
+PIO    := scripts/pio
+PY     := .venv/bin/python
+PYTEST := .venv/bin/pytest
+WORLD  ?= worlds/world1.yaml
+OUT    ?= out/run
+
+.PHONY: setup firmware firmware-avr firmware-test host-test test run clean
+
+setup:
+	@scripts/setup.sh
+
+# The native firmware program: the host tests and the simulator talk to it over a pty.
+firmware: setup
+	@$(PIO) run -s -e native
+
+# The images `pio run -e uno -t upload` flashes, with their flash and RAM use.
+firmware-avr: setup
+	@$(PIO) run -e uno -e nano -e mega | grep -E "^(Processing|RAM|Flash)|SUCCESS|FAILED|rror"
+	@scripts/firmware_size.sh uno nano mega
+
+firmware-test: setup
+	@$(PIO) test -e native
+
+host-test: firmware
+	@$(PYTEST) -q tests/host
+
+test: firmware-test firmware-avr host-test
+
+run: firmware
+	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT)
+
+clean:
+	rm -rf .pio out
