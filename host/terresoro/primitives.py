@@ -268,3 +268,55 @@ def learn(primitives: PrimitivesTable | Iterable[PrimitivesTable]) -> EdgeModel:
         if len(m) >= 2:
             cov[e] = np.cov(m, rowvar=False, ddof=1)
     return EdgeModel(mean, cov, count, source=t.source)
+
+
+# ---- the model file ----------------------------------------------------------------------
+
+MODEL_FORMAT = "terresoro-edge-model/1"
+
+
+def model_to_json(model: EdgeModel) -> dict:
+    edges = []
+    for e in range(N_EDGES):
+        f, t = edge_states(e)
+        edges.append({"edge": e, "from_state": f, "to_state": t, "trials": int(model.count[e]),
+                      "mean": [round(float(v), 6) for v in model.mean[e]],
+                      "cov": [[round(float(v), 9) for v in row] for row in model.cov[e]]})
+    return {"format": MODEL_FORMAT, "source": model.source,
+            "units": "mean and cov over (dx_cm, dy_cm, dtheta_rad), body frame of the from-state; "
+                     "cov is the sample covariance over trials (ddof=1)",
+            "edges": edges}
+
+
+def save_model(path: str | Path, model: EdgeModel) -> None:
+    import json
+    Path(path).write_text(json.dumps(model_to_json(model), indent=1) + "\n")
+
+
+def load_model(path: str | Path) -> EdgeModel:
+    """Read a model file written by :func:`save_model`; errors name the file and the field."""
+    import json
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise PrimitivesError(f"{path}: edge model file not found") from None
+    except json.JSONDecodeError as exc:
+        raise PrimitivesError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
+        raise PrimitivesError(f"{path}: field 'format' must be {MODEL_FORMAT!r}")
+    edges = doc.get("edges")
+    if not isinstance(edges, list) or len(edges) != N_EDGES:
+        raise PrimitivesError(f"{path}: field 'edges' must list all {N_EDGES} edges")
+    mean, cov, count = np.zeros((N_EDGES, 3)), np.zeros((N_EDGES, 3, 3)), np.zeros(N_EDGES, dtype=int)
+    for i, e in enumerate(edges):
+        try:
+            k = int(e["edge"])
+            mean[k] = np.asarray(e["mean"], dtype=float).reshape(3)
+            cov[k] = np.asarray(e["cov"], dtype=float).reshape(3, 3)
+            count[k] = int(e["trials"])
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise PrimitivesError(f"{path}: field 'edges[{i}]' is malformed ({exc})") from None
+    if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
+        raise PrimitivesError(f"{path}: field 'edges' holds a non-finite number")
+    return EdgeModel(mean, cov, count, source=str(doc.get("source", path)))

@@ -13,6 +13,7 @@ import sys
 # Each entry is a module under terresoro.cli; add one line per area.
 _COMMAND_MODULES: list[str] = [
     "link",
+    "gaits",
 ]
 
 

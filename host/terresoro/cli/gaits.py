@@ -1,0 +1,260 @@
+"""`terresoro gaits ...`: Euler tours, primitive learning, gait synthesis, characterization, export."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from terresoro.cli import CommandError
+
+REPO = Path(__file__).resolve().parents[3]
+GEN_GAIT_TABLE = REPO / "firmware" / "tools" / "gen_gait_table.py"
+
+
+def add_commands(subparsers) -> None:
+    p = subparsers.add_parser("gaits", help="gait learning and synthesis (offline tools)",
+                              description="Gait learning and synthesis: Euler tour -> primitives -> "
+                                          "gaits -> characterized library -> firmware table.")
+    sub = p.add_subparsers(dest="gaits_command", metavar="SUBCOMMAND")
+    sub.required = True
+
+    e = sub.add_parser("euler", help="Eulerian circuits of the 16-state graph; optionally run them",
+                       description="Generate randomised Eulerian circuits (240 edges, 241 states). With "
+                                   "--model, run them on the primitives model and write the primitives CSV.")
+    e.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial k uses seed+k-1)")
+    e.add_argument("--trials", type=int, default=1, help="number of circuits (the paper ran 5)")
+    e.add_argument("--start", type=int, default=None, help="start state (default: random per trial)")
+    e.add_argument("--out", help="write the circuits as JSON here (default: print them)")
+    e.add_argument("--model", nargs="+", metavar="PRIMITIVES_CSV",
+                   help="run the tours on the model learned from these primitives (a model, not a robot)")
+    e.add_argument("--out-primitives", help="primitives CSV of the tours that were run")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_euler)
+
+    le = sub.add_parser("learn", help="per-edge mean and covariance over trials",
+                        description="Learn the per-edge motion model from one or more primitives CSVs.")
+    le.add_argument("primitives", nargs="+", help="primitives CSV file(s)")
+    le.add_argument("--out", help="write the model (JSON, format terresoro-edge-model/1)")
+    le.set_defaults(func=cmd_learn)
+
+    s = sub.add_parser("synthesize", help="synthesize R and T1..T4 as binary integer programs (HiGHS)",
+                       description="Eq. (2)-(3) of the paper: translation gait T1 (and its limb shifts "
+                                   "T2..T4) and rotation gait R, as a gait library JSON.")
+    s.add_argument("--primitives", nargs="+", required=True, help="primitives CSV file(s) to learn from")
+    s.add_argument("--out", required=True, help="gait library JSON to write")
+    s.add_argument("--name", default="synthesized", help="library name")
+    s.add_argument("--direction", type=float, default=0.0, help="T1 heading, deg in the body frame (0 = +x)")
+    s.add_argument("--eps-theta", type=float, default=None, help="translation: |total rotation| bound, deg")
+    s.add_argument("--eps-p", type=float, default=None, help="rotation: |total x|, |total y| bound, cm")
+    s.add_argument("--alpha-t", type=float, default=None, help="translation reward per cm along the heading")
+    s.add_argument("--beta-t", type=float, default=None, help="translation variance penalty per cm^2")
+    s.add_argument("--gamma-t", type=float, default=None, help="translation length penalty per edge")
+    s.add_argument("--alpha-r", type=float, default=None, help="rotation reward per rad")
+    s.add_argument("--beta-r", type=float, default=None, help="rotation variance penalty per rad^2")
+    s.add_argument("--gamma-r", type=float, default=None, help="rotation length penalty per edge")
+    s.add_argument("--cw", action="store_true", help="rotation gait turns clockwise (default ccw)")
+    s.add_argument("--max-length", type=int, default=16, help="longest cycle allowed (states)")
+    s.add_argument("--min-length", type=int, default=2, help="shortest cycle allowed (states)")
+    s.add_argument("--permutations", choices=("joint", "shift"), default="joint",
+                   help="joint: choose T1 so all four limb shifts are best together and each meets "
+                        "--eps-theta; shift: the paper's way, T1 alone then shifted")
+    s.add_argument("--compare", metavar="LIBRARY", nargs="?", const=str(REPO / "gaits" / "reference.json"),
+                   help="also score this library's gaits (default: the reference) with the same cost")
+    s.set_defaults(func=cmd_synthesize)
+
+    c = sub.add_parser("characterize", help="run each gait N cycles, measure mean and covariance",
+                       description="Run each gait of a library N cycles and write the library with the "
+                                   "measured per-cycle mean motion and covariance.")
+    c.add_argument("--library", required=True, help="gait library JSON to characterize")
+    c.add_argument("--out", required=True, help="characterized gait library JSON to write")
+    c.add_argument("--cycles", type=int, default=120, help="cycles per gait (the paper ran 120)")
+    c.add_argument("--model", nargs="+", metavar="PRIMITIVES_CSV",
+                   help="run on the model learned from these primitives (characterizes the model, not a robot)")
+    c.add_argument("--seed", type=int, default=0, help="random seed of the model runner")
+    c.add_argument("--no-progress", action="store_true", help="no progress bars")
+    c.set_defaults(func=cmd_characterize)
+
+    x = sub.add_parser("export", help="the firmware's generated gait table from a library",
+                       description="Run the firmware's own generator firmware/tools/gen_gait_table.py.")
+    x.add_argument("--library", required=True, help="gait library JSON")
+    x.add_argument("--out-dir", required=True, help="directory for the generated table")
+    x.set_defaults(func=cmd_export)
+
+
+# ---- helpers -------------------------------------------------------------------------------
+
+def _learn(paths):
+    from terresoro.primitives import PrimitivesError, learn, read_many
+    try:
+        return learn(read_many(paths))
+    except PrimitivesError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _progress(enabled: bool):
+    from terresoro.gaits.progress import ProgressBar
+    return (lambda label, total: ProgressBar(total, label)) if enabled else None
+
+
+def _fmt_motion(m) -> str:
+    return f"dx {m[0]:+.3f} cm, dy {m[1]:+.3f} cm, dtheta {np.degrees(m[2]):+.2f} deg"
+
+
+# ---- commands ------------------------------------------------------------------------------
+
+def cmd_euler(args) -> int:
+    from terresoro.gaits.euler import check_circuit, euler_circuit, primitives_from_poses
+    from terresoro.gaits.progress import ProgressBar
+    from terresoro.primitives import PrimitivesTable, write_primitives
+    if args.trials < 1:
+        raise CommandError("--trials must be >= 1")
+    if args.start is not None and not 0 <= args.start <= 15:
+        raise CommandError(f"--start must be a state 0..15, got {args.start}")
+    if args.out_primitives and not args.model:
+        raise CommandError("--out-primitives needs a runner: --model PRIMITIVES_CSV "
+                           "(running tours on the robot is not wired yet, see docs/gait-synthesis.md)")
+    circuits = []
+    for k in range(args.trials):
+        c = euler_circuit(seed=args.seed + k, start=args.start)
+        check_circuit(c)
+        circuits.append(c)
+    doc = {"format": "terresoro-euler-circuits/1", "seed": args.seed, "trials": [
+        {"trial": k + 1, "seed": args.seed + k, "states": c} for k, c in enumerate(circuits)]}
+    if args.out:
+        Path(args.out).write_text(json.dumps(doc) + "\n")
+        print(f"wrote {args.trials} circuit(s) of 241 states to {args.out}")
+    elif not args.model:
+        for t in doc["trials"]:
+            print(f"trial {t['trial']} (seed {t['seed']}): {' '.join(map(str, t['states']))}")
+    if args.model:
+        from terresoro.gaits.characterize import ModelRunner
+        model = _learn(args.model)
+        runner = ModelRunner(model, np.random.default_rng(args.seed))
+        tables = []
+        for k, c in enumerate(circuits):
+            bar = ProgressBar(len(c) - 1, f"tour {k + 1}/{len(circuits)}", enabled=not args.no_progress)
+            poses = runner(c, on_step=bar)
+            bar.close()
+            tables.append(primitives_from_poses(c, poses, trial=k + 1))
+        table = PrimitivesTable.concat(tables)
+        table.comments = [f"TerreSoRo (4 limbs, 16 states, 240 edges), {args.trials} Euler-cycle trials run on "
+                          f"the MODEL learned from {', '.join(args.model)} (not a robot); seeds {args.seed}.."
+                          f"{args.seed + args.trials - 1}",
+                          "units: dx_cm, dy_cm in the body frame of the from-state pose; dtheta_rad "
+                          "counter-clockwise positive"]
+        out = args.out_primitives or "primitives.csv"
+        write_primitives(out, table)
+        print(f"wrote {len(table)} primitives ({args.trials} trial(s)) to {out}")
+    return 0
+
+
+def cmd_learn(args) -> int:
+    from terresoro.primitives import save_model
+    model = _learn(args.primitives)
+    sd = np.sqrt(np.stack([model.cov[:, 0, 0], model.cov[:, 1, 1], model.cov[:, 2, 2]], axis=1))
+    print(f"learned 240 edges from {model.source}: trials per edge {model.count.min()}..{model.count.max()}")
+    print(f"median per-edge std: dx {np.median(sd[:, 0]):.3f} cm, dy {np.median(sd[:, 1]):.3f} cm, "
+          f"dtheta {np.degrees(np.median(sd[:, 2])):.2f} deg")
+    if args.out:
+        save_model(args.out, model)
+        print(f"wrote the edge model to {args.out}")
+    return 0
+
+
+def _objectives(args):
+    from dataclasses import replace
+    from terresoro.gaits.library import DEFAULT_ROTATION, DEFAULT_TRANSLATION
+    from terresoro.gaits.synthesis import SynthesisError
+
+    def pick(v, d):
+        return d if v is None else v
+    t, r = DEFAULT_TRANSLATION, DEFAULT_ROTATION
+    try:
+        t = replace(t, alpha=pick(args.alpha_t, t.alpha), beta=pick(args.beta_t, t.beta),
+                    gamma=pick(args.gamma_t, t.gamma), eps=pick(args.eps_theta, t.eps),
+                    direction_deg=args.direction, min_length=args.min_length, max_length=args.max_length)
+        r = replace(r, alpha=pick(args.alpha_r, r.alpha), beta=pick(args.beta_r, r.beta),
+                    gamma=pick(args.gamma_r, r.gamma), eps=pick(args.eps_p, r.eps), ccw=not args.cw,
+                    min_length=args.min_length, max_length=args.max_length)
+    except SynthesisError as exc:
+        raise CommandError(str(exc)) from None
+    return t, r
+
+
+def cmd_synthesize(args) -> int:
+    from terresoro.gaitlib import GaitLibraryError, load_library
+    from terresoro.gaits.library import compare_with_reference, format_comparison, synthesize_library
+    from terresoro.gaits.synthesis import SynthesisError
+    model = _learn(args.primitives)
+    t, r = _objectives(args)
+    try:
+        out = synthesize_library(model, t, r, permutations=args.permutations, name=args.name,
+                                 source=", ".join(args.primitives))
+    except SynthesisError as exc:
+        raise CommandError(str(exc)) from None
+    out.library.save(args.out)
+    load_library(args.out)   # what we wrote must load and validate
+    for g in out.library.gaits:
+        s = g.extra["synthesis"]
+        lin, exact = s["linear_motion"], s["exact_motion"]
+        cuts = f", {s['lazy_cuts']} lazy cuts, {s['solve_s']:.3f} s" if "lazy_cuts" in s else ""
+        flag = "" if s.get("feasible", True) else "  VIOLATES: " + "; ".join(s["violations"])
+        print(f"{g.name:3s} {g.kind:11s} states {list(g.states)}  cost {s['cost']:+.4f}{cuts}{flag}")
+        print(f"    linear (small-rotation): {_fmt_motion(lin)}")
+        print(f"    exact SE(2):             {_fmt_motion(exact)}")
+    print(f"wrote gait library {args.out!s} (hash 0x{out.library.hash:08x})")
+    if args.compare:
+        try:
+            ref = load_library(args.compare)
+        except GaitLibraryError as exc:
+            raise CommandError(str(exc)) from None
+        print(f"\ncomparison with {args.compare} (same cost and constraints; lower cost is better):")
+        print(format_comparison(compare_with_reference(model, out.library, ref, t, r)))
+    return 0
+
+
+def cmd_characterize(args) -> int:
+    from terresoro.gaitlib import GaitLibraryError, load_library
+    from terresoro.gaits.characterize import ModelRunner, characterize_library
+    if args.cycles < 2:
+        raise CommandError(f"--cycles must be >= 2 (a covariance needs two cycles), got {args.cycles}")
+    try:
+        lib = load_library(args.library)
+    except GaitLibraryError as exc:
+        raise CommandError(str(exc)) from None
+    if not args.model:
+        raise CommandError("characterize needs a runner: --model PRIMITIVES_CSV (running gaits on the "
+                           "robot or the simulator is not wired yet, see docs/gait-synthesis.md)")
+    model = _learn(args.model)
+    runner = ModelRunner(model, np.random.default_rng(args.seed))
+    out, _ = characterize_library(lib, runner, args.cycles,
+                                  provenance=f"{runner.describes} learned from {', '.join(args.model)} "
+                                             f"(seed {args.seed})",
+                                  progress=_progress(not args.no_progress))
+    out.save(args.out)
+    load_library(args.out)
+    for g in out.gaits:
+        sd = np.sqrt(np.diag(g.covariance))
+        print(f"{g.name:3s} {list(g.states)}  per cycle: dx {g.dx_cm:+.3f} +- {sd[0]:.3f} cm, "
+              f"dy {g.dy_cm:+.3f} +- {sd[1]:.3f} cm, dtheta {g.dtheta_deg:+.2f} +- {sd[2]:.2f} deg")
+    print(f"wrote characterized gait library {args.out} ({args.cycles} cycles per gait)")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from terresoro.gaitlib import GaitLibraryError, load_library
+    try:
+        load_library(args.library)
+    except GaitLibraryError as exc:
+        raise CommandError(str(exc)) from None
+    if not GEN_GAIT_TABLE.exists():
+        raise CommandError(f"the firmware's gait table generator {GEN_GAIT_TABLE} does not exist yet")
+    proc = subprocess.run([sys.executable, str(GEN_GAIT_TABLE), str(args.library), str(args.out_dir)],
+                          capture_output=True, text=True)
+    sys.stdout.write(proc.stdout)
+    if proc.returncode != 0:
+        raise CommandError(f"{GEN_GAIT_TABLE.name} failed (exit {proc.returncode}): {proc.stderr.strip()}")
+    return 0

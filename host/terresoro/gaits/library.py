@@ -1,0 +1,158 @@
+"""From synthesized cycles to a gait library, and the comparison with the authors' reference gaits.
+
+The library holds a rotation gait R and translation gaits T1..T4, T_{k+1} being T1 with every
+state's limbs shifted by k (limb i -> limb i+k mod 4), as in the reference library. Motions
+written by ``synthesize`` are *predicted* from the primitives model (exact SE(2) composition of
+the per-edge means); ``characterize`` replaces them with measured per-cycle statistics.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from terresoro.gaitlib import Gait, GaitLibrary
+from terresoro.primitives import EdgeModel
+
+from .synthesis import (Objective, SynthesisResult, evaluate, limb_shift_between, permute_gait, synthesize,
+                        synthesize_family)
+
+TRANSITION_MS = 450
+PERMUTATION_MODES = ("joint", "shift")
+
+DEFAULT_TRANSLATION = Objective("translation", alpha=1.0, beta=1.0, gamma=0.05, eps=2.0, direction_deg=0.0)
+DEFAULT_ROTATION = Objective("rotation", alpha=1.0, beta=1.0, gamma=0.01, eps=1.5, ccw=True)
+
+
+def objective_for_shift(obj: Objective, k: int) -> Objective:
+    """T_{k+1}'s objective: the same weights, the heading turned by 90 deg per limb shift.
+
+    Shifting the curl pattern by one limb turns the motion by +90 deg (the reference T2 moves
+    along +y where T1 moves along +x).
+    """
+    return replace(obj, direction_deg=obj.direction_deg + 90.0 * k)
+
+
+def gait_from_states(name: str, kind: str, states, model: EdgeModel, extra: dict | None = None) -> Gait:
+    """A gait whose per-cycle motion is predicted by composing the model's mean edge motions."""
+    dx, dy, dth = model.chain(states)
+    return Gait(name=name, kind=kind, states=tuple(int(s) for s in states),
+                period_s=TRANSITION_MS * len(states) / 1000.0, dx_cm=round(float(dx), 4),
+                dy_cm=round(float(dy), 4), dtheta_deg=round(math.degrees(dth), 3), covariance=None,
+                extra=dict(extra or {}))
+
+
+@dataclass
+class SynthesizedLibrary:
+    library: GaitLibrary
+    rotation: SynthesisResult
+    translation: SynthesisResult      # T1 (from the joint family or alone)
+    permutations: str
+
+
+def synthesize_library(model: EdgeModel, translation: Objective = DEFAULT_TRANSLATION,
+                       rotation: Objective = DEFAULT_ROTATION, permutations: str = "joint",
+                       name: str = "synthesized", source: str = "") -> SynthesizedLibrary:
+    """Synthesize R and T1, derive T2..T4 as limb shifts of T1, and assemble the library.
+
+    ``permutations='shift'`` is the paper's method (T1 optimised alone, then shifted);
+    ``'joint'`` chooses T1 so that all four shifts together are best and each meets the rotation
+    bound, which matters on a robot that is not symmetric.
+    """
+    if permutations not in PERMUTATION_MODES:
+        raise ValueError(f"permutations must be one of {PERMUTATION_MODES}, got {permutations!r}")
+    r = synthesize(model, rotation)
+    t = synthesize_family(model, translation) if permutations == "joint" else synthesize(model, translation)
+    gaits = [gait_from_states("R", "rotation", r.states, model, {"synthesis": r.to_json()})]
+    for k in range(4):
+        states = permute_gait(t.states, k)
+        ok = objective_for_shift(translation, k)
+        ev = evaluate(model, ok, states)
+        info = {"objective": asdict(ok), "cost": ev.cost, "linear_motion": ev.linear_motion,
+                "exact_motion": ev.exact_motion, "variance": ev.variance, "feasible": ev.feasible,
+                "violations": ev.violations}
+        if k == 0:
+            info.update({"lazy_cuts": t.cuts, "solves": t.solves, "solve_s": round(t.solve_s, 4),
+                         "optimal": t.optimal, "permutations": permutations})
+        extra = {"synthesis": info} if k == 0 else {"limb_shift_of_T1": k, "synthesis": info}
+        gaits.append(gait_from_states(f"T{k + 1}", "translation", states, model, extra))
+    lib = GaitLibrary(
+        name=name, transition_ms=TRANSITION_MS, gaits=tuple(gaits),
+        description=("Gaits synthesized by `terresoro gaits synthesize` (eq. (2)-(3) of the paper, HiGHS): "
+                     f"rotation gait R, translation gait T1 and its limb shifts T2..T4 ({permutations})."),
+        provenance=(f"PREDICTED from the primitives model {source or '(in memory)'}: motion_per_cycle is the exact "
+                    "SE(2) composition of the per-edge mean motions; not yet characterized on a robot "
+                    "(run `terresoro gaits characterize`)."))
+    return SynthesizedLibrary(lib, r, t, permutations)
+
+
+@dataclass
+class ComparisonRow:
+    gait: str
+    objective: str
+    reference_states: list[int]
+    reference_cost: float
+    reference_feasible: bool
+    reference_violations: list[str]
+    synthesized_states: list[int]
+    synthesized_cost: float
+    synthesized_feasible: bool
+    reference_exact: list[float]
+    synthesized_exact: list[float]
+
+    @property
+    def at_least_as_good(self) -> bool:
+        return self.synthesized_feasible and (self.synthesized_cost <= self.reference_cost + 1e-9
+                                              or not self.reference_feasible)
+
+
+def compare_with_reference(model: EdgeModel, synthesized: GaitLibrary, reference: GaitLibrary,
+                           translation: Objective = DEFAULT_TRANSLATION,
+                           rotation: Objective = DEFAULT_ROTATION) -> list[ComparisonRow]:
+    """Score reference and synthesized gaits of the same name with the same cost and constraints.
+
+    R is scored with the rotation objective; T_{k+1} with the translation objective turned by
+    90k deg (see :func:`objective_for_shift`).
+    """
+    rows = []
+    t1 = reference["T1"].states
+    for g in reference.gaits:
+        if g.kind == "rotation":
+            obj = rotation
+        else:
+            k = limb_shift_between(t1, g.states)
+            if k is None:
+                raise ValueError(f"reference gait {g.name} {list(g.states)} is no limb shift of T1 {list(t1)}")
+            obj = objective_for_shift(translation, k)
+        ref = evaluate(model, obj, g.states)
+        syn = evaluate(model, obj, synthesized[g.name].states)
+        rows.append(ComparisonRow(g.name, obj.describe(), list(g.states), ref.cost, ref.feasible, ref.violations,
+                                  syn.states, syn.cost, syn.feasible, ref.exact_motion, syn.exact_motion))
+    return rows
+
+
+def format_comparison(rows: list[ComparisonRow]) -> str:
+    """A Markdown table of the comparison (costs: lower is better)."""
+    def motion(m):
+        return f"({m[0]:+.2f}, {m[1]:+.2f}, {math.degrees(m[2]):+.1f} deg)"
+    out = ["| gait | reference states | ref. cost | ref. feasible | synthesized states | synth. cost | "
+           "synth. feasible | ref. exact motion | synth. exact motion |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        feas = "yes" if r.reference_feasible else "no: " + "; ".join(r.reference_violations)
+        out.append(f"| {r.gait} | {r.reference_states} | {r.reference_cost:+.4f} | {feas} | "
+                   f"{r.synthesized_states} | {r.synthesized_cost:+.4f} | "
+                   f"{'yes' if r.synthesized_feasible else 'no'} | {motion(r.reference_exact)} | "
+                   f"{motion(r.synthesized_exact)} |")
+    ref_t = sum(r.reference_cost for r in rows if r.gait.startswith("T"))
+    syn_t = sum(r.synthesized_cost for r in rows if r.gait.startswith("T"))
+    out.append(f"| T1..T4 total | | {ref_t:+.4f} | | | {syn_t:+.4f} | | | |")
+    return "\n".join(out)
+
+
+def covariance_deg(samples: np.ndarray) -> np.ndarray:
+    """Sample covariance (ddof=1) over (dx_cm, dy_cm, dtheta) with theta in degrees."""
+    s = np.asarray(samples, dtype=float).copy()
+    s[:, 2] = np.degrees(s[:, 2])
+    return np.cov(s, rowvar=False, ddof=1)
