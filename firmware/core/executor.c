@@ -1,0 +1,231 @@
+#include "executor.h"
+#include "gaits.h"
+
+enum { PEND_NONE = 0, PEND_CYCLE = 1, PEND_STEP = 2, PEND_STATE = 3 };
+
+static void emit(exec_t *e, uint8_t kind, uint32_t t, uint8_t reason)
+{
+    exec_event_t ev;
+    ev.kind = kind;
+    ev.time_ms = t;
+    ev.plan_id = e->plan_id;
+    ev.step_index = e->step_index;
+    ev.cycle_index = e->cycle_index;
+    ev.state = e->state;
+    ev.reason = reason;
+    if (e->on_event) e->on_event(e->event_ctx, &ev);
+}
+
+static void clear_queues(exec_t *e)
+{
+    e->step_head = 0;
+    e->step_count = 0;
+    e->st_head = 0;
+    e->st_count = 0;
+    e->pending = PEND_NONE;
+}
+
+static void push_steps(exec_t *e, const exec_step_t *s, uint16_t n)
+{
+    uint16_t i;
+    for (i = 0; i < n; i++) {
+        e->steps[(e->step_head + e->step_count) % FW_MAX_STEPS] = s[i];
+        e->step_count++;
+    }
+}
+
+static void push_states(exec_t *e, const uint8_t *s, uint16_t n)
+{
+    uint16_t i;
+    for (i = 0; i < n; i++) {
+        e->states[(e->st_head + e->st_count) % FW_MAX_STATES] = s[i];
+        e->st_count++;
+    }
+}
+
+static void release_all(exec_t *e, uint32_t t)
+{
+    limbs_apply(&e->limbs, 0, t);
+}
+
+void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx, uint32_t now)
+{
+    limbs_init(&e->limbs, hal, FW_UNSPOOL_MS, now);
+    e->transition_ms = FW_TRANSITION_MS;
+    e->on_event = on_event;
+    e->event_ctx = ctx;
+    e->run = RUN_KIND_IDLE;
+    e->plan_id = 0;
+    e->step_index = 0;
+    e->cycle_index = 0;
+    e->state_pos = 0;
+    e->state = 0;
+    e->t_state = now;
+    e->next_run = RUN_KIND_IDLE;
+    e->next_plan_id = 0;
+    clear_queues(e);
+}
+
+static void enter(exec_t *e, uint8_t state, uint32_t t)
+{
+    const fw_hal_t *hal = e->limbs.hal;
+    e->state = state;
+    e->t_state = t;
+    if (hal->state) hal->state(hal->ctx, state, t);
+    limbs_apply(&e->limbs, state, t);
+    emit(e, EV_STATE_ENTERED, t, STOPR_NONE);
+}
+
+/* Everything queued has run: release, go idle. */
+static void finish(exec_t *e, uint32_t t)
+{
+    e->run = RUN_KIND_IDLE;
+    e->state = 0;
+    release_all(e, t);
+    emit(e, EV_PLAN_DONE, t, STOPR_NONE);
+    clear_queues(e);
+}
+
+/* Enter the next state of whatever runs now, or finish. */
+static void enter_next(exec_t *e, uint32_t t)
+{
+    if (e->run == RUN_KIND_GAITS) {
+        if (e->step_count == 0) { finish(e, t); return; }
+        enter(e, gait_state(e->steps[e->step_head].gait, e->state_pos), t);
+    } else if (e->run == RUN_KIND_STATES) {
+        uint8_t s;
+        if (e->st_count == 0) { finish(e, t); return; }
+        s = e->states[e->st_head];
+        e->st_head = (uint16_t)((e->st_head + 1) % FW_MAX_STATES);
+        e->st_count--;
+        enter(e, s, t);
+    }
+}
+
+static void switch_to_next(exec_t *e)
+{
+    e->run = e->next_run;
+    e->plan_id = e->next_plan_id;
+    e->step_index = 0;
+    e->cycle_index = 0;
+    e->state_pos = 0;
+    e->pending = PEND_NONE;
+}
+
+/* The current state's time is up at t: move on. */
+static void advance(exec_t *e, uint32_t t)
+{
+    if (e->run == RUN_KIND_GAITS) {
+        const exec_step_t *step = &e->steps[e->step_head];
+        uint8_t end_step = 0;
+        e->state_pos++;
+        if (e->state_pos >= gait_len(step->gait)) {
+            emit(e, EV_CYCLE_DONE, t, STOPR_NONE);
+            e->state_pos = 0;
+            if (e->cycle_index + 1 >= step->cycles || e->pending == PEND_CYCLE) end_step = 1;
+            else e->cycle_index++;
+        }
+        if (end_step) {
+            emit(e, EV_STEP_DONE, t, STOPR_NONE);
+            e->step_head = (uint8_t)((e->step_head + 1) % FW_MAX_STEPS);
+            e->step_count--;
+            e->step_index++;
+            e->cycle_index = 0;
+            if (e->pending == PEND_CYCLE || e->pending == PEND_STEP) switch_to_next(e);
+        }
+    } else if (e->run == RUN_KIND_STATES) {
+        e->cycle_index++;
+        if (e->pending) switch_to_next(e);
+    }
+    enter_next(e, t);
+}
+
+void exec_poll(exec_t *e, uint32_t now)
+{
+    while (e->run != RUN_KIND_IDLE) {
+        uint32_t deadline = e->t_state + e->transition_ms;
+        if ((int32_t)(now - deadline) < 0) break;
+        advance(e, deadline);
+    }
+    limbs_poll(&e->limbs, now);
+}
+
+uint8_t exec_latest_kind(const exec_t *e)
+{
+    return e->pending ? e->next_run : e->run;
+}
+
+uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
+                   uint16_t n, uint32_t *detail)
+{
+    uint16_t cap = is_states ? FW_MAX_STATES : FW_MAX_STEPS;
+    uint16_t used;
+    *detail = 0;
+    if (mode > MODE_APPEND) return EXEC_BAD_MODE;
+    if (mode == MODE_APPEND) {
+        uint8_t want = is_states ? RUN_KIND_STATES : RUN_KIND_GAITS;
+        uint32_t latest = e->pending ? e->next_plan_id : e->plan_id;
+        if (exec_latest_kind(e) != want || latest != plan_id) return EXEC_BAD_MODE;
+        used = is_states ? e->st_count : e->step_count;
+        if (n > cap - used) { *detail = (uint32_t)(cap - used); return EXEC_QUEUE_FULL; }
+        return EXEC_OK;
+    }
+    /* A replacement after the current step keeps that step in the queue. */
+    if (!is_states && mode != MODE_REPLACE_NOW && e->run == RUN_KIND_GAITS) cap--;
+    if (n > cap) { *detail = cap; return EXEC_PLAN_TOO_LONG; }
+    return EXEC_OK;
+}
+
+void exec_commit(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
+                 const exec_step_t *steps, const uint8_t *states, uint16_t n, uint32_t now)
+{
+    uint8_t kind = is_states ? RUN_KIND_STATES : RUN_KIND_GAITS;
+    if (mode == MODE_APPEND) {
+        if (is_states) push_states(e, states, n);
+        else push_steps(e, steps, n);
+        return;
+    }
+    if (mode == MODE_REPLACE_NOW || e->run == RUN_KIND_IDLE) {
+        if (e->run != RUN_KIND_IDLE) emit(e, EV_STOPPED, now, STOPR_REPLACED);
+        clear_queues(e);
+        if (is_states) push_states(e, states, n);
+        else push_steps(e, steps, n);
+        e->next_run = kind;
+        e->next_plan_id = plan_id;
+        switch_to_next(e);
+        /* The new run starts now; limbs go straight from the old state to the new one. */
+        enter_next(e, now);
+        return;
+    }
+    /* REPLACE_AFTER_CYCLE / _STEP: keep only what runs now, queue the new content behind it. */
+    if (e->run == RUN_KIND_GAITS) {
+        if (e->step_count > 1) e->step_count = 1;
+        e->pending = (mode == MODE_REPLACE_AFTER_CYCLE) ? PEND_CYCLE : PEND_STEP;
+    } else {
+        e->pending = PEND_STATE; /* a state sequence switches after its current state */
+    }
+    e->st_head = 0;
+    e->st_count = 0;
+    if (e->run == RUN_KIND_STATES) { e->step_head = 0; e->step_count = 0; }
+    if (is_states) push_states(e, states, n);
+    else push_steps(e, steps, n);
+    e->next_run = kind;
+    e->next_plan_id = plan_id;
+}
+
+void exec_stop(exec_t *e, uint8_t reason, uint32_t now)
+{
+    uint8_t was_running = e->run != RUN_KIND_IDLE;
+    release_all(e, now);
+    if (was_running) emit(e, EV_STOPPED, now, reason);
+    e->run = RUN_KIND_IDLE;
+    e->state = 0;
+    clear_queues(e);
+}
+
+uint16_t exec_queued(const exec_t *e)
+{
+    if (e->run == RUN_KIND_GAITS) return e->step_count;
+    if (e->run == RUN_KIND_STATES) return (uint16_t)(e->st_count + 1);
+    return 0;
+}
