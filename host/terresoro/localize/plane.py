@@ -1,0 +1,198 @@
+"""Image pixels <-> world cm on the floor plane, and the calibration file that holds the mapping.
+
+World frame (shared with the planner and the simulator): x right, y up, origin at the bottom-left
+corner of the camera image, cm. Pixel centres are integer (u right, v down).
+
+* Plain scale, ``s`` px per cm, image height ``H``:
+  x = (u + 0.5) / s,  y = (H - v - 0.5) / s.
+* Homography: a 3x3 from (undistorted) image pixels to world cm, from ``terresoro calibrate plane``.
+
+Calibration file (YAML), every section optional but at least one mapping for localization::
+
+    camera:                      # from `terresoro calibrate camera`
+      image_size: [W, H]
+      matrix: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
+      dist: [k1, k2, p1, p2, k3]
+      rms_px: 0.21
+    plane:                       # from `terresoro calibrate plane`
+      homography_px_to_cm: [[...], [...], [...]]
+      # or:  px_per_cm: 9.40609   (with image_size)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+
+class CalibrationError(ValueError):
+    """A calibration file that cannot be used; the message names the file and the field."""
+
+
+class PlaneMapping:
+    """Interface: ``to_world(px (N,2)) -> (N,2) cm`` and ``to_pixels(cm (N,2)) -> (N,2) px``."""
+
+    px_per_cm: float  # local scale, for gates expressed in cm
+
+    def to_world(self, px):
+        raise NotImplementedError
+
+    def to_pixels(self, cm):
+        raise NotImplementedError
+
+
+@dataclass
+class ScaleMapping(PlaneMapping):
+    px_per_cm: float
+    image_height: int
+
+    def to_world(self, px):
+        px = np.asarray(px, dtype=float).reshape(-1, 2)
+        return np.column_stack([(px[:, 0] + 0.5) / self.px_per_cm,
+                                (self.image_height - px[:, 1] - 0.5) / self.px_per_cm])
+
+    def to_pixels(self, cm):
+        cm = np.asarray(cm, dtype=float).reshape(-1, 2)
+        return np.column_stack([cm[:, 0] * self.px_per_cm - 0.5,
+                                self.image_height - 0.5 - cm[:, 1] * self.px_per_cm])
+
+
+class HomographyMapping(PlaneMapping):
+    def __init__(self, homography_px_to_cm):
+        h = np.asarray(homography_px_to_cm, dtype=float)
+        if h.shape != (3, 3) or not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-18:
+            raise ValueError(f"a homography must be an invertible 3x3 matrix, got {h.tolist()}")
+        self.h = h / h[2, 2] if abs(h[2, 2]) > 1e-12 else h
+        self.h_inv = np.linalg.inv(self.h)
+        # Local scale at the image origin region: used only to turn gates in cm into pixels.
+        self.px_per_cm = 1.0 / np.sqrt(abs(np.linalg.det(self.h[:2, :2])))
+
+    @staticmethod
+    def _apply(m, pts):
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        q = pts @ m[:, :2].T + m[:, 2]
+        return q[:, :2] / q[:, 2:3]
+
+    def to_world(self, px):
+        return self._apply(self.h, px)
+
+    def to_pixels(self, cm):
+        return self._apply(self.h_inv, cm)
+
+
+@dataclass
+class CameraModel:
+    """Pinhole intrinsics and distortion; undistorts marker centroids (not whole frames: cheaper)."""
+    matrix: np.ndarray
+    dist: np.ndarray
+    image_size: tuple[int, int] | None = None
+    rms_px: float | None = None
+
+    def undistort_points(self, px):
+        px = np.asarray(px, dtype=np.float64).reshape(-1, 1, 2)
+        if len(px) == 0:
+            return px.reshape(0, 2)
+        return cv2.undistortPoints(px, self.matrix, self.dist, P=self.matrix).reshape(-1, 2)
+
+    def distort_points(self, px):
+        """Inverse of undistort_points: where an undistorted pixel appears in the raw frame."""
+        px = np.asarray(px, dtype=np.float64).reshape(-1, 2)
+        if len(px) == 0:
+            return px
+        k_inv = np.linalg.inv(self.matrix)
+        norm = np.column_stack([px, np.ones(len(px))]) @ k_inv.T
+        pts3 = norm / norm[:, 2:3]
+        out, _ = cv2.projectPoints(pts3.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
+                                   self.matrix, self.dist)
+        return out.reshape(-1, 2)
+
+
+@dataclass
+class Calibration:
+    camera: CameraModel | None = None
+    plane: PlaneMapping | None = None
+
+
+def _matrix(path, raw, key, shape):
+    try:
+        m = np.array(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise CalibrationError(f"{path}: '{key}' must be a {shape[0]}x{shape[1]} matrix of numbers") from None
+    if m.shape != shape:
+        raise CalibrationError(f"{path}: '{key}' must be {shape[0]}x{shape[1]}, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise CalibrationError(f"{path}: '{key}' holds a non-finite number")
+    return m
+
+
+def load_calibration(path) -> Calibration:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise CalibrationError(f"{path}: cannot read ({exc.strerror})") from None
+    except yaml.YAMLError as exc:
+        raise CalibrationError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict) or not ({"camera", "plane"} & set(data)):
+        raise CalibrationError(f"{path}: needs a 'camera' or a 'plane' section")
+    cal = Calibration()
+    if "camera" in data:
+        c = data["camera"]
+        if not isinstance(c, dict) or "matrix" not in c:
+            raise CalibrationError(f"{path}: 'camera' must hold 'matrix' (and 'dist')")
+        dist = np.array(c.get("dist", [0, 0, 0, 0, 0]), dtype=float).ravel()
+        if dist.size not in (4, 5, 8, 12, 14):
+            raise CalibrationError(f"{path}: 'camera.dist' must have 4, 5, 8, 12 or 14 numbers, got {dist.size}")
+        size = c.get("image_size")
+        cal.camera = CameraModel(_matrix(path, c["matrix"], "camera.matrix", (3, 3)), dist,
+                                 tuple(int(v) for v in size) if size else None, c.get("rms_px"))
+    if "plane" in data:
+        p = data["plane"]
+        if not isinstance(p, dict):
+            raise CalibrationError(f"{path}: 'plane' must be a mapping")
+        if "homography_px_to_cm" in p:
+            h = _matrix(path, p["homography_px_to_cm"], "plane.homography_px_to_cm", (3, 3))
+            try:
+                cal.plane = HomographyMapping(h)
+            except ValueError as exc:
+                raise CalibrationError(f"{path}: plane.homography_px_to_cm: {exc}") from None
+        elif "px_per_cm" in p:
+            size = p.get("image_size") or data.get("camera", {}).get("image_size")
+            if not size:
+                raise CalibrationError(f"{path}: 'plane.px_per_cm' needs 'plane.image_size: [W, H]'")
+            cal.plane = ScaleMapping(float(p["px_per_cm"]), int(size[1]))
+        else:
+            raise CalibrationError(f"{path}: 'plane' needs 'homography_px_to_cm' or 'px_per_cm'")
+    return cal
+
+
+def save_calibration(path, camera: CameraModel | None = None, homography=None, extra=None):
+    data = {}
+    if camera is not None:
+        data["camera"] = {"matrix": np.asarray(camera.matrix).tolist(),
+                          "dist": np.asarray(camera.dist).ravel().tolist()}
+        if camera.image_size:
+            data["camera"]["image_size"] = list(camera.image_size)
+        if camera.rms_px is not None:
+            data["camera"]["rms_px"] = float(camera.rms_px)
+    if homography is not None:
+        data["plane"] = {"homography_px_to_cm": np.asarray(homography, dtype=float).tolist()}
+    if extra:
+        data.update(extra)
+    Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def make_mapping(to_world, image_height: int | None = None) -> PlaneMapping:
+    """A PlaneMapping from what a caller has: a mapping, a 3x3 homography, or px per cm."""
+    if isinstance(to_world, PlaneMapping):
+        return to_world
+    if np.isscalar(to_world):
+        if image_height is None:
+            raise ValueError("a px-per-cm scale needs the image height")
+        if not float(to_world) > 0:
+            raise ValueError(f"px per cm must be positive, got {to_world}")
+        return ScaleMapping(float(to_world), int(image_height))
+    return HomographyMapping(to_world)

@@ -1,0 +1,67 @@
+"""Marker blobs in a frame: HSV colour mask, morphological clean-up, connected components with
+area gates, sub-pixel centroids. Works on a window (region of interest) or the whole frame."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+_KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+
+@dataclass
+class Blobs:
+    centroids: np.ndarray    # (N, 2) full-frame pixel coordinates (u, v), sub-pixel
+    areas: np.ndarray        # (N,) pixels
+
+    def __len__(self):
+        return len(self.areas)
+
+
+class MarkerSegmenter:
+    """Finds marker-coloured blobs whose area is plausible for one marker.
+
+    expected_area_px: area of one unoccluded marker in the image. Blobs between
+    ``min_area_frac`` and ``max_area_frac`` of it are kept: a smaller one is noise or a marker the
+    tether mostly hides (its centroid would be biased), a larger one is a reflection or a patch of
+    the marker colour on the floor.
+    """
+
+    def __init__(self, hsv_low, hsv_high, expected_area_px: float,
+                 min_area_frac: float = 0.75, max_area_frac: float = 2.5, open_mask: bool = True):
+        self.low = np.array(hsv_low, dtype=np.uint8)
+        self.high = np.array(hsv_high, dtype=np.uint8)
+        self.expected_area_px = float(expected_area_px)
+        self.min_area = max(3.0, min_area_frac * expected_area_px)
+        self.max_area = max_area_frac * expected_area_px
+        # Opening removes isolated noise pixels; skipped for tiny markers it would erase.
+        self.open_mask = open_mask and expected_area_px >= 40
+
+    def mask(self, bgr):
+        hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+        m = cv2.inRange(hsv, self.low, self.high)
+        if self.open_mask:
+            m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _KERNEL)
+        return m
+
+    def find(self, frame, window=None) -> Blobs:
+        """Blobs in frame[y0:y1, x0:x1] for window = (x0, y0, x1, y1), or in the whole frame."""
+        x0 = y0 = 0
+        img = frame
+        if window is not None:
+            x0, y0, x1, y1 = window
+            img = frame[y0:y1, x0:x1]
+        if img.size == 0:
+            return Blobs(np.zeros((0, 2)), np.zeros(0))
+        m = self.mask(img)
+        n, _, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_32S)
+        areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+        keep = (areas >= self.min_area) & (areas <= self.max_area)
+        c = cents[1:][keep] + (x0, y0)
+        return Blobs(c.astype(float), areas[keep])
+
+
+def marker_area_px(marker_radius_cm: float, px_per_cm: float) -> float:
+    return math.pi * (marker_radius_cm * px_per_cm) ** 2
