@@ -21,7 +21,7 @@ from terresoro.link.errors import FirmwareNotFound, LinkError
 REPO = Path(__file__).resolve().parents[3]
 DEFAULT_BINARY = REPO / ".pio" / "build" / "native" / "program"
 ENV_VAR = "TERRESORO_FIRMWARE"
-BUILD_HINT = "make firmware  (or: .venv/bin/pio run -e native, from the repo root)"
+BUILD_HINT = "make firmware   (from the repo root; it runs scripts/pio run -e native)"
 _PTY_LINE = re.compile(r"^PTY (\S+)\s*$")
 
 

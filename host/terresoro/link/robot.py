@@ -33,6 +33,7 @@ TERMINAL_EVENTS = ("PLAN_DONE", "STOPPED")
 # Nacks the firmware sends with seq 0 because it could not read the frame at all: the command in
 # flight was damaged on the way (resend it) or is one the firmware can never take (too long).
 _LINE_ERRORS = (pb.ERROR_BAD_CRC, pb.ERROR_UNDECODABLE)
+MAX_CHUNK_STATES = 64   # proto/terresoro.options: StateSequence.states max_size
 
 
 def _steps_pb(steps) -> list:
@@ -79,6 +80,7 @@ class RobotLink:
         self._lost: PortLost | None = None     # sticky: the port is gone
         self._reset: FirmwareReset | None = None  # raised once, then cleared
         self._active_plan: int | None = None
+        self._last_ended: int | None = None    # plan_id of the last PLAN_DONE / STOPPED
         self._stream_error: LinkError | None = None
         self._stream_cancel = threading.Event()
         self._streamer: threading.Thread | None = None
@@ -180,8 +182,10 @@ class RobotLink:
                     self._reset = FirmwareReset(f"firmware on {self.port_name} restarted while plan"
                                                 f" {self._active_plan} was running; the plan is lost")
                     self._active_plan = None
-                elif ev.kind in TERMINAL_EVENTS and ev.plan_id == self._active_plan:
-                    self._active_plan = None
+                elif ev.kind in TERMINAL_EVENTS:
+                    self._last_ended = ev.plan_id
+                    if ev.plan_id == self._active_plan:
+                        self._active_plan = None
                 self._events.append(ev)
                 self._event_count += 1
                 self._cond.notify_all()
@@ -228,6 +232,16 @@ class RobotLink:
             raise self._lost from None
         self._last_tx = time.monotonic()
 
+    def _take_seq(self) -> int:
+        seq = self._seq
+        self._seq = seq + 1 if seq < 0xFFFF_FFFF else 1
+        return seq
+
+    def reserve_seq(self) -> int:
+        """A seq number no command of this link will use (tools writing raw frames)."""
+        with self._cmd_lock:
+            return self._take_seq()
+
     def write_raw(self, data: bytes) -> None:
         """Write bytes as they are (tests: corrupted or truncated frames)."""
         with self._cmd_lock:
@@ -240,8 +254,7 @@ class RobotLink:
             if self._lost is not None:
                 raise self._lost
         with self._cmd_lock:
-            seq = self._seq
-            self._seq = self._seq + 1 if self._seq < 0xFFFF_FFFF else 1
+            seq = self._take_seq()
             frame = encode_frame(encode_command(seq, body, msg))
             line_nack = None
             for attempt in range(1 + self.retries):
@@ -319,10 +332,14 @@ class RobotLink:
         mode = mode_value(mode)
         plan_id = self._new_plan_id(plan_id, mode)
         self.command("plan", pb.Plan(plan_id=plan_id, mode=mode, steps=_steps_pb(steps)))
-        with self._cond:
-            self._active_plan = plan_id
-            self._cond.notify_all()
+        self._mark_running(plan_id)
         return plan_id
+
+    def _mark_running(self, plan_id: int) -> None:
+        with self._cond:
+            # A very short plan may have ended before its Ack was read.
+            if self._last_ended != plan_id:
+                self._active_plan = plan_id
 
     def stop(self) -> None:
         """Release all limbs at once and drop the plan (and any state stream)."""
@@ -346,28 +363,31 @@ class RobotLink:
             self._streamer.join(timeout=2 * self.timeout)
         mode = mode_value(mode)
         plan_id = self._new_plan_id(plan_id, mode)
-        cap = self.chunk_capacity()
-        first = states[:cap]
+        first = states[:self.chunk_capacity()]
         self.command("states", pb.StateSequence(plan_id=plan_id, mode=mode, states=first))
-        with self._cond:
-            self._active_plan = plan_id
+        self._mark_running(plan_id)
         if len(first) < len(states):
             self._stream_cancel = threading.Event()
-            self._streamer = threading.Thread(target=self._stream, args=(plan_id, states, len(first), cap),
+            self._streamer = threading.Thread(target=self._stream, args=(plan_id, states, len(first)),
                                               name="terresoro-link-states", daemon=True)
             self._streamer.start()
         return plan_id
 
     def chunk_capacity(self) -> int:
-        """States per StateSequence: the firmware's buffer, bounded by the wire schema's 64."""
-        return max(1, min(self.info.max_states if self.info and self.info.max_states else 64, 64))
+        """States per StateSequence frame: the wire schema's 64, or less if the buffer is smaller."""
+        return max(1, min(self.buffer_capacity(), MAX_CHUNK_STATES))
+
+    def buffer_capacity(self) -> int:
+        """States the firmware's buffer holds (Info.max_states)."""
+        return self.info.max_states if self.info and self.info.max_states else MAX_CHUNK_STATES
 
     @property
     def streaming(self) -> bool:
         return self._streamer is not None and self._streamer.is_alive()
 
-    def _stream(self, plan_id: int, states: bytes, sent: int, cap: int) -> None:
+    def _stream(self, plan_id: int, states: bytes, sent: int) -> None:
         cancel = self._stream_cancel
+        cap, chunk_max = self.buffer_capacity(), self.chunk_capacity()
         wall_transition = self._wall_transition_s()
         try:
             while sent < len(states) and not cancel.is_set() and not self._closing.is_set():
@@ -376,8 +396,8 @@ class RobotLink:
                     log.info("state stream of plan %d ended by the firmware after %d states", plan_id, sent)
                     return
                 free = cap - st.queued
-                want = min(len(states) - sent, cap)
-                # Append in batches of at least half the buffer: fewer frames, still far ahead.
+                want = min(len(states) - sent, chunk_max)
+                # Append in batches of a full frame (or half the buffer): few frames, far ahead.
                 if free >= min(want, max(1, cap // 2)):
                     chunk = states[sent:sent + min(free, want)]
                     try:

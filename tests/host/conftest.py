@@ -1,0 +1,58 @@
+"""Shared fixtures for the host tests: the real native firmware on a pty.
+
+    def test_something(firmware_port):          # a fresh firmware at --speed 20, its pty path
+        link = RobotLink.open(firmware_port)
+
+    def test_other(start_firmware):             # choose the options yourself
+        fw = start_firmware(speed=50, watchdog_ms=1000)
+        fw.port, fw.trace, fw.read_trace(), fw.kill()
+
+The binary is `.pio/build/native/program` (or $TERRESORO_FIRMWARE). If it is missing the
+fixture FAILS with the command that builds it: these tests never pass without the firmware.
+"""
+from __future__ import annotations
+
+import pytest
+
+from terresoro.link.errors import FirmwareNotFound
+from terresoro.link.native import NativeFirmware, find_binary
+
+TEST_SPEED = 20   # firmware ms per wall ms: a 450 ms transition takes 22.5 ms
+
+
+@pytest.fixture(scope="session")
+def firmware_binary():
+    try:
+        return find_binary()
+    except FirmwareNotFound as exc:
+        pytest.fail(str(exc), pytrace=False)
+
+
+@pytest.fixture
+def start_firmware(firmware_binary, tmp_path):
+    """Factory: start_firmware(speed=20, trace=True, watchdog_ms=None) -> a started
+    NativeFirmware with .port and .trace; every one started is stopped after the test."""
+    started = []
+
+    def start(speed: float = TEST_SPEED, trace: bool = True, watchdog_ms: int | None = None):
+        trace_path = tmp_path / f"trace{len(started)}.txt" if trace else None
+        fw = NativeFirmware(firmware_binary, speed=speed, trace=trace_path, watchdog_ms=watchdog_ms)
+        fw.start()
+        started.append(fw)
+        return fw
+
+    yield start
+    for fw in started:
+        fw.stop()
+
+
+@pytest.fixture
+def native_firmware(start_firmware):
+    """A fresh native firmware at TEST_SPEED with a trace file."""
+    return start_firmware()
+
+
+@pytest.fixture
+def firmware_port(native_firmware):
+    """The pty path of a fresh native firmware at TEST_SPEED."""
+    return native_firmware.port

@@ -1,0 +1,270 @@
+"""RobotLink against the real native firmware over a pty (pyserial on the host side).
+
+Every test starts a fresh firmware at --speed 20 (conftest.py): a 450 ms transition takes
+22.5 ms of wall time. Expected event sequences come from the firmware's documented semantics
+(firmware/core/executor.h, docs/protocol.md).
+"""
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from terresoro import gaitlib
+from terresoro.link import (CommandRejected, LibraryMismatch, PortLost, RobotLink)
+from cobs import cobs
+
+from terresoro.link.frame import crc16, encode_frame
+from terresoro.link.messages import encode_command, pb
+
+from conftest import TEST_SPEED
+
+LIB = gaitlib.load_library()
+STATES = {g.name: g.states for g in LIB.gaits}
+WALL_TRANSITION = LIB.transition_ms / TEST_SPEED / 1000.0
+
+
+def expected_events(steps, plan_id, first_step=0):
+    """The (kind, step, cycle, state) sequence a plan of whole gait cycles produces."""
+    out = []
+    for i, (gait, cycles) in enumerate(steps, start=first_step):
+        for c in range(cycles):
+            for s in STATES[gait]:
+                out.append(("STATE_ENTERED", plan_id, i, c, s))
+            out.append(("CYCLE_DONE", plan_id, i, c, None))
+        out.append(("STEP_DONE", plan_id, i, cycles - 1, None))
+    return out
+
+
+def shape(events):
+    return [(e.kind, e.plan_id, e.step_index, e.cycle_index,
+             e.state if e.kind == "STATE_ENTERED" else None) for e in events]
+
+
+@pytest.fixture
+def link(firmware_port):
+    with RobotLink.open(firmware_port, timeout=1.0) as lk:
+        yield lk
+
+
+def test_handshake_reports_firmware_and_library(link):
+    info = link.info
+    assert info.library_hash == LIB.hash
+    assert [g.name for g in info.gaits] == LIB.names()
+    assert [tuple(g.states) for g in info.gaits] == [g.states for g in LIB.gaits]
+    assert info.transition_ms == LIB.transition_ms
+    assert info.clock_speed == TEST_SPEED
+    assert info.firmware_version and info.max_steps >= 1 and info.max_states >= 1
+
+
+def test_handshake_refuses_another_library(firmware_port, tmp_path):
+    doc = json.loads(gaitlib.DEFAULT_LIBRARY.read_text())
+    doc["gaits"][1]["states"] = doc["gaits"][1]["states"][::-1]
+    other = tmp_path / "other-library.json"
+    other.write_text(json.dumps(doc))
+    other_hash = gaitlib.load_library(other).hash
+    with pytest.raises(LibraryMismatch) as err:
+        RobotLink.open(firmware_port, library=other)
+    msg = str(err.value)
+    assert str(other) in msg and f"0x{other_hash:08x}" in msg and f"0x{LIB.hash:08x}" in msg
+
+
+def test_plan_runs_with_events_in_order_and_plausible_timing(link):
+    steps = [("T1", 2), ("R", 1)]
+    t_send = time.monotonic()
+    plan_id = link.send_plan(steps)
+    end, events = link.wait_plan_end(plan_id, timeout=10)
+    assert end.kind == "PLAN_DONE"
+    assert shape(events[:-1]) == expected_events(steps, plan_id)
+    # Firmware clock: each state starts exactly one transition after the previous one.
+    entered = [e for e in events if e.kind == "STATE_ENTERED"]
+    gaps = {b.time_ms - a.time_ms for a, b in zip(entered, entered[1:])}
+    assert gaps == {LIB.transition_ms}
+    assert end.time_ms - entered[0].time_ms == len(entered) * LIB.transition_ms
+    # Host clock: the run takes the sped-up wall time, give or take the machine's load.
+    wall = end.host_time - t_send
+    expect = len(entered) * WALL_TRANSITION
+    assert 0.9 * expect <= wall <= 2.0 * expect + 0.3, (wall, expect)
+    assert all(a.host_time <= b.host_time for a, b in zip(events, events[1:]))
+    status = link.status()
+    assert status.run == pb.RUN_IDLE and status.queued == 0
+
+
+def test_replace_after_cycle_finishes_the_running_cycle(link):
+    first = link.send_plan([("T1", 20)])
+    _, before = link.wait_for(lambda e: e.kind == "STATE_ENTERED" and e.cycle_index == 1, timeout=5)
+    second = link.send_plan([("R", 1)], mode="after_cycle")
+    end, after = link.wait_plan_end(second, timeout=10)
+    events = before + after
+    assert end.kind == "PLAN_DONE"
+    old = [e for e in events if e.plan_id == first]
+    new = [e for e in events if e.plan_id == second]
+    # The old plan ends at the first cycle boundary: its remaining T1 states, CYCLE_DONE,
+    # STEP_DONE, and nothing after the new plan starts.
+    assert events.index(new[0]) > events.index(old[-1])
+    assert old[-2].kind == "CYCLE_DONE" and old[-1].kind == "STEP_DONE"
+    t1 = STATES["T1"]
+    old_states = [e.state for e in old if e.kind == "STATE_ENTERED"]
+    assert len(old_states) % len(t1) == 0 and old_states == [t1[i % len(t1)] for i in range(len(old_states))]
+    assert shape(new[:-1]) == expected_events([("R", 1)], second)
+    assert not any(e.kind == "STOPPED" for e in events)
+
+
+def test_append_continues_the_same_plan(link):
+    plan_id = link.send_plan([("T1", 1)])
+    assert link.send_plan([("R", 2)], mode="append") == plan_id
+    end, events = link.wait_plan_end(plan_id, timeout=10)
+    assert end.kind == "PLAN_DONE"
+    assert shape(events[:-1]) == expected_events([("T1", 1), ("R", 2)], plan_id)
+
+
+def test_stop_releases_all_limbs(link, native_firmware):
+    plan_id = link.send_plan([("R", 50)])
+    link.wait_for(lambda e: e.kind == "STATE_ENTERED" and e.cycle_index == 1, timeout=5)
+    link.stop()
+    end, _ = link.wait_plan_end(plan_id, timeout=2)
+    assert (end.kind, end.reason) == ("STOPPED", "HOST")
+    time.sleep(0.1)  # the unspool pulse (50 firmware ms) ends
+    status = link.status()
+    assert status.run == pb.RUN_IDLE and status.queued == 0
+    assert last_limb_drives(native_firmware) == ["C"] * 4
+
+
+def last_limb_drives(fw):
+    last = {}
+    for t, kind, arg in fw.read_trace():
+        if kind == "L":
+            last[arg[0]] = arg[1]
+    return [last.get(i, "C") for i in range(4)]
+
+
+def test_unknown_gait_is_nacked_with_its_step_index(link):
+    with pytest.raises(CommandRejected) as err:
+        link.send_plan([("T1", 1), ("NOPE", 2)])
+    assert (err.value.error, err.value.detail) == ("UNKNOWN_GAIT", 1)
+    assert link.status().run == pb.RUN_IDLE
+
+
+def test_oversized_plan_is_nacked(link):
+    cap = link.info.max_steps
+    with pytest.raises(CommandRejected) as err:
+        link.send_plan([("T1", 1)] * (cap + 1))
+    assert err.value.error in ("PLAN_TOO_LONG", "UNDECODABLE", "FRAME_TOO_LONG")
+    if err.value.error == "PLAN_TOO_LONG":
+        assert err.value.detail == cap
+    assert link.status().run == pb.RUN_IDLE
+
+
+def test_corrupted_and_truncated_frames_change_nothing(link):
+    plan_id = link.send_plan([("R", 40)])
+    link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
+    before = link.status()
+    msg = encode_command(link.reserve_seq(), "stop")
+    wrong_crc = (crc16(msg) ^ 0x0100).to_bytes(2, "little")
+    link.write_raw(cobs.encode(msg + wrong_crc) + b"\x00")   # a Stop with a damaged CRC
+    whole = encode_frame(encode_command(link.reserve_seq(), "stop"))
+    link.write_raw(whole[:len(whole) // 2] + b"\x00")  # truncated, then a delimiter
+    time.sleep(0.05)
+    after = link.status()
+    assert after.run == pb.RUN_GAITS and after.plan_id == plan_id == before.plan_id
+    assert after.frames_bad_crc + after.frames_undecodable == before.frames_bad_crc + before.frames_undecodable + 2
+    nacks = [e.nack.error for e in link.stray if e.WhichOneof("body") == "nack" and e.seq == 0]
+    assert len(nacks) == 2 and set(nacks) <= {pb.ERROR_BAD_CRC, pb.ERROR_UNDECODABLE}
+    assert not any(e.kind == "STOPPED" for e in drain(link))
+    link.stop()
+
+
+def drain(link):
+    out = []
+    while (e := link.next_event(timeout=0)) is not None:
+        out.append(e)
+    return out
+
+
+def test_a_resent_command_runs_once(link):
+    """Same seq twice (what a resend after a lost Ack looks like): two Acks, one effect."""
+    plan_id = link.send_plan([("R", 30)])
+    seq = link.reserve_seq()
+    frame = encode_frame(encode_command(seq, "plan", pb.Plan(plan_id=plan_id, mode=pb.APPEND,
+                                                             steps=[pb.Step(gait="T1", cycles=1)])))
+    link.write_raw(frame)
+    link.write_raw(frame)
+    time.sleep(0.05)
+    acks = [e for e in link.stray if e.seq == seq]
+    assert [e.WhichOneof("body") for e in acks] == ["ack", "ack"]
+    assert link.status().queued == 2   # the R step and ONE appended T1 step
+    link.stop()
+
+
+def test_watchdog_is_fed_while_a_plan_runs(link):
+    link.configure(watchdog_ms=2000)       # 100 ms of wall time at --speed 20
+    steps = [("T1", 12)]                   # 36 transitions: 0.8 s of wall time
+    plan_id = link.send_plan(steps)
+    end, _ = link.wait_plan_end(plan_id, timeout=10)
+    assert end.kind == "PLAN_DONE", end
+
+
+HOST_SCRIPT = textwrap.dedent("""
+    import sys, time
+    from terresoro.link import RobotLink
+    link = RobotLink.open(sys.argv[1])
+    link.configure(watchdog_ms=int(sys.argv[2]))
+    link.send_plan([("R", 200)])
+    link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
+    print("running", flush=True)
+    time.sleep(60)
+""")
+
+
+def test_host_killed_mid_plan_watchdog_stops_the_limbs(native_firmware, tmp_path):
+    script = tmp_path / "host.py"
+    script.write_text(HOST_SCRIPT)
+    host = subprocess.Popen([sys.executable, str(script), native_firmware.port, "2000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert host.stdout.readline().strip() == "running", host.stderr.read()
+        time.sleep(0.3)                      # three watchdog periods: the host keeps it fed
+        assert host.poll() is None
+        host.send_signal(signal.SIGKILL)
+        host.wait(timeout=5)
+        t_kill = time.monotonic()
+        time.sleep(0.4)                      # watchdog 2000 ms = 100 ms wall, then unspool
+    finally:
+        if host.poll() is None:
+            host.kill()
+    with RobotLink.open(native_firmware.port, timeout=1.0) as lk:
+        status = lk.status()
+    # R x 200 is 1000 transitions, 22 s of wall time: only the watchdog can have ended it.
+    assert status.run == pb.RUN_IDLE, "the plan of 200 cycles still runs after the host died"
+    assert time.monotonic() - t_kill < 5
+    assert last_limb_drives(native_firmware) == ["C"] * 4
+
+
+def test_firmware_killed_mid_plan_raises_port_lost(link, native_firmware):
+    plan_id = link.send_plan([("R", 100)])
+    link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
+    native_firmware.kill()
+    t0 = time.monotonic()
+    with pytest.raises(PortLost):
+        link.wait_plan_end(plan_id, timeout=10)
+    assert time.monotonic() - t0 < 1.0
+    with pytest.raises(PortLost):
+        link.ping()
+
+
+def test_long_state_sequence_is_streamed_in_chunks(start_firmware):
+    fw = start_firmware(speed=100)
+    with RobotLink.open(fw.port) as link:
+        n = link.info.max_states * 2 + 37
+        seq = bytes((i * 7 + i // 16) % 16 for i in range(n))
+        plan_id = link.send_states(seq)
+        end, events = link.wait_plan_end(plan_id, timeout=20)
+        assert end.kind == "PLAN_DONE", end
+        entered = [e for e in events if e.kind == "STATE_ENTERED" and e.plan_id == plan_id]
+        assert bytes(e.state for e in entered) == seq
+        assert [e.cycle_index for e in entered] == list(range(n))
+        gaps = {b.time_ms - a.time_ms for a, b in zip(entered, entered[1:])}
+        assert gaps == {link.info.transition_ms}   # never ran dry between chunks
