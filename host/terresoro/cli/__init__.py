@@ -14,6 +14,7 @@ import sys
 _COMMAND_MODULES: list[str] = [
     "link",
     "gaits",
+    "localize",
 ]
 
 

@@ -44,6 +44,7 @@ class Estimate:
     residual_cm: float = math.nan              # RMS of the Arun fit
     searched: str = "window"                   # "window" or "frame"
     blobs: int = 0                             # candidate blobs found in the searched region
+    centre_px: tuple[float, float] | None = None  # hub centre (pose origin) in frame pixels
 
     @property
     def ok(self) -> bool:
@@ -118,10 +119,11 @@ class Localizer:
         status = TRACKING if searched == "window" else REACQUIRED
         observed = np.zeros(len(self.model), bool)
         observed[list(fix.assigned)] = True
-        pts = self._world_to_frame_px(transform_points(fix.pose, self.model))
+        pts = self._world_to_frame_px(np.vstack([transform_points(fix.pose, self.model),
+                                                 fix.pose[:2]]))
         x, y, th = fix.pose
-        return Estimate(t_s, status, (x, y, _deg(th)),
-                        len(fix.assigned), pts, observed, fix.rms, searched, n_blobs)
+        return Estimate(t_s, status, (x, y, _deg(th)), len(fix.assigned), pts[:-1], observed,
+                        fix.rms, searched, n_blobs, (float(pts[-1, 0]), float(pts[-1, 1])))
 
     # ---- set-up and geometry ------------------------------------------------------------------
     def _setup(self, frame):

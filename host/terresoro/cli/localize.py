@@ -1,0 +1,239 @@
+"""`terresoro localize` and `terresoro calibrate colors|camera|plane` (docs/localization.md)."""
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from terresoro.cli import CommandError
+
+
+def add_commands(sub):
+    p = sub.add_parser("localize", help="robot poses from an overhead camera, a video or frames",
+                       description="Track the robot's markers and write one pose per frame.")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--camera", type=int, metavar="N", help="camera index (live)")
+    src.add_argument("--video", metavar="F", help="video file")
+    src.add_argument("--frames", metavar="DIR", help="folder of frames, read in file-name order")
+    p.add_argument("--robot", metavar="R.yaml", help="robot file (default: robots/terresoro.yaml)")
+    to = p.add_mutually_exclusive_group(required=True)
+    to.add_argument("--calibration", metavar="C.yaml",
+                    help="calibration file (plane homography, optional camera intrinsics)")
+    to.add_argument("--px-per-cm", type=float, metavar="S", help="plain scale, pixels per cm")
+    p.add_argument("--fps", type=float, metavar="F",
+                   help="frame rate: timestamps of a frames folder (default 30) or a video "
+                        "(default: the file's), or the rate asked of a camera")
+    p.add_argument("--out", required=True, metavar="poses.csv", help="CSV of poses, one row per frame")
+    p.add_argument("--preview", metavar="out.mp4", help="video of the frames with markers and pose drawn")
+    p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    p.set_defaults(func=cmd_localize)
+
+    c = sub.add_parser("calibrate", help="marker colours, camera intrinsics, floor plane")
+    csub = c.add_subparsers(dest="what", metavar="WHAT")
+    csub.required = True
+    col = csub.add_parser("colors", help="marker HSV ranges from a sample frame")
+    col.add_argument("--frame", required=True, help="a frame showing the markers")
+    col.add_argument("--points", required=True, nargs="+", metavar="U,V",
+                     help="pixel centres of the markers in the frame")
+    col.add_argument("--radius-px", type=float, default=5.0, help="marker radius in the frame (px)")
+    col.add_argument("--out", metavar="hsv.yaml", help="also write the marker_hsv block to this file")
+    col.set_defaults(func=cmd_calibrate_colors)
+
+    cam = csub.add_parser("camera", help="intrinsics and distortion from chessboard images")
+    cam.add_argument("--images", required=True, metavar="DIR", help="folder of chessboard images")
+    cam.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    cam.add_argument("--square-mm", type=float, required=True, help="side of one square")
+    cam.add_argument("--out", required=True, metavar="C.yaml")
+    cam.set_defaults(func=cmd_calibrate_camera)
+
+    pl = csub.add_parser("plane", help="floor-plane homography from four or more known points")
+    pl.add_argument("--image-points", required=True, nargs="+", metavar="U,V",
+                    help="pixel positions of the points (in the raw frame)")
+    pl.add_argument("--world-points", required=True, nargs="+", metavar="X,Y",
+                    help="their world positions in cm (x right, y up)")
+    pl.add_argument("--camera-calibration", metavar="C.yaml",
+                    help="intrinsics: points are undistorted first, and the camera section is kept")
+    pl.add_argument("--out", required=True, metavar="C.yaml")
+    pl.set_defaults(func=cmd_calibrate_plane)
+
+
+# ---- helpers ------------------------------------------------------------------------------
+def _pairs(values, what):
+    out = []
+    for v in values:
+        try:
+            a, b = (float(x) for x in v.split(","))
+        except ValueError:
+            raise CommandError(f"{what}: '{v}' is not a pair like 12.5,40") from None
+        out.append((a, b))
+    return np.array(out)
+
+
+def _robot(path):
+    from terresoro.localize import RobotFileError, load_robot
+    try:
+        return load_robot(path)
+    except RobotFileError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _calibration(path):
+    from terresoro.localize import CalibrationError, load_calibration
+    try:
+        return load_calibration(path)
+    except CalibrationError as exc:
+        raise CommandError(str(exc)) from None
+
+
+# ---- localize -----------------------------------------------------------------------------
+def cmd_localize(args):
+    from terresoro.localize import Localizer
+    from terresoro.localize.capture import LatestFrameGrabber, SourceError, open_source
+    from terresoro.localize.preview import draw_estimate
+
+    robot = _robot(args.robot)
+    camera = None
+    if args.calibration:
+        cal = _calibration(args.calibration)
+        if cal.plane is None:
+            raise CommandError(f"{args.calibration}: no 'plane' section (run `terresoro calibrate "
+                               f"plane`) and no --px-per-cm given")
+        to_world, camera = cal.plane, cal.camera
+    else:
+        if not args.px_per_cm > 0:
+            raise CommandError(f"--px-per-cm must be positive, got {args.px_per_cm}")
+        to_world = args.px_per_cm
+    try:
+        source = open_source(camera=args.camera, video=args.video, frames=args.frames, fps=args.fps)
+    except SourceError as exc:
+        raise CommandError(str(exc)) from None
+    localizer = Localizer(robot, to_world, camera)
+    grabber = LatestFrameGrabber(source) if source.live else None
+    out = Path(args.out)
+    writer = None
+    counts = {"tracking": 0, "reacquired": 0, "lost": 0}
+    n, spent = 0, 0.0
+    try:
+        with out.open("w", newline="") as fh:
+            rows = csv.writer(fh)
+            rows.writerow(["frame", "t_s", "x_cm", "y_cm", "theta_deg", "markers_visible", "status"])
+            while args.max_frames is None or n < args.max_frames:
+                item = grabber.get(timeout=5.0) if grabber else source.read()
+                if item is None:
+                    break
+                index, t_s, frame = item
+                t0 = time.perf_counter()
+                est = localizer.update(frame, t_s)
+                spent += time.perf_counter() - t0
+                n += 1
+                counts[est.status] += 1
+                if est.pose is None:
+                    rows.writerow([index, f"{t_s:.4f}", "", "", "", 0, est.status])
+                else:
+                    x, y, th = est.pose
+                    rows.writerow([index, f"{t_s:.4f}", f"{x:.3f}", f"{y:.3f}", f"{th:.2f}",
+                                   est.markers_visible, est.status])
+                if args.preview:
+                    if writer is None:
+                        fps = args.fps or getattr(source, "fps", None) or 30.0
+                        writer = cv2.VideoWriter(args.preview, cv2.VideoWriter_fourcc(*"mp4v"),
+                                                 fps, (frame.shape[1], frame.shape[0]))
+                        if not writer.isOpened():
+                            raise CommandError(f"{args.preview}: cannot open for writing")
+                    writer.write(draw_estimate(frame, est))
+    except SourceError as exc:
+        raise CommandError(str(exc)) from None
+    except OSError as exc:
+        raise CommandError(f"{out}: {exc.strerror}") from None
+    finally:
+        if grabber:
+            grabber.close()
+        else:
+            source.close()
+        if writer is not None:
+            writer.release()
+    if n == 0:
+        raise CommandError("the source gave no frames")
+    dropped = f", {grabber.dropped} dropped by the capture thread" if grabber else ""
+    print(f"{n} frames: {counts['tracking']} tracking, {counts['reacquired']} reacquired, "
+          f"{counts['lost']} lost; {1000 * spent / n:.2f} ms per frame{dropped} -> {out}")
+    return 0
+
+
+# ---- calibrate ----------------------------------------------------------------------------
+def cmd_calibrate_colors(args):
+    from terresoro.localize.calibrate import colours_from_samples
+    frame = cv2.imread(args.frame, cv2.IMREAD_COLOR)
+    if frame is None:
+        raise CommandError(f"{args.frame}: not a readable image")
+    try:
+        r = colours_from_samples(frame, _pairs(args.points, "--points"), args.radius_px)
+    except ValueError as exc:
+        raise CommandError(f"{args.frame}: {exc}") from None
+    block = {"marker_hsv": {"low": list(r.low), "high": list(r.high)}}
+    text = yaml.safe_dump(block, default_flow_style=None, sort_keys=False)
+    print(text, end="")
+    print(f"# {r.marker_pixels} marker pixels in range; {r.other_pixels} pixels elsewhere in the "
+          f"frame also in range" + (" (check the frame: floor or obstacles match)" if r.other_pixels > 50 else ""))
+    if args.out:
+        Path(args.out).write_text(text)
+    return 0
+
+
+def cmd_calibrate_camera(args):
+    from terresoro.localize.calibrate import camera_from_chessboards
+    from terresoro.localize.capture import IMAGE_SUFFIXES
+    from terresoro.localize.plane import save_calibration
+    try:
+        cols, rows = (int(v) for v in args.board.lower().split("x"))
+    except ValueError:
+        raise CommandError(f"--board: '{args.board}' is not like 9x6") from None
+    folder = Path(args.images)
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if folder.is_dir() else []
+    if not files:
+        raise CommandError(f"{folder}: no images")
+    images = []
+    for f in files:
+        img = cv2.imread(str(f), cv2.IMREAD_COLOR)
+        if img is None:
+            raise CommandError(f"{f}: not a readable image")
+        images.append((f.name, img))
+    try:
+        cal = camera_from_chessboards(images, (cols, rows), args.square_mm)
+    except ValueError as exc:
+        raise CommandError(f"{folder}: {exc}") from None
+    save_calibration(args.out, camera=cal.camera)
+    k = cal.camera.matrix
+    print(f"board found in {len(cal.used)} of {len(images)} images; reprojection RMS "
+          f"{cal.rms_px:.3f} px; fx {k[0, 0]:.1f} fy {k[1, 1]:.1f} cx {k[0, 2]:.1f} cy {k[1, 2]:.1f}"
+          f" -> {args.out}")
+    if cal.rejected:
+        print("board not found in: " + ", ".join(cal.rejected))
+    return 0
+
+
+def cmd_calibrate_plane(args):
+    from terresoro.localize.calibrate import plane_from_points
+    from terresoro.localize.plane import save_calibration
+    img = _pairs(args.image_points, "--image-points")
+    world = _pairs(args.world_points, "--world-points")
+    camera = None
+    if args.camera_calibration:
+        camera = _calibration(args.camera_calibration).camera
+        if camera is None:
+            raise CommandError(f"{args.camera_calibration}: no 'camera' section")
+        img = camera.undistort_points(img)
+    try:
+        h, rms = plane_from_points(img, world)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    save_calibration(args.out, camera=camera, homography=h)
+    scale = 1.0 / math.sqrt(abs(np.linalg.det(h[:2, :2] / h[2, 2])))
+    print(f"homography from {len(img)} points, fit RMS {rms:.3f} cm, about {scale:.3f} px/cm"
+          f" -> {args.out}")
+    return 0
