@@ -29,7 +29,7 @@ static void push_steps(exec_t *e, const exec_step_t *s, uint16_t n)
 {
     uint16_t i;
     for (i = 0; i < n; i++) {
-        e->steps[(e->step_head + e->step_count) % FW_MAX_STEPS] = s[i];
+        e->steps[(e->step_head + e->step_count) % TSR_MAX_STEPS] = s[i];
         e->step_count++;
     }
 }
@@ -38,7 +38,7 @@ static void push_states(exec_t *e, const uint8_t *s, uint16_t n)
 {
     uint16_t i;
     for (i = 0; i < n; i++) {
-        e->states[(e->st_head + e->st_count) % FW_MAX_STATES] = s[i];
+        e->states[(e->st_head + e->st_count) % TSR_MAX_STATES] = s[i];
         e->st_count++;
     }
 }
@@ -50,8 +50,8 @@ static void release_all(exec_t *e, uint32_t t)
 
 void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx, uint32_t now)
 {
-    limbs_init(&e->limbs, hal, FW_UNSPOOL_MS, now);
-    e->transition_ms = FW_TRANSITION_MS;
+    limbs_init(&e->limbs, hal, TSR_UNSPOOL_MS, now);
+    e->transition_ms = TSR_TRANSITION_MS;
     e->on_event = on_event;
     e->event_ctx = ctx;
     e->run = RUN_KIND_IDLE;
@@ -96,7 +96,7 @@ static void enter_next(exec_t *e, uint32_t t)
         uint8_t s;
         if (e->st_count == 0) { finish(e, t); return; }
         s = e->states[e->st_head];
-        e->st_head = (uint16_t)((e->st_head + 1) % FW_MAX_STATES);
+        e->st_head = (uint16_t)((e->st_head + 1) % TSR_MAX_STATES);
         e->st_count--;
         enter(e, s, t);
     }
@@ -127,7 +127,7 @@ static void advance(exec_t *e, uint32_t t)
         }
         if (end_step) {
             emit(e, EV_STEP_DONE, t, STOPR_NONE);
-            e->step_head = (uint8_t)((e->step_head + 1) % FW_MAX_STEPS);
+            e->step_head = (uint8_t)((e->step_head + 1) % TSR_MAX_STEPS);
             e->step_count--;
             e->step_index++;
             e->cycle_index = 0;
@@ -158,7 +158,7 @@ uint8_t exec_latest_kind(const exec_t *e)
 uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
                    uint16_t n, uint32_t *detail)
 {
-    uint16_t cap = is_states ? FW_MAX_STATES : FW_MAX_STEPS;
+    uint16_t cap = is_states ? TSR_MAX_STATES : TSR_MAX_STEPS;
     uint16_t used;
     *detail = 0;
     if (mode > MODE_APPEND) return EXEC_BAD_MODE;

@@ -50,9 +50,9 @@ typedef struct {
     uint8_t state;        /* curl state entered last */
     uint32_t t_state;     /* scheduled start of the current state */
 
-    exec_step_t steps[FW_MAX_STEPS]; /* ring; steps[step_head] is the running step */
+    exec_step_t steps[TSR_MAX_STEPS]; /* ring; steps[step_head] is the running step */
     uint8_t step_head, step_count;
-    uint8_t states[FW_MAX_STATES];   /* ring of states not yet entered */
+    uint8_t states[TSR_MAX_STATES];   /* ring of states not yet entered */
     uint16_t st_head, st_count;
 
     /* A replacement waiting for a boundary (REPLACE_AFTER_CYCLE / _STEP). Its content is

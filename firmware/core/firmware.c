@@ -70,7 +70,7 @@ static uint8_t gaits_that_fit(void)
         size_t size = 0;
         load_gait_info(g, &gi);
         pb_get_encoded_size(&size, terresoro_GaitInfo_fields, &gi);
-        if (used + size + 2 > FW_RX_BUF) break;
+        if (used + size + 2 > TSR_RX_BUF) break;
         used += size + 2;
     }
     return g;
@@ -91,16 +91,16 @@ static bool encode_gaits(pb_ostream_t *stream, const pb_field_t *field, void *co
 
 static void fill_info(fw_t *fw, terresoro_Info *info)
 {
-    strncpy(info->firmware_version, FW_VERSION, sizeof info->firmware_version - 1);
+    strncpy(info->firmware_version, TSR_VERSION, sizeof info->firmware_version - 1);
     info->library_hash = gait_library_hash();
     info->transition_ms = fw->exec.transition_ms;
-    info->max_steps = FW_MAX_STEPS;
-    info->max_states = FW_MAX_STATES;
+    info->max_steps = TSR_MAX_STEPS;
+    info->max_states = TSR_MAX_STATES;
     info->max_frame = FW_MAX_PAYLOAD;
     info->watchdog_ms = fw->watchdog_ms;
     info->gaits.funcs.encode = encode_gaits;
     info->gaits.arg = (void *)(uintptr_t)gaits_that_fit();
-    strncpy(info->board, FW_BOARD, sizeof info->board - 1);
+    strncpy(info->board, TSR_BOARD_NAME, sizeof info->board - 1);
     info->clock_speed = fw->clock_speed;
 }
 
@@ -160,8 +160,8 @@ static bool decode_step(pb_istream_t *stream, const pb_field_t *field, void **ar
     int g;
     (void)field;
     if (!pb_decode(stream, terresoro_Step_fields, &step)) return false;
-    if (index >= FW_MAX_STEPS) {
-        stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, FW_MAX_STEPS);
+    if (index >= TSR_MAX_STEPS) {
+        stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_MAX_STEPS);
         return true;
     }
     fw->stage_n++;
@@ -187,8 +187,8 @@ static bool decode_states(pb_istream_t *stream, const pb_field_t *field, void **
         if (!pb_read(stream, chunk, n)) return false;
         for (i = 0; i < n; i++) {
             uint16_t index = fw->stage_n;
-            if (index >= FW_CHUNK_STATES) {
-                stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, FW_CHUNK_STATES);
+            if (index >= TSR_CHUNK_STATES) {
+                stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_CHUNK_STATES);
                 continue;
             }
             if (chunk[i] > 15) stage_fail(fw, terresoro_Error_ERROR_INVALID_STATE, index);
@@ -329,7 +329,7 @@ static void end_of_frame(fw_t *fw)
     long n;
     if (fw->rx_overflow) {
         fw->counters.frames_too_long++;
-        send_nack0(fw, terresoro_Error_ERROR_FRAME_TOO_LONG, FW_RX_BUF);
+        send_nack0(fw, terresoro_Error_ERROR_FRAME_TOO_LONG, TSR_RX_BUF);
     } else if (fw->rx_len > 0) {
         n = cobs_decode_inplace(fw->rx, fw->rx_len);
         if (n < 0) {
@@ -351,7 +351,7 @@ void fw_init(fw_t *fw, const fw_hal_t *hal, uint32_t clock_speed)
     memset(fw, 0, sizeof *fw);
     fw->hal = hal;
     fw->clock_speed = clock_speed;
-    fw->watchdog_ms = FW_WATCHDOG_MS;
+    fw->watchdog_ms = TSR_WATCHDOG_MS;
     fw->last_host_ms = now;
     exec_init(&fw->exec, hal, on_exec_event, fw, now);
     {
@@ -372,7 +372,7 @@ void fw_rx(fw_t *fw, const uint8_t *data, size_t len)
         uint8_t b = data[i];
         if (b == 0) {
             end_of_frame(fw);
-        } else if (fw->rx_len < FW_RX_BUF) {
+        } else if (fw->rx_len < TSR_RX_BUF) {
             fw->rx[fw->rx_len++] = b;
         } else {
             fw->rx_overflow = 1; /* drop the rest of this frame, up to its 0x00 */
@@ -393,7 +393,7 @@ void fw_poll(fw_t *fw)
 size_t fw_frame(const uint8_t *msg, size_t len, uint8_t *out, size_t cap)
 {
     /* Tools and tests only: builds the same bytes send_frame writes. */
-    uint8_t tmp[FW_RX_BUF + 2];
+    uint8_t tmp[TSR_RX_BUF + 2];
     uint16_t crc;
     size_t n;
     if (len + 2 > sizeof tmp) return 0;

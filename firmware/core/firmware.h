@@ -17,7 +17,7 @@ extern "C" {
 #endif
 
 /* Largest message payload (protobuf bytes, without CRC) the receive buffer can hold. */
-#define FW_MAX_PAYLOAD (FW_RX_BUF - 2 - (FW_RX_BUF + 253) / 254)
+#define FW_MAX_PAYLOAD (TSR_RX_BUF - 2 - (TSR_RX_BUF + 253) / 254)
 
 typedef struct {
     uint32_t frames_ok, frames_bad_crc, frames_undecodable, frames_too_long;
@@ -29,7 +29,7 @@ typedef struct fw {
     uint32_t clock_speed;
 
     /* Receive: one buffer; frames are COBS-decoded in place and replies encoded into it. */
-    uint8_t rx[FW_RX_BUF];
+    uint8_t rx[TSR_RX_BUF];
     uint16_t rx_len;
     uint8_t rx_overflow;
     fw_counters_t counters;
@@ -45,8 +45,8 @@ typedef struct fw {
 
     /* Staging for the command being decoded: validated here, committed only when whole. */
     union {
-        exec_step_t steps[FW_MAX_STEPS];
-        uint8_t states[FW_CHUNK_STATES];
+        exec_step_t steps[TSR_MAX_STEPS];
+        uint8_t states[TSR_CHUNK_STATES];
     } stage;
     uint16_t stage_n;
     uint8_t stage_error;
