@@ -136,3 +136,18 @@ def test_synthesized_library_validates_and_beats_the_reference_on_measured_primi
     shifted = synthesize_library(ns, permutations="shift").library
     t1 = [r for r in compare_with_reference(ns, shifted, load_library()) if r.gait == "T1"][0]
     assert t1.synthesized_cost <= t1.reference_cost
+
+
+@pytest.mark.parametrize("base", [replace(DEFAULT_TRANSLATION, max_length=3), replace(DEFAULT_ROTATION, max_length=3)],
+                         ids=["T", "R"])
+def test_best_rate_is_the_best_gain_per_transition_by_brute_force(ns, base):
+    from terresoro.gaits.synthesis import synthesize_best_rate
+    res = synthesize_best_rate(ns, base)
+    assert_simple_cycle_meeting(ns, base, res.states)
+    gain0 = replace(base, gamma=0.0)
+
+    def per_transition(states):
+        return -evaluate(ns, gain0, states).cost / len(states)
+    best = max(per_transition(c) for c in all_simple_cycles(3) if evaluate(ns, base, c).feasible)
+    assert per_transition(res.states) == pytest.approx(best, abs=1e-7)
+    assert res.objective.gamma == pytest.approx(best, abs=1e-7)   # the length penalty is the best rate

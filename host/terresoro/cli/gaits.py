@@ -61,6 +61,9 @@ def add_commands(subparsers) -> None:
     s.add_argument("--permutations", choices=("joint", "shift"), default="joint",
                    help="joint: choose T1 so all four limb shifts are best together and each meets "
                         "--eps-theta; shift: the paper's way, T1 alone then shifted")
+    s.add_argument("--cost", choices=("cycle", "rate"), default="cycle",
+                   help="cycle: eq. (2) as written, per cycle; rate: the same reward per transition "
+                        "(Dinkelbach; the length penalty becomes the best rate found)")
     s.add_argument("--compare", metavar="LIBRARY", nargs="?", const=str(REPO / "gaits" / "reference.json"),
                    help="also score this library's gaits (default: the reference) with the same cost")
     s.set_defaults(func=cmd_synthesize)
@@ -192,7 +195,7 @@ def cmd_synthesize(args) -> int:
     t, r = _objectives(args)
     try:
         out = synthesize_library(model, t, r, permutations=args.permutations, name=args.name,
-                                 source=", ".join(args.primitives))
+                                 source=", ".join(args.primitives), cost=args.cost)
     except SynthesisError as exc:
         raise CommandError(str(exc)) from None
     out.library.save(args.out)
@@ -211,8 +214,10 @@ def cmd_synthesize(args) -> int:
             ref = load_library(args.compare)
         except GaitLibraryError as exc:
             raise CommandError(str(exc)) from None
+        t_used, r_used = out.objectives
         print(f"\ncomparison with {args.compare} (same cost and constraints; lower cost is better):")
-        print(format_comparison(compare_with_reference(model, out.library, ref, t, r)))
+        print(f"  T: {t_used.describe()}\n  R: {r_used.describe()}")
+        print(format_comparison(compare_with_reference(model, out.library, ref, t_used, r_used)))
     return 0
 
 

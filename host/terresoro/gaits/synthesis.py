@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import LinearConstraint, milp
@@ -330,3 +330,33 @@ def synthesize_family(model: EdgeModel, obj: Objective, max_cuts: int = 500,
         kind_ub.append(ub)
     return _solve(c, np.vstack(kind_rows), np.concatenate(kind_lb), np.concatenate(kind_ub), model, obj,
                   max_cuts, time_limit_s, what=f"family T1..T4 of {obj.describe()}")
+
+
+def synthesize_best_rate(model: EdgeModel, obj: Objective, family: bool = False, tol: float = 1e-9,
+                         max_iter: int = 30) -> SynthesisResult:
+    """The cycle with the best reward *per transition* (per 450 ms), by Dinkelbach's method.
+
+    Eq. (2)'s cost is per cycle, so with a small length penalty gamma a long cycle wins even if
+    it is slower per second. Maximising the ratio r(z) = (alpha reward - beta variance) z / 1 z
+    over the same constraints is a sequence of eq. (2) problems with gamma = lambda: solve with
+    lambda_k, set lambda_{k+1} = r(z_k); it stops when the best (alpha reward - beta variance -
+    lambda) z is 0, i.e. no cycle beats rate lambda. ``obj.gamma`` is ignored; the result's
+    objective carries the optimal lambda as gamma, and ``solves``/``cuts`` add up all rounds.
+    """
+    solve = synthesize_family if family else synthesize
+    lam, cuts, solves, t = 0.0, 0, 0, 0.0
+    for it in range(max_iter):
+        res = solve(model, replace(obj, gamma=lam))
+        cuts, solves, t = cuts + res.cuts, solves + res.solves, t + res.solve_s
+        n = res.evaluation.length
+        # cost = -(gain z) + lam * n, so the cycle's gain per transition is lam - cost / n
+        value = -res.evaluation.cost                   # max (gain - lam) z
+        rate = lam + value / n
+        # After the first round lam is the rate of a feasible cycle, so value >= 0; value == 0
+        # means no cycle beats it. (The first round, lam = 0, may be negative: keep going.)
+        if it > 0 and value <= tol * max(1.0, abs(lam)) * n:
+            break
+        lam = rate
+    else:
+        raise SynthesisError(f"{obj.describe()}: best-rate iteration did not converge in {max_iter} rounds")
+    return replace(res, cuts=cuts, solves=solves, solve_s=t)
