@@ -1,0 +1,86 @@
+"""`terresoro plan`: plan a gait sequence from a start pose to a world's goal."""
+from __future__ import annotations
+
+from terresoro.cli import CommandError
+
+
+def add_commands(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plan", help="plan rotate-then-translate gait pairs to the goal (writes plan.json)",
+        description="Plan a collision-free sequence of rotate-then-translate gait pairs from the "
+                    "start pose to the world's goal (paper Sec. III-C). Exits non-zero with the "
+                    "reason when there is no plan.")
+    p.add_argument("--world", required=True, help="world file (YAML, see docs/planner.md)")
+    p.add_argument("--gaits", default=None,
+                   help="gait library JSON (default: gaits/reference.json)")
+    p.add_argument("--start", default=None, metavar="X,Y,THETA",
+                   help="start pose in cm, cm, degrees (default: the world's start)")
+    p.add_argument("--goal", default=None, metavar="X,Y", help="goal in cm (default: the world's)")
+    p.add_argument("--search", choices=("greedy", "complete"), default=None,
+                   help="greedy (the paper's) or complete (A* over the lattice; default from the world)")
+    p.add_argument("--objective", choices=("cycles", "length"), default=None,
+                   help="what the complete search minimises (default from the world)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a planner parameter, e.g. --set max_translation_cycles=8")
+    p.add_argument("--out", required=True, help="write the plan here (plan.json)")
+    p.add_argument("--plot", default=None, help="also draw the plan like the paper's Fig. 5 (PNG)")
+    p.set_defaults(func=cmd_plan)
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != n:
+        raise CommandError(f"{what} must be {n} comma-separated numbers, got {text!r}")
+    return values
+
+
+def _override(text: str):
+    import yaml
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise CommandError(f"--set needs KEY=VALUE, got {text!r}")
+    return key.strip(), yaml.safe_load(value)
+
+
+def cmd_plan(args) -> int:
+    from terresoro.gaitlib import GaitLibraryError, load_library
+    from terresoro.plan import Planner, PlanningError, WorldError, load_world, save_plan
+
+    try:
+        world = load_world(args.world)
+        library = load_library(args.gaits)
+    except (WorldError, GaitLibraryError) as exc:
+        raise CommandError(str(exc)) from None
+    start = _floats(args.start, 3, "--start") if args.start else None
+    goal = _floats(args.goal, 2, "--goal") if args.goal else None
+    overrides = dict(_override(t) for t in args.set)
+    try:
+        planner = Planner(world, library, **overrides)
+        plan = planner.plan(start=start, goal=goal, search=args.search, objective=args.objective)
+    except PlanningError as exc:
+        raise CommandError(f"no plan: {exc}", exit_code=1) from None
+    save_plan(plan, args.out, world_file=args.world, library=library)
+    t = plan.timings_s
+    print(f"{world.name}: {plan.search} search, {len(plan.steps)} steps, {plan.n_cycles} gait cycles,"
+          f" {plan.duration_s(library):.0f} s, {plan.length_cm:.1f} cm; ends"
+          f" {((plan.end[0] - plan.goal[0]) ** 2 + (plan.end[1] - plan.goal[1]) ** 2) ** 0.5:.1f} cm"
+          f" from the goal")
+    print(f"times: cost map {t['costmap'] * 1e3:.1f} ms, cost-to-go {t['cost_to_go'] * 1e3:.1f} ms,"
+          f" search {t['search'] * 1e3:.1f} ms ({plan.expansions} expansions); wrote {args.out}")
+    if args.plot:
+        plot_plan = _plotter()
+        plot_plan(planner, plan, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _plotter():
+    try:
+        from terresoro.plan.plot import plot_plan
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise CommandError("--plot needs matplotlib (pip install 'terresoro[plot]')") from None
+    return plot_plan

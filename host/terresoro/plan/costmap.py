@@ -1,0 +1,135 @@
+"""The planner's grid: obstacle cost, c-space occupancy and the cost-to-go from a goal.
+
+Grid arrays are indexed [iy, ix] with iy counting *up* from the world's bottom edge (unlike the
+image, whose rows go down), so cell (iy, ix) has its centre at
+x = origin_x + (ix + 0.5) * cell_cm, y = origin_y + (iy + 0.5) * cell_cm.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.ndimage import distance_transform_edt
+from scipy.sparse.csgraph import dijkstra
+
+from .world import World, inflation_cm
+
+# 8-connected neighbourhood, each undirected edge once: (d_iy, d_ix, length in cells)
+_EDGES = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0)))
+
+
+@dataclass
+class CostMap:
+    cell_cm: float
+    origin_cm: tuple[float, float]
+    obstacle: np.ndarray      # bool [iy, ix]: the cell holds an obstacle pixel
+    distance_cm: np.ndarray   # distance from the cell to the nearest obstacle (or the border)
+    cost: np.ndarray          # C = exp(-d / decay), 1 on obstacles
+    occupied: np.ndarray      # bool: C > threshold, the c-space for a point robot
+    graph: sp.csr_matrix      # 8-connected free cells, edge weight length * (1 + w * C)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.occupied.shape
+
+    def cell_of(self, x_cm, y_cm):
+        """(iy, ix) integer indices of the cells holding points (x, y); may be off the grid."""
+        ix = np.floor((np.asarray(x_cm) - self.origin_cm[0]) / self.cell_cm).astype(np.intp)
+        iy = np.floor((np.asarray(y_cm) - self.origin_cm[1]) / self.cell_cm).astype(np.intp)
+        return iy, ix
+
+    def occupied_at(self, x_cm, y_cm):
+        """Vectorised c-space test; points off the grid count as occupied."""
+        iy, ix = self.cell_of(x_cm, y_cm)
+        h, w = self.shape
+        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+        out = np.ones(np.shape(iy), dtype=bool)
+        out[inside] = self.occupied[iy[inside], ix[inside]]
+        return out
+
+    def centres(self):
+        """World coordinates of the cell centres, as two [iy, ix] arrays."""
+        h, w = self.shape
+        xs = self.origin_cm[0] + (np.arange(w) + 0.5) * self.cell_cm
+        ys = self.origin_cm[1] + (np.arange(h) + 0.5) * self.cell_cm
+        return np.meshgrid(xs, ys)
+
+
+def rasterise_obstacles(world: World, cell_cm: float) -> np.ndarray:
+    """Grid cells [iy, ix] that contain at least one obstacle pixel (exact, any resolution)."""
+    r = world.resolution_cm
+    w_cm, h_cm = world.size_cm
+    shape = (int(math.ceil(h_cm / cell_cm - 1e-9)), int(math.ceil(w_cm / cell_cm - 1e-9)))
+    grid = np.zeros(shape, dtype=bool)
+    v, u = np.nonzero(world.obstacle_mask)
+    # A pixel covers [u*r, (u+1)*r) x [(H-v-1)*r, (H-v)*r) in map coordinates (origin excluded);
+    # mark every cell its square touches, so thin walls never slip between cell centres.
+    h_px = world.height_px
+    for du in (0.0, 1.0 - 1e-9):
+        for dv in (0.0, 1.0 - 1e-9):
+            ix = np.floor((u + du) * r / cell_cm).astype(np.intp)
+            iy = np.floor((h_px - v - 1 + dv) * r / cell_cm).astype(np.intp)
+            ok = (ix < shape[1]) & (iy < shape[0])
+            grid[iy[ok], ix[ok]] = True
+    return grid
+
+
+def build_costmap(world: World, params: dict) -> CostMap:
+    """Cost falling off radially from obstacles; cells above the threshold are occupied."""
+    cell = params["cell_cm"]
+    obstacle = rasterise_obstacles(world, cell)
+    # Distance from a free cell's centre to the nearest obstacle cell's edge: the centre-to-centre
+    # distance less half a cell. The image border counts as an obstacle when the robot must
+    # stay in view: pad with a ring of obstacle cells (just outside the map) before the transform.
+    if params["border_is_obstacle"]:
+        padded = np.pad(~obstacle, 1, constant_values=False)
+        dist = distance_transform_edt(padded)[1:-1, 1:-1]
+    else:
+        dist = distance_transform_edt(~obstacle) if obstacle.any() else np.full(obstacle.shape, np.inf)
+    distance_cm = np.maximum(dist * cell - 0.5 * cell, 0.0)
+    distance_cm[obstacle] = 0.0
+    cost = np.exp(-distance_cm / params["cost_decay_cm"])
+    occupied = obstacle | (distance_cm < inflation_cm(params))
+    graph = _free_space_graph(occupied, cost, cell, params["cost_weight"])
+    return CostMap(cell, world.origin_cm, obstacle, distance_cm, cost, occupied, graph)
+
+
+def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weight: float):
+    """Symmetric sparse graph over free cells, 8-connected; goal-independent, built once."""
+    h, w = occupied.shape
+    free = ~occupied
+    idx = np.arange(h * w).reshape(h, w)
+    rows, cols, vals = [], [], []
+    for dy, dx, length in _EDGES:
+        ya, yb = slice(0, h - dy), slice(dy, h)
+        xa, xb = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+        ok = free[ya, xa] & free[yb, xb]
+        a, b = idx[ya, xa][ok], idx[yb, xb][ok]
+        c = 0.5 * (cost[ya, xa][ok] + cost[yb, xb][ok])
+        wts = length * cell * (1.0 + weight * c)
+        rows += [a, b]
+        cols += [b, a]
+        vals += [wts, wts]
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(h * w, h * w))
+
+
+def cost_to_go(costmap: CostMap, goal_xy) -> np.ndarray:
+    """Dijkstra wavefront from the goal over free cells; inf where unreachable or occupied.
+
+    Values are cost-weighted path lengths in cm (equal to the geodesic distance when
+    cost_weight is 0). Raises ValueError when the goal cell itself is occupied.
+    """
+    iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
+    h, w = costmap.shape
+    if not (0 <= iy < h and 0 <= ix < w):
+        raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm is off the map")
+    if costmap.occupied[iy, ix]:
+        raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in the c-space"
+                         f" obstacle (closer than the inflation distance to an obstacle)")
+    d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix))
+    d = d.reshape(h, w)
+    d[costmap.occupied] = np.inf
+    return d
