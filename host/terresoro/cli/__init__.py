@@ -15,6 +15,7 @@ _COMMAND_MODULES: list[str] = [
     "link",
     "gaits",
     "localize",
+    "plan",
 ]
 
 
