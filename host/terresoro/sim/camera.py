@@ -248,7 +248,7 @@ class OverheadCamera:
         dist = float(np.hypot(*d)) or 1.0
         base = math.atan2(d[1], d[0])
         ph = self._tether_phase
-        swing = math.radians(70) * math.sin(0.35 * t + ph[0]) + math.radians(25) * math.sin(1.1 * t + ph[1])
+        swing = math.radians(110) * math.sin(0.35 * t + ph[0]) + math.radians(40) * math.sin(1.1 * t + ph[1])
         lead = 8.0 * self.s
         c1 = c + lead * np.array([math.cos(base + swing), math.sin(base + swing)])
         normal = np.array([-d[1], d[0]]) / dist
