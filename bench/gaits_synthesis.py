@@ -29,7 +29,7 @@ sys.path.insert(0, str(REPO / "host"))
 from terresoro.gaitlib import load_library  # noqa: E402
 from terresoro.gaits.library import (DEFAULT_ROTATION, DEFAULT_TRANSLATION, compare_with_reference,  # noqa: E402
                                      synthesize_library)
-from terresoro.gaits.synthesis import evaluate, synthesize, synthesize_best_rate, synthesize_family  # noqa: E402
+from terresoro.gaits.synthesis import SynthesisError, evaluate, synthesize, synthesize_best_rate, synthesize_family  # noqa: E402
 from terresoro.primitives import learn, read_primitives  # noqa: E402
 
 
@@ -91,7 +91,11 @@ def main() -> int:
     for name in ("terresoro-ns", "terresoro-exp2"):
         model = learn(read_primitives(REPO / "data" / "primitives" / f"{name}.csv"))
         for mode, cost in (("joint", "cycle"), ("shift", "cycle"), ("joint", "rate")):
-            out = synthesize_library(model, permutations=mode, cost=cost)
+            try:
+                out = synthesize_library(model, permutations=mode, cost=cost)
+            except SynthesisError as exc:
+                print(f"  {name:15s} {mode:5s} {cost:5s} no library: {exc}")
+                continue
             t_obj, r_obj = out.objectives
             for r in compare_with_reference(model, out.library, ref, t_obj, r_obj):
                 ratio = r.synthesized_rate / r.reference_rate if r.reference_rate > 0 else float("nan")

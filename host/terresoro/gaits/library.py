@@ -15,8 +15,8 @@ import numpy as np
 from terresoro.gaitlib import Gait, GaitLibrary
 from terresoro.primitives import EdgeModel
 
-from .synthesis import (Objective, SynthesisResult, evaluate, limb_shift_between, permute_gait, synthesize,
-                        synthesize_best_rate, synthesize_family)
+from .synthesis import (Objective, SynthesisError, SynthesisResult, evaluate, limb_shift_between, permute_gait,
+                        shift_symmetric, synthesize, synthesize_best_rate, synthesize_family)
 
 TRANSITION_MS = 450
 PERMUTATION_MODES = ("joint", "shift")
@@ -75,10 +75,24 @@ def synthesize_library(model: EdgeModel, translation: Objective = DEFAULT_TRANSL
     family = permutations == "joint"
     if cost == "rate":
         r = synthesize_best_rate(model, rotation)
-        t = synthesize_best_rate(model, translation, family=family)
     else:
         r = synthesize(model, rotation)
-        t = synthesize_family(model, translation) if family else synthesize(model, translation)
+    # A T1 that some limb shift maps onto itself (e.g. 15 -> 0 -> 15) gives T1..T4 that are not
+    # four gaits: exclude it and solve again (each exclusion counts as a lazy cut).
+    excluded: list[list[int]] = []
+    for _ in range(50):
+        if cost == "rate":
+            t = synthesize_best_rate(model, translation, family=family, exclude=excluded)
+        elif family:
+            t = synthesize_family(model, translation, exclude=excluded)
+        else:
+            t = synthesize(model, translation, exclude=excluded)
+        if not shift_symmetric(t.states):
+            break
+        excluded.append(t.states)
+    else:
+        raise SynthesisError("every T1 found maps onto itself under a limb shift (50 excluded)")
+    t = replace(t, cuts=t.cuts + len(excluded))
     translation = t.objective
     gaits = [gait_from_states("R", "rotation", r.states, model, {"synthesis": r.to_json()})]
     for k in range(4):
@@ -89,7 +103,8 @@ def synthesize_library(model: EdgeModel, translation: Objective = DEFAULT_TRANSL
                 "exact_motion": ev.exact_motion, "variance": ev.variance, "feasible": ev.feasible,
                 "violations": ev.violations}
         if k == 0:
-            info.update({"lazy_cuts": t.cuts, "solves": t.solves, "solve_s": round(t.solve_s, 4),
+            info.update({"lazy_cuts": t.cuts, "excluded_symmetric": excluded, "solves": t.solves,
+                         "solve_s": round(t.solve_s, 4),
                          "optimal": t.optimal, "permutations": permutations, "cost_mode": cost})
         extra = {"synthesis": info} if k == 0 else {"limb_shift_of_T1": k, "synthesis": info}
         gaits.append(gait_from_states(f"T{k + 1}", "translation", states, model, extra))

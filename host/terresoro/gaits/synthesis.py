@@ -225,11 +225,39 @@ def evaluate(model: EdgeModel, obj: Objective, states) -> GaitEvaluation:
                           feasible=not violations, violations=violations)
 
 
-def synthesize(model: EdgeModel, obj: Objective, max_cuts: int = 500, time_limit_s: float = 60.0) -> SynthesisResult:
-    """The optimal simple cycle for ``obj`` (eq. (2)-(3)), with lazy subtour elimination."""
-    A_kind, lb_kind, ub_kind = _motion_rows(model, obj)
+def synthesize(model: EdgeModel, obj: Objective, max_cuts: int = 500, time_limit_s: float = 60.0,
+               exclude=()) -> SynthesisResult:
+    """The optimal simple cycle for ``obj`` (eq. (2)-(3)), with lazy subtour elimination.
+
+    ``exclude``: cycles (state lists) the answer must not be.
+    """
+    A_kind, lb_kind, ub_kind = _with_exclusions(*_motion_rows(model, obj), exclude)
     return _solve(cost_vector(model, obj), A_kind, lb_kind, ub_kind, model, obj, max_cuts, time_limit_s,
                   what=obj.describe())
+
+
+def _with_exclusions(A, lb, ub, exclude, perm=None):
+    """Append one no-good row per excluded cycle: it may use at most len-1 of its edges."""
+    rows, lbs, ubs = [A], [lb], [ub]
+    for cyc in exclude:
+        row = np.zeros(N_EDGES)
+        row[cycle_edges(list(cyc))] = 1.0
+        rows.append((row if perm is None else row[perm])[None, :])
+        lbs.append([-np.inf])
+        ubs.append([len(cyc) - 1.0])
+    return np.vstack(rows), np.concatenate([np.asarray(x, float) for x in lbs]), \
+        np.concatenate([np.asarray(x, float) for x in ubs])
+
+
+def same_cycle(a, b) -> bool:
+    """True if two state lists are the same cycle (up to where it starts)."""
+    a, b = list(a), list(b)
+    return len(a) == len(b) and any(a[i:] + a[:i] == b for i in range(len(a)))
+
+
+def shift_symmetric(states) -> bool:
+    """True if some limb shift by 1..3 maps the cycle onto itself (its T1..T4 would not all differ)."""
+    return any(same_cycle(permute_gait(states, k), states) for k in (1, 2, 3))
 
 
 def _solve(c, A_kind, lb_kind, ub_kind, model, obj, max_cuts, time_limit_s, what) -> SynthesisResult:
@@ -308,7 +336,7 @@ def _permuted_columns(k: int) -> np.ndarray:
 
 
 def synthesize_family(model: EdgeModel, obj: Objective, max_cuts: int = 500,
-                      time_limit_s: float = 60.0) -> SynthesisResult:
+                      time_limit_s: float = 60.0, exclude=()) -> SynthesisResult:
     """T1 chosen so that T1..T4 (its limb shifts by 0..3) are best *together*.
 
     Shift k of a gait moves (ideally) along direction_deg + 90 k; its cost with that direction
@@ -328,12 +356,15 @@ def synthesize_family(model: EdgeModel, obj: Objective, max_cuts: int = 500,
         kind_rows.append(A[:, perm])
         kind_lb.append(lb)
         kind_ub.append(ub)
-    return _solve(c, np.vstack(kind_rows), np.concatenate(kind_lb), np.concatenate(kind_ub), model, obj,
-                  max_cuts, time_limit_s, what=f"family T1..T4 of {obj.describe()}")
+    A, lb, ub = _with_exclusions(np.vstack(kind_rows), np.concatenate(kind_lb), np.concatenate(kind_ub), exclude)
+    what = f"family T1..T4 of {obj.describe()}"
+    if exclude:
+        what += f" (excluding {len(exclude)} cycle(s) that a limb shift maps onto themselves)"
+    return _solve(c, A, lb, ub, model, obj, max_cuts, time_limit_s, what=what)
 
 
 def synthesize_best_rate(model: EdgeModel, obj: Objective, family: bool = False, tol: float = 1e-9,
-                         max_iter: int = 30) -> SynthesisResult:
+                         max_iter: int = 30, exclude=()) -> SynthesisResult:
     """The cycle with the best reward *per transition* (per 450 ms), by Dinkelbach's method.
 
     Eq. (2)'s cost is per cycle, so with a small length penalty gamma a long cycle wins even if
@@ -346,7 +377,7 @@ def synthesize_best_rate(model: EdgeModel, obj: Objective, family: bool = False,
     solve = synthesize_family if family else synthesize
     lam, cuts, solves, t = 0.0, 0, 0, 0.0
     for it in range(max_iter):
-        res = solve(model, replace(obj, gamma=lam))
+        res = solve(model, replace(obj, gamma=lam), exclude=exclude)
         cuts, solves, t = cuts + res.cuts, solves + res.solves, t + res.solve_s
         n = res.evaluation.length
         # cost = -(gain z) + lam * n, so the cycle's gain per transition is lam - cost / n
