@@ -5,20 +5,23 @@ Every test starts a fresh firmware at --speed 20 (conftest.py): a 450 ms transit
 (firmware/core/executor.h, docs/protocol.md).
 """
 import json
+import os
 import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
+import tty
 
 import pytest
 
 from terresoro import gaitlib
-from terresoro.link import (CommandRejected, LibraryMismatch, PortLost, RobotLink)
+from terresoro.link import CommandRejected, FirmwareReset, LibraryMismatch, PortLost, RobotLink
 from cobs import cobs
 
-from terresoro.link.frame import crc16, encode_frame
-from terresoro.link.messages import encode_command, pb
+from terresoro.link.frame import FrameSplitter, crc16, encode_frame
+from terresoro.link.messages import decode_envelope, encode_command, pb
 
 from conftest import TEST_SPEED
 
@@ -75,10 +78,13 @@ def test_handshake_refuses_another_library(firmware_port, tmp_path):
 def test_plan_runs_with_events_in_order_and_plausible_timing(link):
     steps = [("T1", 2), ("R", 1)]
     t_send = time.monotonic()
+    heard = []
+    link.add_listener(heard.append)        # the callback sees what the iterator sees
     plan_id = link.send_plan(steps)
     end, events = link.wait_plan_end(plan_id, timeout=10)
     assert end.kind == "PLAN_DONE"
     assert shape(events[:-1]) == expected_events(steps, plan_id)
+    assert heard == events
     # Firmware clock: each state starts exactly one transition after the previous one.
     entered = [e for e in events if e.kind == "STATE_ENTERED"]
     gaps = {b.time_ms - a.time_ms for a, b in zip(entered, entered[1:])}
@@ -268,3 +274,99 @@ def test_long_state_sequence_is_streamed_in_chunks(start_firmware):
         assert [e.cycle_index for e in entered] == list(range(n))
         gaps = {b.time_ms - a.time_ms for a, b in zip(entered, entered[1:])}
         assert gaps == {link.info.transition_ms}   # never ran dry between chunks
+
+
+def test_firmware_restart_mid_plan_raises_firmware_reset(firmware_binary):
+    """A board that reboots keeps its serial port: here a pty pair whose master side we hand to
+    one native program (--stdio), then, after killing it, to a fresh one that sends BOOT."""
+    master, slave = os.openpty()
+    tty.setraw(master)
+
+    def boot():
+        return subprocess.Popen([str(firmware_binary), "--stdio", "--speed", str(TEST_SPEED)],
+                                stdin=master, stdout=master, stderr=subprocess.DEVNULL)
+
+    first = boot()
+    second = None
+    try:
+        with RobotLink.open(os.ttyname(slave)) as link:
+            plan_id = link.send_plan([("R", 100)])
+            link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
+            first.kill()
+            first.wait(timeout=5)
+            second = boot()
+            with pytest.raises(FirmwareReset, match=f"plan {plan_id}"):
+                link.wait_plan_end(plan_id, timeout=5)
+            assert not link.plan_running
+            assert link.handshake().library_hash == LIB.hash   # the new firmware answers
+    finally:
+        for p in (first, second):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(timeout=5)
+        os.close(master)
+        os.close(slave)
+
+
+class LossyLine:
+    """The native firmware (--stdio) behind a pty, with a relay in between that can lose the
+    next Ack on its way to the host: a bad cable, not a fake firmware."""
+
+    def __init__(self, binary):
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.master)
+        self.proc = subprocess.Popen([str(binary), "--stdio", "--speed", str(TEST_SPEED)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, bufsize=0)
+        self.drop_next_ack = False
+        self.dropped = []
+        self.seen_by_firmware = []
+        threading.Thread(target=self._up, daemon=True).start()
+        threading.Thread(target=self._down, daemon=True).start()
+
+    @property
+    def port(self):
+        return os.ttyname(self.slave)
+
+    def _up(self):        # host -> firmware, passed through, frames recorded
+        splitter = FrameSplitter()
+        try:
+            while data := os.read(self.master, 4096):
+                self.seen_by_firmware += [decode_envelope(m) for m in splitter.feed(data) if isinstance(m, bytes)]
+                self.proc.stdin.write(data)
+        except OSError:
+            pass
+
+    def _down(self):      # firmware -> host, frame by frame, maybe losing one Ack
+        splitter = FrameSplitter()
+        while data := os.read(self.proc.stdout.fileno(), 4096):
+            for msg in splitter.feed(data):
+                env = decode_envelope(msg)
+                if self.drop_next_ack and env.WhichOneof("body") == "ack":
+                    self.drop_next_ack = False
+                    self.dropped.append(env.seq)
+                    continue
+                os.write(self.master, encode_frame(msg))
+
+    def close(self):
+        self.proc.kill()
+        self.proc.wait(timeout=5)
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def test_a_lost_ack_is_resent_with_the_same_seq_and_runs_once(firmware_binary):
+    line = LossyLine(firmware_binary)
+    try:
+        with RobotLink.open(line.port, timeout=0.3) as link:
+            plan_id = link.send_plan([("T1", 1)])
+            line.drop_next_ack = True
+            link.send_plan([("R", 1)], mode="append")
+            end, events = link.wait_plan_end(plan_id, timeout=10)
+        assert len(line.dropped) == 1
+        sent = [e for e in line.seen_by_firmware if e.seq == line.dropped[0]]
+        assert len(sent) == 2 and sent[0] == sent[1] and sent[0].WhichOneof("body") == "plan"
+        assert end.kind == "PLAN_DONE"
+        assert shape(events[:-1]) == expected_events([("T1", 1), ("R", 1)], plan_id)  # R once
+    finally:
+        line.close()
