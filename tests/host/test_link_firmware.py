@@ -17,7 +17,8 @@ import tty
 import pytest
 
 from terresoro import gaitlib
-from terresoro.link import CommandRejected, FirmwareReset, LibraryMismatch, PortLost, RobotLink
+from terresoro.link import (CommandRejected, FirmwareReset, LibraryMismatch, LinkTimeout, PortLost,
+                            RobotLink)
 from cobs import cobs
 
 from terresoro.link.frame import FrameSplitter, crc16, encode_frame
@@ -370,3 +371,17 @@ def test_a_lost_ack_is_resent_with_the_same_seq_and_runs_once(firmware_binary):
         assert shape(events[:-1]) == expected_events([("T1", 1), ("R", 1)], plan_id)  # R once
     finally:
         line.close()
+
+
+def test_a_silent_port_times_out_and_a_missing_one_is_named():
+    master, slave = os.openpty()          # a line with nothing on the other end
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(LinkTimeout, match="no reply to hello"):
+            RobotLink.open(os.ttyname(slave), timeout=0.1, retries=1, boot_wait=0)
+        assert time.monotonic() - t0 < 1.0
+    finally:
+        os.close(master)
+        os.close(slave)
+    with pytest.raises(PortLost, match="/dev/nonexistent-tty"):
+        RobotLink.open("/dev/nonexistent-tty")

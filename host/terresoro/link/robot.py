@@ -94,11 +94,13 @@ class RobotLink:
     # ---- opening and closing -----------------------------------------------------------
     @classmethod
     def open(cls, port: str, library=DEFAULT_LIBRARY, *, timeout: float = 1.0, retries: int = 3,
-             baudrate: int = 115200, first_seq: int | None = None) -> "RobotLink":
+             baudrate: int = 115200, boot_wait: float = 3.0, first_seq: int | None = None) -> "RobotLink":
         """Open a device path or pyserial URL, handshake, and check the gait library.
 
         library: a path to a gait library file, a gaitlib.GaitLibrary, DEFAULT_LIBRARY (the
         repo's gaits/reference.json) or None to skip the check (e.g. to just read Info).
+        boot_wait: seconds the handshake keeps asking: opening an Arduino's port resets it, and
+        its bootloader swallows what arrives in the first ~2 s.
         """
         try:
             ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.05, write_timeout=timeout)
@@ -106,16 +108,24 @@ class RobotLink:
             raise PortLost(f"cannot open serial port {port}: {exc}") from None
         link = cls(ser, timeout=timeout, retries=retries, first_seq=first_seq)
         try:
-            link.handshake(library)
+            link.handshake(library, boot_wait=boot_wait)
         except BaseException:
             link.close()
             raise
         return link
 
-    def handshake(self, library=DEFAULT_LIBRARY) -> pb.Info:
-        # A lone delimiter ends whatever half frame the firmware's receiver may hold.
-        self._write(b"\x00")
-        info = self.hello()
+    def handshake(self, library=DEFAULT_LIBRARY, boot_wait: float = 0.0) -> pb.Info:
+        """Hello -> Info, the library check, and the next plan_id from Status."""
+        deadline = time.monotonic() + boot_wait
+        while True:
+            # A lone delimiter ends whatever half frame the firmware's receiver may hold.
+            self._write(b"\x00")
+            try:
+                info = self.hello()
+                break
+            except LinkTimeout:
+                if time.monotonic() >= deadline:
+                    raise
         if library is not None:
             if library is DEFAULT_LIBRARY:
                 library = gaitlib.DEFAULT_LIBRARY
