@@ -152,20 +152,41 @@ static void stage_fail(fw_t *fw, uint8_t error, uint32_t detail)
     fw->stage_detail = detail;
 }
 
+/* Step.gait: at most GAIT_NAME_MAX characters are kept; a longer name cannot be in the
+ * library, so it is read past and reported as an unknown gait rather than as undecodable. */
+static bool decode_gait_name(pb_istream_t *stream, const pb_field_t *field, void **arg)
+{
+    char *name = (char *)*arg;
+    size_t n = stream->bytes_left;
+    (void)field;
+    if (n > GAIT_NAME_MAX) {
+        name[0] = '\x01'; /* matches no gait: names are printable */
+        name[1] = 0;
+        return pb_read(stream, NULL, n);
+    }
+    if (!pb_read(stream, (pb_byte_t *)name, n)) return false;
+    name[n] = 0;
+    return true;
+}
+
 static bool decode_step(pb_istream_t *stream, const pb_field_t *field, void **arg)
 {
     fw_t *fw = (fw_t *)*arg;
     terresoro_Step step = terresoro_Step_init_zero;
+    char name[GAIT_NAME_MAX + 1];
     uint16_t index = fw->stage_n;
     int g;
     (void)field;
+    name[0] = 0;
+    step.gait.funcs.decode = decode_gait_name;
+    step.gait.arg = name;
     if (!pb_decode(stream, terresoro_Step_fields, &step)) return false;
     if (index >= TSR_MAX_STEPS) {
         stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_MAX_STEPS);
         return true;
     }
     fw->stage_n++;
-    g = gait_find(step.gait);
+    g = gait_find(name);
     if (g < 0) stage_fail(fw, terresoro_Error_ERROR_UNKNOWN_GAIT, index);
     else if (step.cycles == 0 || step.cycles > 0xFFFF)
         stage_fail(fw, terresoro_Error_ERROR_INVALID_CYCLES, index);

@@ -118,6 +118,7 @@ struct Board {
     fw_t fw;
     uint32_t now = 1000;        // not 0: times must come from the clock, not from a reset
     std::vector<uint8_t> out;   // everything the firmware wrote, not yet parsed
+    std::vector<uint8_t> raw;   // everything the firmware wrote since the last raw.clear()
     std::vector<Msg> msgs;      // parsed frames, in order
     std::vector<LimbChange> limbs;
     uint8_t drive[4] = {9, 9, 9, 9};
@@ -127,6 +128,7 @@ struct Board {
     static void write(void *c, const uint8_t *d, size_t n) {
         auto *b = static_cast<Board *>(c);
         b->out.insert(b->out.end(), d, d + n);
+        b->raw.insert(b->raw.end(), d, d + n);
     }
     static void limb(void *c, uint8_t l, uint8_t d, uint32_t t) {
         auto *b = static_cast<Board *>(c);
