@@ -48,6 +48,7 @@ def _override(text: str):
 def cmd_plan(args) -> int:
     from terresoro.gaitlib import GaitLibraryError, load_library
     from terresoro.plan import Planner, PlanningError, WorldError, load_world, save_plan
+    from terresoro.plan.world import check_planner_params
 
     try:
         world = load_world(args.world)
@@ -57,6 +58,10 @@ def cmd_plan(args) -> int:
     start = _floats(args.start, 3, "--start") if args.start else None
     goal = _floats(args.goal, 2, "--goal") if args.goal else None
     overrides = dict(_override(t) for t in args.set)
+    try:
+        check_planner_params({**world.planner, **overrides}, "--set")
+    except WorldError as exc:
+        raise CommandError(str(exc)) from None
     try:
         planner = Planner(world, library, **overrides)
         plan = planner.plan(start=start, goal=goal, search=args.search, objective=args.objective)
