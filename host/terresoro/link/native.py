@@ -84,6 +84,10 @@ class NativeFirmware:
             elif self.proc.poll() is not None:
                 break
         err = self._stop_and_collect()
+        if b"[==========]" in seen:
+            raise LinkError(f"{self.binary} is the firmware's unit-test runner (`pio test -e native`"
+                            f" builds it into the same place), not the native program; rebuild the"
+                            f" program with: {BUILD_HINT}")
         raise LinkError(f"native firmware {self.binary} did not announce its pty (`PTY /dev/pts/N`)"
                         f" within {self.start_timeout:g} s; args {' '.join(self.args[1:])};"
                         f" exit code {self.proc.returncode}; stdout {seen!r}; stderr {err!r}")
