@@ -1,0 +1,121 @@
+"""CLI of the closed loop and the simulator: `plan-and-send`, `sim-characterize`.
+
+Thin: parse, build the rig and the loop (terresoro.loop.session), print the outcome.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from terresoro.cli import CommandError
+
+
+def _fault(text: str):
+    from terresoro.sim.harness import CameraFault
+    try:
+        kind, _, span = text.partition("@") if "@" in text else ("dark", "", text)
+        t0, t1 = (float(v) for v in span.split(":"))
+    except ValueError:
+        raise CommandError(f"--camera-fault {text!r}: expected [dark|cover@]T0:T1 in seconds") from None
+    if kind not in ("dark", "cover") or not t1 > t0 >= 0:
+        raise CommandError(f"--camera-fault {text!r}: kind must be dark or cover and 0 <= T0 < T1")
+    return CameraFault(t0, t1, kind)
+
+
+def cmd_plan_and_send(args) -> int:
+    from terresoro.loop import session
+    if args.sim == (args.port is not None):
+        raise CommandError("give either --sim or --port P (with --camera N)")
+    if args.port is not None and args.camera is None:
+        raise CommandError("--port needs --camera N (the overhead camera's index)")
+    opts = session.Options(
+        world=args.world, sim=args.sim, port=args.port, camera=args.camera, gaits=args.gaits,
+        robot=args.robot, seed=args.seed, out=args.out, speed=args.speed, fps=args.fps,
+        camera_scale=args.camera_scale, primitives=args.primitives,
+        replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
+        search=args.search, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
+        faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
+        progress=not args.quiet)
+    try:
+        summary = session.run(opts)
+    except session.SessionError as exc:
+        raise CommandError(str(exc)) from None
+    keys = ("reached", "failure", "collisions", "replans", "gait_cycles", "duration_s",
+            "duration_wall_s", "realtime_factor", "final_error_cm", "path_length_actual_cm",
+            "path_length_planned_cm", "speed")
+    print(json.dumps({k: summary.get(k) for k in keys if k in summary}, indent=1))
+    if args.out:
+        print(f"output: {args.out}/ (log.jsonl, summary.json{', report.png' if not args.no_report else ''}"
+              f"{', video.mp4' if args.video else ''})")
+    return 0 if summary["reached"] and not summary["collisions"] else 1
+
+
+def cmd_sim_characterize(args) -> int:
+    from terresoro import gaitlib
+    from terresoro.gaits.characterize import characterize_library
+    from terresoro.sim.characterize import FirmwareRunner
+    from terresoro.sim.motion import TruthModel
+    try:
+        ref = gaitlib.load_library(args.library)
+    except gaitlib.GaitLibraryError as exc:
+        raise CommandError(str(exc)) from None
+    truth = TruthModel(args.primitives, seed=args.seed)
+    runner = FirmwareRunner(truth, ref, speed=args.speed)
+    lib, raw = characterize_library(
+        ref, runner, args.cycles, name="sim",
+        provenance=f"{runner.describes}; primitives {truth.source}; seed {args.seed}; "
+                   f"firmware --speed {args.speed}; measured from the simulated robot's true poses")
+    from dataclasses import replace
+    lib = replace(lib, description=(
+        "The simulator's gait library: the reference gaits' state cycles (same names and states as "
+        "gaits/reference.json, so the same library hash and firmware) run on the simulated robot; "
+        "motion_per_cycle and covariance are measured there. Made by `terresoro sim-characterize`."))
+    lib.save(args.out)
+    for g in lib.gaits:
+        sd = [math.sqrt(g.covariance[i, i]) for i in range(3)]
+        print(f"{g.name:3} {g.kind:11} dx {g.dx_cm:+7.3f} dy {g.dy_cm:+7.3f} cm  dth {g.dtheta_deg:+7.2f} deg"
+              f"   sd {sd[0]:.3f} {sd[1]:.3f} cm {sd[2]:.2f} deg")
+    print(f"wrote {args.out} (library hash {lib.hash:#010x}, reference {ref.hash:#010x})")
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("plan-and-send", help="the closed loop: see the robot, plan, send, track, replan, arrive")
+    p.add_argument("--world", required=True, help="world file (worlds/*.yaml)")
+    p.add_argument("--sim", action="store_true", help="run against the simulator (native firmware + simulated robot + camera)")
+    p.add_argument("--port", help="hardware: the robot's serial port, e.g. /dev/ttyACM0")
+    p.add_argument("--camera", type=int, help="hardware: the overhead camera's index (OpenCV)")
+    p.add_argument("--gaits", help="gait library to plan with (default: gaits/sim.json with --sim, "
+                                   "gaits/reference.json on hardware)")
+    p.add_argument("--robot", help="robot file (default: robots/terresoro.yaml)")
+    p.add_argument("--seed", type=int, default=0, help="simulation seed (robot motion, camera)")
+    p.add_argument("--out", help="output folder (log.jsonl, summary.json, report.png)")
+    p.add_argument("--speed", default="auto", help="firmware clock speed-up in --sim: an integer, "
+                                                   "or auto (the fastest the renderer sustains)")
+    p.add_argument("--fps", type=float, default=30.0, help="camera frames per second of simulated time")
+    p.add_argument("--camera-scale", type=float, default=1.0,
+                   help="simulated camera resolution relative to the world image (1 = 1920x1080)")
+    p.add_argument("--primitives", action="append",
+                   help="primitives CSV of the simulator's truth model (default data/primitives/terresoro-ns.csv)")
+    p.add_argument("--replan-threshold-cm", type=float, default=4.0,
+                   help="replan at a gait switch when the position error exceeds this (inf: never)")
+    p.add_argument("--replan-every", type=int, default=0, help="also replan every N gait cycles (0: off)")
+    p.add_argument("--search", choices=("complete", "greedy"), help="planner search (default: the world's)")
+    p.add_argument("--lost-timeout-s", type=float, default=20.0, help="give up when the robot is lost this long")
+    p.add_argument("--max-sim-s", type=float, default=1800.0, help="give up after this much (simulated) time")
+    p.add_argument("--camera-fault", action="append", default=[], metavar="[dark|cover@]T0:T1",
+                   help="sim: the camera goes dark, or all markers are covered, from T0 to T1 s after the start")
+    p.add_argument("--video", action="store_true", help="also write video.mp4 of the camera frames")
+    p.add_argument("--no-report", action="store_true", help="skip report.png")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=cmd_plan_and_send)
+
+    c = sub.add_parser("sim-characterize", help="measure the reference gaits on the simulated robot -> gaits/sim.json")
+    c.add_argument("--library", default="gaits/reference.json", help="gaits whose state cycles to run")
+    c.add_argument("--cycles", type=int, default=120, help="cycles per gait (the paper ran 120)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--speed", type=int, default=200, help="firmware clock speed-up")
+    c.add_argument("--primitives", action="append", help="primitives CSV (default data/primitives/terresoro-ns.csv)")
+    c.add_argument("--out", default="gaits/sim.json")
+    c.set_defaults(func=cmd_sim_characterize)

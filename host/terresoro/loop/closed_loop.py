@@ -1,0 +1,361 @@
+"""The closed loop of Sec. III-D: localize the start, plan, send, track, replan, arrive.
+
+The loop is the same for the simulator and the real robot: it talks to a *rig* that has a
+handshaken ``link`` (RobotLink), ``next_frame() -> Frame`` (image + time), ``events_until(t)``
+(firmware events up to the frame's time) and ``event_time_s(ev)``. It sees only frames, through
+the real Localizer; a frame's ``truth`` (simulation) is used for collisions and the log only.
+
+Tracking: the planner predicts the pose after every gait cycle. At each CYCLE_DONE event of the
+running plan (step s, cycle c, 0-based) the expected pose is the prediction for that cycle and
+the measured pose is the localizer's at the first frame at or after the event.
+Replanning (from the measured pose, the new plan replaces the running one at once):
+  - at a gait switch (STEP_DONE) when the last position error exceeds ``replan_threshold_cm``;
+  - every ``replan_every`` gait cycles, if set (the paper's World 3);
+  - when the plan ends outside the goal radius, and after a lost robot is found again.
+Stop: inside the goal radius (measured) the limbs are stopped and the run has reached the goal.
+Lost: after ``lost_stop_s`` without a pose the limbs are stopped; the loop waits for the
+localizer to find the robot again and replans; after ``lost_timeout_s`` it gives up.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from terresoro.localize.localizer import Localizer
+from terresoro.plan.planner import Plan, Planner, PlanningError
+
+from .progress import Progress
+from .runlog import RunLog
+
+
+class LoopFailure(Exception):
+    """The run could not reach the goal; the message says why."""
+
+
+@dataclass
+class LoopConfig:
+    replan_threshold_cm: float = 4.0     # at a gait switch; inf: never for error
+    replan_every: int = 0                # gait cycles; 0: off
+    search: str | None = None            # planner search (None: the world's)
+    max_replans: int = 60
+    lost_stop_s: float = 0.5             # no pose this long: stop the limbs
+    lost_timeout_s: float = 20.0         # no pose this long: give up
+    acquire_timeout_s: float = 3.0       # the robot must be found this soon at the start
+    max_duration_s: float = 1800.0       # of loop time (sim: firmware clock)
+
+
+@dataclass
+class LoopState:
+    plan: Plan | None = None
+    plan_id: int | None = None
+    plan_t0: float = 0.0
+    plan_no: int = 0
+    cycles: int = 0
+    cycles_since_plan: int = 0
+    replans: int = 0
+    replan_reasons: dict = field(default_factory=dict)
+    last_err_cm: float = 0.0
+    est: object = None                   # last localizer Estimate
+    last_pose: tuple | None = None       # last measured pose
+    lost_since: float | None = None
+    stopped_for_lost: bool = False
+    lost_episodes: int = 0
+    collisions: int = 0
+    collision_frames: int = 0
+    in_collision: bool = False
+    frames: int = 0
+    reached: bool = False
+    failure: str | None = None
+    gait: str = "-"
+    step: int = 0
+
+
+class ClosedLoop:
+    def __init__(self, rig, world, library, robot, *, config: LoopConfig | None = None,
+                 log: RunLog | None = None, progress: Progress | None = None, planner=None,
+                 localizer=None, on_frame=None):
+        self.rig = rig
+        self.world = world
+        self.library = library
+        self.cfg = config or LoopConfig()
+        self.log = log or RunLog(None)
+        self.progress = progress or Progress(enabled=False)
+        self.planner = planner or Planner(world, library)
+        self.localizer = localizer or Localizer(robot, rig.px_per_cm)
+        self.on_frame = on_frame        # e.g. a video writer: fn(frame, estimate)
+        self.s = LoopState()
+        self.plans: list[dict] = []     # every plan sent, with the cycles it ran
+
+    # ---- the run --------------------------------------------------------------------------
+    def run(self) -> dict:
+        wall0 = time.monotonic()
+        t_start = None
+        try:
+            frame = self._acquire()
+            t_start = frame.t_s
+            self._new_plan(frame.t_s, "start")
+            while True:
+                frame = self._frame()
+                if frame.t_s - t_start > self.cfg.max_duration_s:
+                    raise LoopFailure(f"goal not reached within {self.cfg.max_duration_s:g} s")
+                for ev in self.rig.events_until(frame.t_s):
+                    self._on_event(ev, frame)
+                if self._check_frame(frame):
+                    break
+        except LoopFailure as exc:
+            self.s.failure = str(exc)
+            self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=str(exc))
+            self.progress.say(f"FAILED: {exc}")
+            self._stop_limbs()
+        except PlanningError as exc:
+            self.s.failure = f"planning failed: {exc}"
+            self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=self.s.failure)
+            self.progress.say(f"FAILED: {self.s.failure}")
+            self._stop_limbs()
+        t_end = self.s.est.t_s if self.s.est else 0.0
+        self.progress.close()
+        return self._summary(t_start or 0.0, t_end, time.monotonic() - wall0)
+
+    def _stop_limbs(self):
+        try:
+            self.rig.link.stop()
+        except Exception as exc:   # the link may be the thing that failed
+            self.log.write("stop_failed", 0.0, error=str(exc))
+
+    def _frame(self):
+        frame = self.rig.next_frame()
+        est = self.localizer.update(frame.image, frame.t_s)
+        self.s.est = est
+        self.s.frames += 1
+        if est.ok:
+            self.s.last_pose = est.pose
+        rec = {"status": est.status, "pose": list(est.pose) if est.ok else None,
+               "markers": est.markers_visible}
+        if frame.truth is not None:
+            rec["truth"] = list(frame.truth)
+            rec["state"] = frame.state
+            rec["collided"] = frame.collided
+            if frame.collided and not self.s.in_collision:
+                self.s.collisions += 1
+                self.log.write("collision", frame.t_s, truth=list(frame.truth), state=frame.state)
+                self.progress.say(f"t={frame.t_s:.1f}s COLLISION at true pose "
+                                  f"({frame.truth[0]:.1f}, {frame.truth[1]:.1f}) cm")
+            self.s.collision_frames += int(frame.collided)
+            self.s.in_collision = frame.collided
+        if "lag_s" in frame.info:
+            rec["lag"] = frame.info["lag_s"]
+        self.log.write("frame", frame.t_s, **rec)
+        if self.on_frame is not None:
+            self.on_frame(frame, est)
+        return frame
+
+    def _acquire(self):
+        frame = self._frame()
+        t0 = frame.t_s
+        while not self.s.est.ok:
+            if frame.t_s - t0 > self.cfg.acquire_timeout_s:
+                raise LoopFailure(f"the robot was not found in the camera's frames within "
+                                  f"{self.cfg.acquire_timeout_s:g} s at the start")
+            frame = self._frame()
+        self.log.write("start_localized", frame.t_s, pose=list(self.s.est.pose),
+                       markers=self.s.est.markers_visible)
+        return frame
+
+    # ---- planning -------------------------------------------------------------------------
+    def _halt(self) -> None:
+        """Stop the limbs and wait (consuming frames) until the release transition is over, so
+        the robot stands still while the new plan is made and the plan starts where it was made."""
+        self.rig.link.stop()
+        t0 = self.s.est.t_s if self.s.est else 0.0
+        t_stop = None
+        settle = (self.library.transition_ms + 60) / 1000.0
+        while True:
+            frame = self._frame()
+            for ev in self.rig.events_until(frame.t_s):
+                self.log.write("event", self.rig.event_time_s(ev), kind=ev.kind, plan_id=ev.plan_id,
+                               step=ev.step_index, cycle=ev.cycle_index, reason=ev.reason, current=False)
+                if ev.kind in ("STOPPED", "PLAN_DONE") and ev.plan_id == self.s.plan_id:
+                    t_stop = self.rig.event_time_s(ev)
+            if t_stop is None and frame.t_s - t0 > 2.0:
+                t_stop = t0      # no STOPPED came (nothing was running): settle from the request
+            if t_stop is not None and frame.t_s >= t_stop + settle and self.s.est.ok:
+                return
+            if frame.t_s - t0 > self.cfg.lost_timeout_s:
+                raise LoopFailure(f"the robot could not be seen after stopping it for a replan"
+                                  f" ({frame.t_s - t0:.1f} s)")
+
+    def _new_plan(self, t_s: float, reason: str, running: bool = False) -> None:
+        if running:
+            self._halt()
+            t_s = self.s.est.t_s
+        pose = self.s.last_pose
+        if self.s.plan is not None:
+            if self.s.replans >= self.cfg.max_replans:
+                raise LoopFailure(f"gave up after {self.s.replans} replans without reaching the goal")
+            self.s.replans += 1
+            self.s.replan_reasons[reason] = self.s.replan_reasons.get(reason, 0) + 1
+            self.plans[-1]["abandoned_at_cycle"] = self.s.cycles_since_plan
+            self.plans[-1]["end_reason"] = reason
+        t0 = time.perf_counter()
+        try:
+            plan = self.planner.plan(start=pose, search=self.cfg.search)
+        except PlanningError as exc:
+            raise PlanningError(f"from the measured pose ({pose[0]:.1f}, {pose[1]:.1f}) cm, "
+                                f"{pose[2]:.0f} deg ({reason}): {exc}") from None
+        plan_s = time.perf_counter() - t0
+        steps = [(st.gait, st.cycles) for st in plan.steps]
+        if not steps:
+            raise LoopFailure(f"the planner returned an empty plan from ({pose[0]:.1f}, {pose[1]:.1f})"
+                              " cm outside the goal radius")
+        if hasattr(self.rig, "catch_up"):
+            self.rig.catch_up()    # planning took wall time: drop the frames that went stale
+        self.s.plan_id = self.rig.link.send_plan(steps, mode="now")
+        self.s.plan, self.s.plan_t0, self.s.plan_no = plan, t_s, self.s.plan_no + 1
+        self.s.cycles_since_plan = 0
+        self.s.step, self.s.gait = 0, steps[0][0]
+        entry = {"plan_no": self.s.plan_no, "plan_id": self.s.plan_id, "reason": reason, "t": t_s,
+                 "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
+                 "n_cycles": plan.n_cycles, "planning_s": plan_s,
+                 "path": plan.path_xy().tolist(),
+                 "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]}
+        self.plans.append(entry)
+        self.log.write("plan", t_s, **entry)
+        if reason != "start":
+            self.progress.say(f"t={t_s:.1f}s replan #{self.s.replans} ({reason}): "
+                              f"{' '.join(f'{g}x{n}' for g, n in steps)}")
+        else:
+            self.progress.say(f"plan: {' '.join(f'{g}x{n}' for g, n in steps)} "
+                              f"({plan.n_cycles} cycles, {plan.length_cm:.1f} cm)")
+
+    def _expected(self, step: int, cycle: int):
+        for p in self.s.plan.poses:
+            if p.step == step and p.cycle == cycle + 1:
+                return (p.x_cm, p.y_cm, p.theta_deg)
+        return None
+
+    # ---- events ---------------------------------------------------------------------------
+    def _on_event(self, ev, frame) -> None:
+        t = self.rig.event_time_s(ev)
+        mine = ev.plan_id == self.s.plan_id
+        if ev.kind != "STATE_ENTERED":
+            self.log.write("event", t, kind=ev.kind, plan_id=ev.plan_id, step=ev.step_index,
+                           cycle=ev.cycle_index, reason=ev.reason, current=mine)
+        if not mine or self.s.stopped_for_lost or self.s.reached:
+            return
+        if ev.kind == "STATE_ENTERED":
+            if ev.step_index < len(self.s.plan.steps):
+                self.s.step, self.s.gait = ev.step_index, self.s.plan.steps[ev.step_index].gait
+        elif ev.kind == "CYCLE_DONE":
+            self.s.cycles += 1
+            self.s.cycles_since_plan += 1
+            exp = self._expected(ev.step_index, ev.cycle_index)
+            meas = self.s.est.pose if self.s.est.ok else None
+            rec = {"cycle": self.s.cycles, "plan_no": self.s.plan_no, "step": ev.step_index,
+                   "step_cycle": ev.cycle_index, "gait": self.s.gait, "expected": exp,
+                   "measured": meas, "truth": list(frame.truth) if frame.truth else None}
+            if exp is not None and meas is not None:
+                self.s.last_err_cm = math.hypot(meas[0] - exp[0], meas[1] - exp[1])
+                rec["pos_err_cm"] = self.s.last_err_cm
+                rec["heading_err_deg"] = (meas[2] - exp[2] + 180.0) % 360.0 - 180.0
+            self.log.write("cycle", t, **rec)
+            if self.cfg.replan_every and self.s.cycles_since_plan >= self.cfg.replan_every:
+                self._new_plan(frame.t_s, "every_n_cycles", running=True)
+        elif ev.kind == "STEP_DONE":
+            last = ev.step_index + 1 >= len(self.s.plan.steps)
+            self.log.write("gait_switch", t, step=ev.step_index, pos_err_cm=self.s.last_err_cm,
+                           measured=self.s.last_pose, last_step=last)
+            if not last and self.s.last_err_cm > self.cfg.replan_threshold_cm:
+                self._new_plan(frame.t_s, "threshold", running=True)
+        elif ev.kind == "PLAN_DONE":
+            self._new_plan(frame.t_s, "plan_ended")
+        elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
+            raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
+
+    # ---- per frame: goal and lost robot --------------------------------------------------------
+    def _check_frame(self, frame) -> bool:
+        est, s, cfg = self.s.est, self.s, self.cfg
+        gx, gy = self.world.goal
+        if est.ok:
+            if s.lost_since is not None:
+                self.log.write("reacquired", frame.t_s, after_s=frame.t_s - s.lost_since,
+                               pose=list(est.pose))
+                self.progress.say(f"t={frame.t_s:.1f}s robot found again after "
+                                  f"{frame.t_s - s.lost_since:.1f} s")
+                s.lost_since = None
+                if s.stopped_for_lost:
+                    s.stopped_for_lost = False
+                    self._new_plan(frame.t_s, "reacquired")
+            dist = math.hypot(est.pose[0] - gx, est.pose[1] - gy)
+            if dist <= self.world.goal_radius_cm:
+                self.rig.link.stop()
+                s.reached = True
+                self.log.write("goal_reached", frame.t_s, pose=list(est.pose), dist_cm=dist)
+                self.progress.say(f"t={frame.t_s:.1f}s goal reached: {dist:.2f} cm from the goal")
+                return True
+            self.progress.update(f"t={frame.t_s:6.1f}s  plan {s.plan_no} gait {s.gait:<3} "
+                                 f"step {s.step + 1}/{len(s.plan.steps)}  cycle {s.cycles:4d}  "
+                                 f"goal {dist:5.1f} cm  err {s.last_err_cm:4.1f} cm  "
+                                 f"replans {s.replans}")
+            return False
+        if s.lost_since is None:
+            s.lost_since = frame.t_s
+            s.lost_episodes += 1
+            self.log.write("lost", frame.t_s, last_pose=s.last_pose)
+        lost_for = frame.t_s - s.lost_since
+        if lost_for >= cfg.lost_stop_s and not s.stopped_for_lost:
+            self.rig.link.stop()
+            s.stopped_for_lost = True
+            self.log.write("lost_stop", frame.t_s, lost_for_s=lost_for)
+            self.progress.say(f"t={frame.t_s:.1f}s ROBOT LOST (no markers for {lost_for:.1f} s):"
+                              " limbs stopped, waiting to find it again")
+        if lost_for >= cfg.lost_timeout_s:
+            raise LoopFailure(f"robot lost: the localizer found no pose for {lost_for:.1f} s"
+                              f" (limit {cfg.lost_timeout_s:g} s); last pose {s.last_pose}")
+        return False
+
+    # ---- the summary ------------------------------------------------------------------------
+    def _summary(self, t0: float, t1: float, wall_s: float) -> dict:
+        s = self.s
+        frames = self.log.of("frame")
+        truth = np.array([f["truth"][:2] for f in frames if f.get("truth")], dtype=float).reshape(-1, 2)
+        meas = np.array([f["pose"][:2] for f in frames if f.get("pose")], dtype=float).reshape(-1, 2)
+        gx, gy = self.world.goal
+
+        def length(xy):
+            return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
+
+        # Path length from poses 10 frames apart: the localizer's per-frame jitter would
+        # otherwise add up to centimetres over a long run.
+        out = {
+            "world": self.world.name, "library": self.library.name,
+            "library_path": str(self.library.path) if self.library.path else None,
+            "rig": getattr(self.rig, "kind", "?"),
+            "reached": s.reached, "failure": s.failure,
+            "collisions": s.collisions, "collision_frames": s.collision_frames,
+            "replans": s.replans, "replan_reasons": s.replan_reasons, "plans": len(self.plans),
+            "gait_cycles": s.cycles, "lost_episodes": s.lost_episodes,
+            "duration_s": t1 - t0, "duration_wall_s": wall_s,
+            "realtime_factor": (t1 - t0) / wall_s if wall_s > 0 else None,
+            "frames": s.frames,
+            "final_error_cm": (math.hypot(s.last_pose[0] - gx, s.last_pose[1] - gy)
+                               if s.last_pose else None),
+            "path_length_planned_cm": self.plans[0]["length_cm"] if self.plans else None,
+            "path_length_measured_cm": length(meas[::10]) if len(meas) else 0.0,
+            "config": asdict(self.cfg),
+        }
+        if len(truth):
+            out["final_error_true_cm"] = float(math.hypot(truth[-1, 0] - gx, truth[-1, 1] - gy))
+            # Sampled at the gait-cycle ends, like the planned path: inside a cycle the body
+            # rocks back and forth by centimetres that are not progress.
+            ends = [c["truth"][:2] for c in self.log.of("cycle") if c.get("truth")]
+            out["path_length_actual_cm"] = length(np.array([truth[0]] + ends + [truth[-1]]))
+            out["path_length_true_frames_cm"] = length(truth)
+        for key in ("speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped"):
+            if hasattr(self.rig, key):
+                out[key] = getattr(self.rig, key)
+        if hasattr(self.rig, "lag_s_sum") and s.frames:
+            out["lag_s_mean"] = self.rig.lag_s_sum / s.frames
+        return out

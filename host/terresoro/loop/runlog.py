@@ -1,0 +1,52 @@
+"""The run's output folder: the JSON-lines log of events, poses and decisions, and summary.json."""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+
+def _clean(v):
+    if isinstance(v, float):
+        return None if not math.isfinite(v) else round(v, 4)
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if hasattr(v, "item"):      # numpy scalars
+        return _clean(v.item())
+    return v
+
+
+class RunLog:
+    """``write(type, t_s, **fields)`` appends one JSON object per line to DIR/log.jsonl and keeps
+    it in memory (``records``) for the summary and the report figure."""
+
+    def __init__(self, out_dir: str | Path | None):
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.records: list[dict] = []
+        self._f = None
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._f = open(self.out_dir / "log.jsonl", "w")
+        self.wall0 = time.monotonic()
+
+    def write(self, type_: str, t_s: float, **fields) -> dict:
+        rec = _clean({"type": type_, "t": t_s, "wall": time.monotonic() - self.wall0, **fields})
+        self.records.append(rec)
+        if self._f is not None:
+            self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
+        return rec
+
+    def of(self, *types: str) -> list[dict]:
+        return [r for r in self.records if r["type"] in types]
+
+    def write_summary(self, summary: dict) -> None:
+        if self.out_dir is not None:
+            (self.out_dir / "summary.json").write_text(json.dumps(_clean(summary), indent=2) + "\n")
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None

@@ -1,0 +1,120 @@
+"""One `plan-and-send` run: build the rig (simulator or hardware), the loop, the output folder.
+
+Shared by the CLI, the tests and bench/loop_sim.py, so all three run the same code path.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from terresoro import gaitlib
+from terresoro.localize.robot import RobotFileError, load_robot
+from terresoro.plan.planner import Planner, PlanningError
+from terresoro.plan.world import WorldError, load_world
+
+from .closed_loop import ClosedLoop, LoopConfig
+from .progress import Progress
+from .runlog import RunLog
+
+REPO = Path(__file__).resolve().parents[3]
+SIM_LIBRARY = REPO / "gaits" / "sim.json"
+
+
+class SessionError(Exception):
+    """The run could not start (bad world, gait library, firmware missing...)."""
+
+
+@dataclass
+class Options:
+    world: str
+    sim: bool = True
+    port: str | None = None
+    camera: int | None = None
+    gaits: str | None = None
+    robot: str | None = None
+    seed: int = 0
+    out: str | None = None
+    speed: object = "auto"
+    fps: float = 30.0
+    camera_scale: float = 1.0
+    primitives: list | None = None
+    replan_threshold_cm: float = 4.0
+    replan_every: int = 0
+    search: str | None = None
+    lost_timeout_s: float = 20.0
+    max_duration_s: float = 1800.0
+    faults: list = field(default_factory=list)
+    video: bool = False
+    report: bool = True
+    progress: bool = True
+    start: tuple | None = None          # sim: true start pose (default: the world's)
+
+
+def run(opts: Options) -> dict:
+    try:
+        world = load_world(opts.world)
+    except (WorldError, OSError) as exc:
+        raise SessionError(str(exc)) from None
+    lib_path = opts.gaits or (SIM_LIBRARY if opts.sim else gaitlib.DEFAULT_LIBRARY)
+    try:
+        library = gaitlib.load_library(lib_path)
+        robot = load_robot(opts.robot)
+    except (gaitlib.GaitLibraryError, RobotFileError) as exc:
+        raise SessionError(str(exc)) from None
+    if opts.speed not in (None, "auto"):
+        try:
+            opts.speed = int(opts.speed)
+        except ValueError:
+            raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed!r}") from None
+        if opts.speed < 1:
+            raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed}")
+    try:
+        planner = Planner(world, library)
+    except PlanningError as exc:
+        raise SessionError(str(exc)) from None
+    config = LoopConfig(replan_threshold_cm=opts.replan_threshold_cm, replan_every=opts.replan_every,
+                        search=opts.search, lost_timeout_s=opts.lost_timeout_s,
+                        max_duration_s=opts.max_duration_s)
+    rig = _make_rig(opts, world, library, robot)
+    log = RunLog(opts.out)
+    progress = Progress(enabled=opts.progress)
+    video = None
+    try:
+        try:
+            rig.start()
+        except Exception as exc:   # firmware binary missing, port busy, handshake refused
+            raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot link'}: {exc}") from None
+        if opts.video and opts.out:
+            from .video import VideoWriter
+            video = VideoWriter(Path(opts.out) / "video.mp4", rig.fps)
+        loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
+                          planner=planner, on_frame=video.write if video else None)
+        progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
+                     f"{'sim seed ' + str(opts.seed) + ', firmware x' + str(rig.speed) if opts.sim else 'port ' + str(opts.port)}")
+        summary = loop.run()
+        summary["gaits_path"] = str(lib_path)
+        summary["plans_detail"] = loop.plans
+        log.write_summary({k: v for k, v in summary.items() if k != "plans_detail"})
+    finally:
+        if video is not None:
+            video.close()
+        rig.close()
+        log.close()
+    if opts.out and opts.report:
+        from .report import write_report
+        write_report(Path(opts.out) / "report.png", world, log.records, summary)
+    return summary
+
+
+def _make_rig(opts: Options, world, library, robot):
+    if opts.sim:
+        from terresoro.sim.harness import SimRig
+        trace = Path(opts.out) / "trace.txt" if opts.out else None
+        if opts.out:
+            Path(opts.out).mkdir(parents=True, exist_ok=True)
+        return SimRig(world, library, robot, seed=opts.seed, speed=opts.speed, fps=opts.fps,
+                      camera_scale=opts.camera_scale, primitives=opts.primitives,
+                      faults=opts.faults, trace_path=trace, start_pose=opts.start)
+    from .hardware import HardwareRig
+    return HardwareRig(opts.port, opts.camera, library, world)
