@@ -137,7 +137,7 @@ class Localizer:
             self.segmenter = MarkerSegmenter(self.robot.hsv_low, self.robot.hsv_high, area)
 
     def _blobs_world(self, frame, window):
-        blobs = self.segmenter.find(frame, window)
+        blobs = self.segmenter.find(frame, window) if window else self.segmenter.find_whole(frame)
         px, areas = blobs.centroids, blobs.areas
         if len(px) > self.max_candidates:
             # Keep the blobs most like a marker in size; the rest are floor clutter.

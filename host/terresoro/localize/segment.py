@@ -63,5 +63,42 @@ class MarkerSegmenter:
         return Blobs(c.astype(float), areas[keep])
 
 
+    def find_whole(self, frame, max_regions: int = 24) -> Blobs:
+        """Blobs anywhere in the frame, found cheaply: a colour mask of every other pixel picks
+        the regions worth looking at (a quarter of the work of the full-resolution mask), then
+        each region is segmented at full resolution, so centroids are as precise as find()'s.
+        Falls back to find() on the whole frame when markers are too small to survive the
+        subsampling or the frame is full of the marker colour."""
+        if self.expected_area_px < 60:
+            return self.find(frame)
+        h, w = frame.shape[:2]
+        small = frame[::2, ::2]
+        m = cv2.inRange(cv2.cvtColor(small, cv2.COLOR_BGR2HSV), self.low, self.high)
+        n, _, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_32S)
+        # Generous gate at half resolution: a quarter of the area, noise and aliasing.
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        keep = np.flatnonzero((areas >= 0.25 * self.min_area / 4) & (areas <= 2 * self.max_area / 4))
+        if len(keep) > max_regions:
+            return self.find(frame)
+        pad = 4
+        centroids, found = [], []
+        for i in keep + 1:
+            x, y, bw, bh = stats[i, :4]
+            win = (max(0, 2 * x - pad), max(0, 2 * y - pad),
+                   min(w, 2 * (x + bw) + pad), min(h, 2 * (y + bh) + pad))
+            b = self.find(frame, win)
+            centroids.append(b.centroids)
+            found.append(b.areas)
+        if not centroids:
+            return Blobs(np.zeros((0, 2)), np.zeros(0))
+        c, a = np.vstack(centroids), np.concatenate(found)
+        # Neighbouring windows can overlap and see one blob twice.
+        order, keep_idx = np.argsort(-a), []
+        for j in order:
+            if all(np.hypot(*(c[j] - c[k])) > 1.0 for k in keep_idx):
+                keep_idx.append(j)
+        return Blobs(c[keep_idx], a[keep_idx])
+
+
 def marker_area_px(marker_radius_cm: float, px_per_cm: float) -> float:
     return math.pi * (marker_radius_cm * px_per_cm) ** 2

@@ -286,22 +286,21 @@ class OverheadCamera:
             both(lambda img, col: cv2.circle(img, px(m), r_m, col, -1, cv2.LINE_AA, _SHIFT),
                  self.robot.marker_colour_bgr)
         # What lies on top of the markers: the tether, and scraps of cable placed on purpose.
+        # Drawn straight onto the layer (OpenCV blends the anti-aliased edge) and into ``cov``,
+        # the coverage mask that tells which markers are hidden.
+        tether_colour = TETHER_BGR
         if tether_px is not None:
             # The tether's start moves with the robot (it leaves the hub centre).
             shift = np.asarray(self.world_to_px((x, y))[0]) - tether_px[0]
-            pts = tether_px.copy()
-            w = np.linspace(1, 0, len(pts))[:, None] ** 2
-            pts = pts + shift * w
-            fixed = np.round((pts - o) * 16).astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(cov, [fixed], False, 255, self._tether_width(), cv2.LINE_AA, _SHIFT)
+            w = np.linspace(1, 0, len(tether_px))[:, None] ** 2
+            fixed = np.round((tether_px + shift * w - o) * 16).astype(np.int32).reshape(-1, 1, 2)
+            for img, col in ((layer, tether_colour), (alpha, 255), (cov, 255)):
+                cv2.polylines(img, [fixed], False, col, self._tether_width(), cv2.LINE_AA, _SHIFT)
         for i in occlude:
             mc = px(self.robot.markers_cm[int(i)])
-            cv2.circle(cov, mc, self._fix_len(1.5 * self.robot.marker_radius_cm * s), 255, -1,
-                       cv2.LINE_AA, _SHIFT)
-        if cov.any():
-            k = cov.astype(np.float32)[..., None] / 255.0
-            layer[:] = (layer * (1 - k) + np.array(TETHER_BGR, np.float32) * k).astype(np.uint8)
-            np.maximum(alpha, cov, out=alpha)
+            r_occ = self._fix_len(1.5 * self.robot.marker_radius_cm * s)
+            for img, col in ((layer, tether_colour), (alpha, 255), (cov, 255)):
+                cv2.circle(img, mc, r_occ, col, -1, cv2.LINE_AA, _SHIFT)
 
     def _measure_hidden(self, cov, pose, origin):
         """Fraction of each marker's disc not covered by the tether or an occluder."""
