@@ -222,30 +222,41 @@ class Planner:
         # cost-to-go (cm) -> objective units: cycles need the most cm any cycle can cover
         to_units = 1.0 / lat.max_step_cm if objective == "cycles" else 1.0
         hw = p["heuristic_weight"] * to_units
+        # Closed set and best g on a dense (y, x, theta) bin grid: vectorised look-ups.
         bxy, bth = p["closed_xy_cm"], math.radians(p["closed_theta_deg"])
+        h_cm, w_cm = (n * self.costmap.cell_cm for n in self.costmap.shape)
+        ox, oy = self.costmap.origin_cm
+        nx, ny = int(math.ceil(w_cm / bxy)) + 1, int(math.ceil(h_cm / bxy)) + 1
+        nt = int(math.ceil(2 * math.pi / bth))
+        closed = np.zeros(nx * ny * nt, dtype=bool)
+        best_g = np.full(nx * ny * nt, np.inf)
 
-        def key(q):
-            return (int(math.floor(q[0] / bxy)), int(math.floor(q[1] / bxy)),
-                    int(math.floor((q[2] % (2 * math.pi)) / bth)))
+        def keys(q):
+            bx = np.clip(((q[..., 0] - ox) // bxy).astype(np.intp), 0, nx - 1)
+            by = np.clip(((q[..., 1] - oy) // bxy).astype(np.intp), 0, ny - 1)
+            bt = ((q[..., 2] % (2 * math.pi)) // bth).astype(np.intp) % nt
+            return (by * nx + bx) * nt + bt
 
         c0 = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
-        nodes = [(pose, -1, None, 0.0)]       # pose, parent, (k, i, m), g
+        # Node store: growable arrays (pose, bin, parent, move (k, i, m)), id = row.
+        cap = 4096
+        poses, bins = np.empty((cap, 3)), np.empty(cap, dtype=np.intp)
+        parents, moves = np.empty(cap, dtype=np.intp), np.empty((cap, 3), dtype=np.intp)
+        poses[0], bins[0], parents[0], count = pose, keys(np.asarray(pose)), -1, 1
+        best_g[bins[0]] = 0.0
         heap = [(hw * c0, 0.0, 0)]
-        best_g = {key(pose): 0.0}
-        closed = set()
         expanded, explored = [], []
         while heap:
             _, g, n = heapq.heappop(heap)
-            q = nodes[n][0]
-            kq = key(q)
-            if kq in closed:
+            if closed[bins[n]]:
                 continue
-            closed.add(kq)
+            closed[bins[n]] = True
+            q = poses[n].copy()
             if math.hypot(q[0] - goal[0], q[1] - goal[1]) <= radius:
                 chain = []
-                while nodes[n][1] >= 0:
-                    chain.append(nodes[n][2])
-                    n = nodes[n][1]
+                while parents[n] >= 0:
+                    chain.append(tuple(int(v) for v in moves[n]))
+                    n = parents[n]
                 return chain[::-1], expanded, explored
             if len(expanded) >= p["max_expansions"]:
                 raise PlanningError(
@@ -254,17 +265,31 @@ class Planner:
             expanded.append(q)
             end, ok, c = self._expand(q, ctg)
             explored.append(self._explored_rows(end, ok))
-            for k, i, m in zip(*np.nonzero(ok)):
-                e = end[k, i, m]
-                ke = key(e)
-                if ke in closed:
-                    continue
-                g2 = g + step_cost[k, i, m]
-                if g2 >= best_g.get(ke, math.inf):
-                    continue
-                best_g[ke] = g2
-                nodes.append((e, n, (int(k), int(i), int(m)), g2))
-                heapq.heappush(heap, (g2 + hw * c[k, i, m], g2, len(nodes) - 1))
+            k, i, m = np.nonzero(ok)
+            kb = keys(end[k, i, m])
+            g2 = g + step_cost[k, i, m]
+            sel = np.flatnonzero(~closed[kb] & (g2 < best_g[kb]))
+            if not len(sel):
+                continue
+            # several successors may share a bin: keep the cheapest of each
+            sel = sel[np.argsort(g2[sel], kind="stable")]
+            _, first = np.unique(kb[sel], return_index=True)
+            sel = sel[first]
+            best_g[kb[sel]] = g2[sel]
+            new = len(sel)
+            if count + new > cap:
+                cap = 2 * (count + new)
+                poses, bins = np.resize(poses, (cap, 3)), np.resize(bins, cap)
+                parents, moves = np.resize(parents, cap), np.resize(moves, (cap, 3))
+            ids = np.arange(count, count + new)
+            ks, is_, ms = k[sel], i[sel], m[sel]
+            poses[ids] = end[ks, is_, ms]
+            bins[ids], parents[ids] = kb[sel], n
+            moves[ids] = np.column_stack([ks, is_, ms])
+            count += new
+            f = g2[sel] + hw * c[ks, is_, ms]
+            for item in zip(f.tolist(), g2[sel].tolist(), ids.tolist()):
+                heapq.heappush(heap, item)
         raise PlanningError(f"complete search exhausted the gait lattice ({len(expanded)}"
                             " expansions): no sequence of gaits reaches the goal")
 
@@ -286,8 +311,18 @@ class Planner:
         pose = np.asarray(pose0, dtype=float)
         for si, (gait, n) in enumerate(merged):
             steps.append(PlanStep(gait.name, int(n)))
-            for c in range(1, n + 1):
-                q = se2.compose(pose, se2.power(gait.motion, c))
-                poses.append(PlannedPose(si, c, float(q[0]), float(q[1]), float(math.degrees(q[2]))))
-            pose = se2.compose(pose, se2.power(gait.motion, n))
+            run = se2.compose(pose, _cycles(gait.motion, n))      # (n, 3): after each cycle
+            poses += [PlannedPose(si, c + 1, float(x), float(y), float(math.degrees(t)))
+                      for c, (x, y, t) in enumerate(run.tolist())]
+            pose = run[-1]
         return steps, poses
+
+
+def _cycles(motion, n: int) -> np.ndarray:
+    """Body-frame poses after cycles 1..n of one gait: se2.power for every count at once."""
+    dx, dy, dth = motion
+    c = np.arange(1, n + 1)
+    if abs(dth) < 1e-12:
+        return np.column_stack([c * dx, c * dy, np.zeros(n)])
+    z = complex(dx, dy) * (1 - np.exp(1j * c * dth)) / (1 - np.exp(1j * dth))
+    return np.column_stack([z.real, z.imag, se2.wrap_angle(c * dth)])
