@@ -45,9 +45,8 @@ class CostMap:
         iy, ix = self.cell_of(x_cm, y_cm)
         h, w = self.shape
         inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        out = np.ones(np.shape(iy), dtype=bool)
-        out[inside] = self.occupied[iy[inside], ix[inside]]
-        return out
+        flat = np.where(inside, iy * w + ix, 0)
+        return ~inside | self.occupied.ravel()[flat]
 
     def centres(self):
         """World coordinates of the cell centres, as two [iy, ix] arrays."""

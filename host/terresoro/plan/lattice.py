@@ -53,6 +53,14 @@ class Lattice:
     max_step_cm: float          # most displacement of any single cycle
 
     @property
+    def flat_samples(self) -> np.ndarray:
+        """All sample points, rotation ones first, as one (P, 2) array (cached)."""
+        if not hasattr(self, "_flat"):
+            self._flat = np.concatenate([self.rot_samples.reshape(-1, 2),
+                                         self.trans_samples.reshape(-1, 2)])
+        return self._flat
+
+    @property
     def shape(self):
         return self.cycles.shape
 
@@ -92,25 +100,25 @@ def build_lattice(library: GaitLibrary, n_t: int, sample_cm: float) -> Lattice:
                    np.broadcast_to(length, cycles.shape).copy(), max_step)
 
 
-def to_world(pose, xy: np.ndarray) -> np.ndarray:
-    """Body-frame points (..., 2) at pose (x, y, theta_rad) -> world points (..., 2)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    out = np.empty_like(xy)
-    out[..., 0] = pose[0] + c * xy[..., 0] - s * xy[..., 1]
-    out[..., 1] = pose[1] + s * xy[..., 0] + c * xy[..., 1]
-    return out
-
-
 def successors(lattice: Lattice, pose, occupied_at):
     """End poses (world) of all successors of pose, and which of them are collision-free.
 
     occupied_at(x, y) is the vectorised c-space test. A successor is free when every sample
     of its rotation prefix and of its translation run, up to its end, is free.
     """
-    rot_hit = occupied_at(*np.moveaxis(to_world(pose, lattice.rot_samples), -1, 0)).any(axis=-1)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    pts = lattice.flat_samples                      # rotation samples, then translation ones
+    hit = occupied_at(pose[0] + c * pts[:, 0] - s * pts[:, 1],
+                      pose[1] + s * pts[:, 0] + c * pts[:, 1])
+    n_rot = lattice.rot_samples.shape[0] * lattice.rot_samples.shape[1]
+    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)
+    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)
     rot_ok = np.concatenate([[True], np.cumprod(~rot_hit).astype(bool)])          # (K+1,)
-    t_hit = occupied_at(*np.moveaxis(to_world(pose, lattice.trans_samples), -1, 0)).any(axis=-1)
     t_ok = np.cumprod(~t_hit, axis=-1).astype(bool)                               # (K+1, d, N_T)
     ok = t_ok & rot_ok[:, None, None]
-    end = se2.compose(np.asarray(pose, dtype=float), lattice.end)
+    e = lattice.end
+    end = np.empty_like(e)
+    end[..., 0] = pose[0] + c * e[..., 0] - s * e[..., 1]
+    end[..., 1] = pose[1] + s * e[..., 0] + c * e[..., 1]
+    end[..., 2] = se2.wrap_angle(pose[2] + e[..., 2])
     return end, ok
