@@ -98,9 +98,9 @@ def add_commands(sub) -> None:
                    help="simulated camera resolution relative to the world image (1 = 1920x1080)")
     p.add_argument("--primitives", action="append",
                    help="primitives CSV of the simulator's truth model (default data/primitives/terresoro-ns.csv)")
-    p.add_argument("--replan-threshold-cm", type=float, default=4.0,
+    p.add_argument("--replan-threshold-cm", type=float, default=3.0,
                    help="replan at a gait switch when the position error exceeds this (inf: never)")
-    p.add_argument("--replan-every", type=int, default=0, help="also replan every N gait cycles (0: off)")
+    p.add_argument("--replan-every", type=int, default=10, help="also replan every N gait cycles (0: off)")
     p.add_argument("--search", choices=("complete", "greedy"), help="planner search (default: the world's)")
     p.add_argument("--lost-timeout-s", type=float, default=20.0, help="give up when the robot is lost this long")
     p.add_argument("--max-sim-s", type=float, default=1800.0, help="give up after this much (simulated) time")

@@ -37,8 +37,8 @@ class LoopFailure(Exception):
 
 @dataclass
 class LoopConfig:
-    replan_threshold_cm: float = 4.0     # at a gait switch; inf: never for error
-    replan_every: int = 0                # gait cycles; 0: off
+    replan_threshold_cm: float = 3.0     # at a gait switch; inf: never for error
+    replan_every: int = 10               # gait cycles; 0: off
     search: str | None = None            # planner search (None: the world's)
     max_replans: int = 60
     lost_stop_s: float = 0.5             # no pose this long: stop the limbs

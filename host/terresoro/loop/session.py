@@ -39,8 +39,8 @@ class Options:
     fps: float = 30.0
     camera_scale: float = 1.0
     primitives: list | None = None
-    replan_threshold_cm: float = 4.0
-    replan_every: int = 0
+    replan_threshold_cm: float = 3.0
+    replan_every: int = 10
     search: str | None = None
     lost_timeout_s: float = 20.0
     max_duration_s: float = 1800.0
@@ -49,11 +49,14 @@ class Options:
     report: bool = True
     progress: bool = True
     start: tuple | None = None          # sim: true start pose (default: the world's)
+    goal: tuple | None = None           # override the world's goal (x_cm, y_cm)
 
 
 def run(opts: Options) -> dict:
     try:
         world = load_world(opts.world)
+        if opts.goal is not None or opts.start is not None:
+            world = world.with_task(start=opts.start, goal=opts.goal)
     except (WorldError, OSError) as exc:
         raise SessionError(str(exc)) from None
     lib_path = opts.gaits or (SIM_LIBRARY if opts.sim else gaitlib.DEFAULT_LIBRARY)

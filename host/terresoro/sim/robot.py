@@ -15,6 +15,7 @@ events see the robot move smoothly.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -53,6 +54,8 @@ class SimRobot:
         self.drives = ["F" if (state >> (3 - i)) & 1 else "C" for i in range(4)]
         self.current: Transition | None = None    # the transition in progress (or last one)
         self.history: list[Transition] = []       # every transition, completed or in progress
+        self._t0s: list[int] = []
+        self.start_pose = self.pose.copy()
         self._group_t: int | None = None           # firmware time of the limb changes being read
         self.last_t_ms = 0
         self.states_reported: list[tuple[int, int]] = []   # the trace's own S lines
@@ -96,6 +99,7 @@ class SimRobot:
         tr = Transition(t, self.state, new, self.pose.copy(), delta, t + self.transition_ms)
         self.current = tr
         self.history.append(tr)
+        self._t0s.append(t)
         self.state = new
 
     def _complete_until(self, t_ms: int, cut: bool = False) -> None:
@@ -119,11 +123,14 @@ class SimRobot:
             self._complete_until(self.current.t1_ms)
 
     def pose_at(self, t_ms: float) -> np.ndarray:
-        """True pose (x_cm, y_cm, theta_rad) at t_ms (>= the last completed transition)."""
+        """True pose (x_cm, y_cm, theta_rad) at t_ms, anywhere in what has been fed."""
         self.advance_to(t_ms)
-        tr = self.current
-        if tr is None or t_ms <= tr.t0_ms:
-            return self.pose.copy() if tr is None else tr.start.copy()
+        k = bisect.bisect_right(self._t0s, t_ms) - 1
+        if k < 0:
+            return self.start_pose.copy()
+        tr = self.history[k]
+        if t_ms >= tr.t1_ms:
+            return tr.end
         return interpolate(tr.start, tr.delta, (t_ms - tr.t0_ms) / (tr.t1_ms - tr.t0_ms))
 
     def velocity_at(self, t_ms: float) -> tuple[float, float, float]:

@@ -1,0 +1,126 @@
+"""The simulated robot: state from the firmware's limb trace, motion from the truth model."""
+import math
+
+import numpy as np
+import pytest
+
+from terresoro import gaitlib, primitives, se2
+from terresoro.link import NativeFirmware, RobotLink
+from terresoro.link.native import parse_trace
+from terresoro.localize.robot import load_robot
+from terresoro.plan.world import load_world
+from terresoro.sim.characterize import FirmwareRunner
+from terresoro.sim.collision import CollisionChecker
+from terresoro.sim.motion import TruthModel
+from terresoro.sim.robot import SimRobot
+from terresoro.sim.trace import TraceTail
+
+# One T1 cycle (0010 -> 1110 -> 0000) after the start, as the native firmware writes it.
+TRACE = """# terresoro limb trace v1
+0 L 0 C
+0 L 1 C
+0 L 2 C
+0 L 3 C
+460 S 2
+460 L 2 F
+910 S 14
+910 L 0 F
+910 L 1 F
+1360 S 0
+1360 L 0 R
+1360 L 1 R
+1360 L 2 R
+1410 L 0 C
+1410 L 1 C
+1410 L 2 C
+"""
+
+
+@pytest.fixture(scope="module")
+def truth_mean():
+    return TruthModel(seed=0, noise=0.0)
+
+
+def test_states_follow_the_limb_outputs(truth_mean):
+    robot = SimRobot(truth_mean, (10.0, 20.0, 0.0))
+    robot.feed(parse_trace(TRACE))
+    robot.flush()
+    assert [(t.t0_ms, t.from_state, t.to_state) for t in robot.history] == [
+        (460, 0, 2), (910, 2, 14), (1360, 14, 0)]
+    # The R -> C change at 1410 is no change of curl state: no fourth transition.
+    assert robot.state == 0
+    assert robot.states_reported == [(460, 2), (910, 14), (1360, 0)]
+
+
+def test_noise_free_motion_is_the_chain_of_edge_means(truth_mean):
+    robot = SimRobot(truth_mean, (10.0, 20.0, 30.0))
+    robot.feed(parse_trace(TRACE))
+    end = robot.pose_at(1810)            # the last transition completes 450 ms after 1360
+    expected = np.array([10.0, 20.0, math.radians(30.0)])
+    for e in (primitives.edge_index(0, 2), primitives.edge_index(2, 14), primitives.edge_index(14, 0)):
+        expected = se2.compose(expected, truth_mean.model.mean[e])
+    assert np.allclose(end, expected, atol=1e-9)
+
+
+def test_pose_is_interpolated_inside_a_transition(truth_mean):
+    robot = SimRobot(truth_mean, (0.0, 0.0, 0.0))
+    robot.feed(parse_trace(TRACE))
+    robot.advance_to(460)
+    d = truth_mean.model.mean[primitives.edge_index(0, 2)]
+    assert np.allclose(robot.pose_at(460), [0, 0, 0])
+    assert np.allclose(robot.pose_at(460 + 225), se2.compose([0, 0, 0], 0.5 * d))
+    assert np.allclose(robot.pose_at(910), d)     # completed when the next state starts
+
+
+def test_interrupted_transition_counts_whole(truth_mean):
+    robot = SimRobot(truth_mean, (0.0, 0.0, 0.0))
+    robot.feed(parse_trace("0 L 2 F\n100 L 2 C\n"))   # 0 -> 2, released after 100 ms
+    robot.flush()
+    d = truth_mean.model.mean[primitives.edge_index(0, 2)]
+    assert robot.history[0].t1_ms == 100
+    assert np.allclose(robot.history[1].start, d)
+
+
+def test_draws_are_seeded_and_reproducible():
+    recs = parse_trace(TRACE)
+    ends = []
+    for seed in (7, 7, 8):
+        robot = SimRobot(TruthModel(seed=seed), (0.0, 0.0, 0.0))
+        robot.feed(recs)
+        ends.append(robot.pose_at(5000))
+    assert np.array_equal(ends[0], ends[1])
+    assert not np.allclose(ends[0], ends[2])
+
+
+def test_trace_tail_keeps_partial_lines(tmp_path):
+    p = tmp_path / "trace.txt"
+    p.write_text("0 L 0 C\n460 S")
+    tail = TraceTail(p)
+    assert tail.read() == [(0, "L", (0, "C"))]
+    with open(p, "a") as f:
+        f.write(" 2\n460 L 2 F\n")
+    assert tail.read() == [(460, "S", (2,)), (460, "L", (2, "F"))]
+
+
+def test_collisions_use_the_raw_obstacles_and_the_body():
+    world = load_world("worlds/world1.yaml")
+    check = CollisionChecker(world, load_robot(None).body)
+    assert not check.hits((20.0, 62.0, math.radians(90)), 0)        # the world's start
+    # Hub 9 cm left of the first wall's face: an uncurled limb pointing at it reaches 11 cm.
+    ys, xs = np.nonzero(world.obstacle_mask[:, :700])
+    wall_left = (xs.min() + 0.5) * world.resolution_cm
+    y_mid = world.size_cm[1] - (ys.mean() + 0.5) * world.resolution_cm
+    assert check.hits((wall_left - 9.0, y_mid, 0.0), 0)
+    # Curling the limb that points at the wall (limb 2 points to +x) keeps it clear.
+    assert not check.hits((wall_left - 9.0, y_mid, 0.0), 0b0010)
+
+
+def test_characterization_through_the_real_firmware_measures_the_truth_model():
+    lib = gaitlib.load_library(gaitlib.DEFAULT_LIBRARY)
+    truth = TruthModel(seed=0, noise=0.0)
+    runner = FirmwareRunner(truth, lib, speed=100)
+    states = list(lib["T1"].states) * 3 + [lib["T1"].states[0]]
+    poses = runner(states)
+    assert poses.shape == (len(states), 3)
+    per_cycle = se2.between(poses[0], poses[3])
+    assert np.allclose(per_cycle, truth.mean_cycle(lib["T1"].states), atol=1e-9)
