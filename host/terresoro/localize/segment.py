@@ -62,7 +62,6 @@ class MarkerSegmenter:
         c = cents[1:][keep] + (x0, y0)
         return Blobs(c.astype(float), areas[keep])
 
-
     def find_whole(self, frame, max_regions: int = 24) -> Blobs:
         """Blobs anywhere in the frame, found cheaply: a colour mask of every other pixel picks
         the regions worth looking at (a quarter of the work of the full-resolution mask), then
@@ -72,18 +71,21 @@ class MarkerSegmenter:
         if self.expected_area_px < 60:
             return self.find(frame)
         h, w = frame.shape[:2]
-        small = frame[::2, ::2]
+        small = cv2.resize(frame, (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)  # every other pixel
         m = cv2.inRange(cv2.cvtColor(small, cv2.COLOR_BGR2HSV), self.low, self.high)
-        n, _, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_32S)
-        # Generous gate at half resolution: a quarter of the area, noise and aliasing.
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        keep = np.flatnonzero((areas >= 0.25 * self.min_area / 4) & (areas <= 2 * self.max_area / 4))
-        if len(keep) > max_regions:
+        # Outer contours are much cheaper than labelling the whole mask; they only pick regions.
+        contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        lo, hi = 0.25 * self.min_area / 4, 2 * self.max_area / 4   # generous, at half resolution
+        regions = []
+        for c in contours:
+            x, y, bw, bh = cv2.boundingRect(c)
+            if lo <= cv2.countNonZero(m[y:y + bh, x:x + bw]) <= hi:
+                regions.append((x, y, bw, bh))
+        if len(regions) > max_regions:
             return self.find(frame)
         pad = 4
         centroids, found = [], []
-        for i in keep + 1:
-            x, y, bw, bh = stats[i, :4]
+        for x, y, bw, bh in regions:
             win = (max(0, 2 * x - pad), max(0, 2 * y - pad),
                    min(w, 2 * (x + bw) + pad), min(h, 2 * (y + bh) + pad))
             b = self.find(frame, win)
