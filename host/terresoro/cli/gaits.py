@@ -28,8 +28,7 @@ def add_commands(subparsers) -> None:
     e.add_argument("--trials", type=int, default=1, help="number of circuits (the paper ran 5)")
     e.add_argument("--start", type=int, default=None, help="start state (default: random per trial)")
     e.add_argument("--out", help="write the circuits as JSON here (default: print them)")
-    e.add_argument("--model", nargs="+", metavar="PRIMITIVES_CSV",
-                   help="run the tours on the model learned from these primitives (a model, not a robot)")
+    _add_runner_args(e, "the tours")
     e.add_argument("--out-primitives", help="primitives CSV of the tours that were run")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_euler)
@@ -74,9 +73,8 @@ def add_commands(subparsers) -> None:
     c.add_argument("--library", required=True, help="gait library JSON to characterize")
     c.add_argument("--out", required=True, help="characterized gait library JSON to write")
     c.add_argument("--cycles", type=int, default=120, help="cycles per gait (the paper ran 120)")
-    c.add_argument("--model", nargs="+", metavar="PRIMITIVES_CSV",
-                   help="run on the model learned from these primitives (characterizes the model, not a robot)")
-    c.add_argument("--seed", type=int, default=0, help="random seed of the model runner")
+    _add_runner_args(c, "the gaits")
+    c.add_argument("--seed", type=int, default=0, help="random seed of the model or the simulator's truth")
     c.add_argument("--no-progress", action="store_true", help="no progress bars")
     c.set_defaults(func=cmd_characterize)
 
@@ -88,6 +86,55 @@ def add_commands(subparsers) -> None:
 
 
 # ---- helpers -------------------------------------------------------------------------------
+
+def _add_runner_args(p, what: str) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--model", nargs="+", metavar="PRIMITIVES_CSV",
+                   help=f"run {what} on the model learned from these primitives (a model, not a robot)")
+    g.add_argument("--sim", action="store_true",
+                   help=f"run {what} on the simulated robot: the native firmware's limb trace replayed "
+                        "into the simulator's truth model (poses at rest, no camera)")
+    p.add_argument("--truth", nargs="+", metavar="PRIMITIVES_CSV",
+                   help="with --sim: the primitives of the simulator's truth model (default: its own)")
+    p.add_argument("--speed", type=int, default=100, help="with --sim: firmware speed-up (default 100)")
+
+
+def _runner(args, seed: int):
+    """(runner, what it runs on) for --model or --sim; CommandError if neither is given."""
+    if args.truth and not args.sim:
+        raise CommandError("--truth goes with --sim")
+    if args.model:
+        from terresoro.gaits.characterize import ModelRunner
+        runner = ModelRunner(_learn(args.model), np.random.default_rng(seed))
+        return runner, f"{runner.describes} learned from {', '.join(args.model)} (seed {seed})"
+    if args.sim:
+        try:
+            from terresoro.gaitlib import DEFAULT_LIBRARY
+            from terresoro.sim.characterize import FirmwareRunner
+            from terresoro.sim.motion import TruthModel
+        except ImportError as exc:
+            raise CommandError(f"the simulator is not available ({exc})") from None
+        from terresoro.link import FirmwareNotFound, find_binary
+        try:
+            find_binary()
+        except FirmwareNotFound as exc:
+            raise CommandError(str(exc)) from None
+        truth = TruthModel(args.truth, seed=seed)
+        # Ad-hoc state sequences do not use the firmware's gait table, so the handshake checks
+        # the library the native firmware was built with (the repo's default), whatever is run.
+        runner = FirmwareRunner(truth, DEFAULT_LIBRARY, speed=args.speed)
+        return runner, f"{FirmwareRunner.describes}, truth from {truth.source} (seed {seed})"
+    raise CommandError("needs a runner: --model PRIMITIVES_CSV (the learned model) or --sim (the simulated "
+                       "robot); running on the real robot is not wired yet, see docs/gait-synthesis.md")
+
+
+def _run(runner, states, on_step=None):
+    try:
+        return runner(states, on_step=on_step)
+    except Exception as exc:    # the simulator's firmware/link errors, as one line
+        if isinstance(exc, CommandError):
+            raise
+        raise CommandError(f"running {len(states)} states failed: {type(exc).__name__}: {exc}") from None
 
 def _learn(paths):
     from terresoro.primitives import PrimitivesError, learn, read_many
@@ -116,12 +163,20 @@ def cmd_euler(args) -> int:
         raise CommandError("--trials must be >= 1")
     if args.start is not None and not 0 <= args.start <= 15:
         raise CommandError(f"--start must be a state 0..15, got {args.start}")
-    if args.out_primitives and not args.model:
-        raise CommandError("--out-primitives needs a runner: --model PRIMITIVES_CSV "
-                           "(running tours on the robot is not wired yet, see docs/gait-synthesis.md)")
+    run = bool(args.model or args.sim)
+    if args.out_primitives and not run:
+        _runner(args, args.seed)          # raises: which runner to use
+    if args.sim and args.start == 0:
+        raise CommandError("--start 0 with --sim: the simulated robot starts at rest in state 0, so the "
+                           "circuit's first state must be another one")
     circuits = []
     for k in range(args.trials):
-        c = euler_circuit(seed=args.seed + k, start=args.start)
+        start = args.start
+        if start is None and args.sim:
+            # The robot rests in state 0 before the tour, and the first pose is the one reached by
+            # moving into the first state: draw the start among 1..15.
+            start = int(np.random.default_rng(args.seed + k).integers(1, 16))
+        c = euler_circuit(seed=args.seed + k, start=start)
         check_circuit(c)
         circuits.append(c)
     doc = {"format": "terresoro-euler-circuits/1", "seed": args.seed, "trials": [
@@ -129,23 +184,21 @@ def cmd_euler(args) -> int:
     if args.out:
         Path(args.out).write_text(json.dumps(doc) + "\n")
         print(f"wrote {args.trials} circuit(s) of 241 states to {args.out}")
-    elif not args.model:
+    elif not run:
         for t in doc["trials"]:
             print(f"trial {t['trial']} (seed {t['seed']}): {' '.join(map(str, t['states']))}")
-    if args.model:
-        from terresoro.gaits.characterize import ModelRunner
-        model = _learn(args.model)
-        runner = ModelRunner(model, np.random.default_rng(args.seed))
+    if run:
+        runner, what = _runner(args, args.seed)
         tables = []
         for k, c in enumerate(circuits):
-            bar = ProgressBar(len(c) - 1, f"tour {k + 1}/{len(circuits)}", enabled=not args.no_progress)
-            poses = runner(c, on_step=bar)
+            bar = ProgressBar(len(c), f"tour {k + 1}/{len(circuits)}", enabled=not args.no_progress)
+            poses = _run(runner, c, on_step=bar)
             bar.close()
             tables.append(primitives_from_poses(c, poses, trial=k + 1))
         table = PrimitivesTable.concat(tables)
         table.comments = [f"TerreSoRo (4 limbs, 16 states, 240 edges), {args.trials} Euler-cycle trials run on "
-                          f"the MODEL learned from {', '.join(args.model)} (not a robot); seeds {args.seed}.."
-                          f"{args.seed + args.trials - 1}",
+                          f"{'the MODEL' if args.model else 'the SIMULATED robot'}: {what}; circuit seeds "
+                          f"{args.seed}..{args.seed + args.trials - 1}",
                           "units: dx_cm, dy_cm in the body frame of the from-state pose; dtheta_rad "
                           "counter-clockwise positive"]
         out = args.out_primitives or "primitives.csv"
@@ -223,22 +276,16 @@ def cmd_synthesize(args) -> int:
 
 def cmd_characterize(args) -> int:
     from terresoro.gaitlib import GaitLibraryError, load_library
-    from terresoro.gaits.characterize import ModelRunner, characterize_library
+    from terresoro.gaits.characterize import characterize_library
     if args.cycles < 2:
         raise CommandError(f"--cycles must be >= 2 (a covariance needs two cycles), got {args.cycles}")
     try:
         lib = load_library(args.library)
     except GaitLibraryError as exc:
         raise CommandError(str(exc)) from None
-    if not args.model:
-        raise CommandError("characterize needs a runner: --model PRIMITIVES_CSV (running gaits on the "
-                           "robot or the simulator is not wired yet, see docs/gait-synthesis.md)")
-    model = _learn(args.model)
-    runner = ModelRunner(model, np.random.default_rng(args.seed))
-    out, _ = characterize_library(lib, runner, args.cycles,
-                                  provenance=f"{runner.describes} learned from {', '.join(args.model)} "
-                                             f"(seed {args.seed})",
-                                  progress=_progress(not args.no_progress))
+    runner, what = _runner(args, args.seed)
+    out, _ = characterize_library(lib, lambda states, on_step=None: _run(runner, states, on_step), args.cycles,
+                                  provenance=what, progress=_progress(not args.no_progress))
     out.save(args.out)
     load_library(args.out)
     for g in out.gaits:
