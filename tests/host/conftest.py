@@ -7,7 +7,7 @@
         fw = start_firmware(speed=50, watchdog_ms=1000)
         fw.port, fw.trace, fw.read_trace(), fw.kill()
 
-The binary is `.pio/build/native/program` (or $TERRESORO_FIRMWARE). If it is missing the
+The binary is `.pio/build/native/terresoro-firmware` (or $TERRESORO_FIRMWARE). If it is missing the
 fixture FAILS with the command that builds it: these tests never pass without the firmware.
 """
 from __future__ import annotations

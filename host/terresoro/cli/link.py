@@ -28,7 +28,7 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("firmware-sim", help="run the native firmware on a pty and print the port")
     p.add_argument("--binary", help="native firmware program (default: $TERRESORO_FIRMWARE or"
-                                    " .pio/build/native/program)")
+                                    " .pio/build/native/terresoro-firmware)")
     p.add_argument("--speed", type=float, help="firmware ms per wall ms (default: the program's, 1)")
     p.add_argument("--trace", help="write the limb/state trace to this file")
     p.add_argument("--watchdog-ms", type=int, help="watchdog timeout, firmware ms (0 = off)")

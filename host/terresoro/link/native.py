@@ -1,6 +1,6 @@
 """NativeFirmware: the firmware's native build run as a process that serves a pty.
 
-The native program (`.pio/build/native/program`) is the real firmware with a host HAL: with
+The native program (`.pio/build/native/terresoro-firmware`) is the real firmware with a host HAL: with
 `--pty` it opens a pseudo-terminal, prints one line `PTY /dev/pts/N` and serves it until
 SIGTERM. Anything that takes a serial port (RobotLink, `terresoro send`) can then talk to it as
 to the robot. The simulator, `terresoro firmware-sim` and the tests use this class.
@@ -19,7 +19,7 @@ from pathlib import Path
 from terresoro.link.errors import FirmwareNotFound, LinkError
 
 REPO = Path(__file__).resolve().parents[3]
-DEFAULT_BINARY = REPO / ".pio" / "build" / "native" / "program"
+DEFAULT_BINARY = REPO / ".pio" / "build" / "native" / "terresoro-firmware"
 ENV_VAR = "TERRESORO_FIRMWARE"
 BUILD_HINT = "make firmware   (from the repo root; it runs scripts/pio run -e native)"
 _PTY_LINE = re.compile(r"^PTY (\S+)\s*$")
