@@ -128,7 +128,10 @@ def cmd_localize(args):
                     break
                 index, t_s, frame = item
                 t0 = time.perf_counter()
-                est = localizer.update(frame, t_s)
+                try:
+                    est = localizer.update(frame, t_s)
+                except ValueError as exc:      # e.g. a grey-scale frame: no colour to track
+                    raise CommandError(f"frame {index}: {exc}") from None
                 spent += time.perf_counter() - t0
                 n += 1
                 counts[est.status] += 1

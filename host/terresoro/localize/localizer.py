@@ -68,7 +68,7 @@ class Localizer:
 
     def __init__(self, robot: Robot, to_world, camera: CameraModel | None = None, *,
                  gate_cm: float = 1.3, fit_tol_cm: float = 0.25, acquire_tol_cm: float = 0.25,
-                 window_margin_cm: float = 4.0, max_candidates: int = 16,
+                 window_margin_cm: float = 4.0, max_candidates: int = 24,
                  partial_area_frac: float = 0.85):
         self.robot = robot
         self._to_world = to_world
