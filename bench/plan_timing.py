@@ -5,14 +5,14 @@
 Grids: the authors' 336 x 336 cells of 0.67 cm (our ~204 x 115 cm worlds padded with free space
 to 225 x 225 cm, so the cell count matches theirs), the worlds as they are at 0.67 cm, and 1 mm
 cells. Baseline, measured in the same run: the cost-to-go (Dijkstra) of the open field at the
-authors' grid; other times are also printed as multiples of it. Times are medians of repeats.
+authors' grid; replans are also printed as multiples of it. Times are the best of several
+repeats (the machine is shared: the best is the least disturbed by other work).
 A *replan* is cost-to-go + search (the cost map is built once per world); target < 20 ms at the
 authors' grid.
 """
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from dataclasses import replace
@@ -49,7 +49,7 @@ def timed(fn, repeats):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+    return min(times), out
 
 
 def run(world, library, cell_cm, repeats):
