@@ -25,22 +25,34 @@ static void clear_queues(exec_t *e)
     e->pending = PEND_NONE;
 }
 
-static void push_steps(exec_t *e, const exec_step_t *s, uint16_t n)
+void exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles)
 {
-    uint16_t i;
-    for (i = 0; i < n; i++) {
-        e->steps[(e->step_head + e->step_count) % TSR_MAX_STEPS] = s[i];
-        e->step_count++;
-    }
+    exec_step_t *s;
+    if (e->step_count >= TSR_MAX_STEPS) return; /* exec_check said it fits; never overrun */
+    s = &e->steps[(e->step_head + e->step_count) % TSR_MAX_STEPS];
+    s->gait = gait;
+    s->cycles = cycles;
+    e->step_count++;
 }
 
-static void push_states(exec_t *e, const uint8_t *s, uint16_t n)
+void exec_push_state(exec_t *e, uint8_t state)
 {
     uint16_t i;
-    for (i = 0; i < n; i++) {
-        e->states[(e->st_head + e->st_count) % TSR_MAX_STATES] = s[i];
-        e->st_count++;
-    }
+    uint8_t *b;
+    if (e->st_count >= TSR_MAX_STATES) return;
+    i = (uint16_t)((e->st_head + e->st_count) % TSR_MAX_STATES);
+    b = &e->states[i >> 1];
+    *b = (i & 1) ? (uint8_t)((*b & 0x0F) | (state << 4)) : (uint8_t)((*b & 0xF0) | (state & 0x0F));
+    e->st_count++;
+}
+
+static uint8_t pop_state(exec_t *e)
+{
+    uint16_t i = e->st_head;
+    uint8_t b = e->states[i >> 1];
+    e->st_head = (uint16_t)((e->st_head + 1) % TSR_MAX_STATES);
+    e->st_count--;
+    return (i & 1) ? (uint8_t)(b >> 4) : (uint8_t)(b & 0x0F);
 }
 
 static void release_all(exec_t *e, uint32_t t)
@@ -63,6 +75,7 @@ void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx
     e->t_state = now;
     e->next_run = RUN_KIND_IDLE;
     e->next_plan_id = 0;
+    e->start_now = 0;
     clear_queues(e);
 }
 
@@ -93,12 +106,8 @@ static void enter_next(exec_t *e, uint32_t t)
         if (e->step_count == 0) { finish(e, t); return; }
         enter(e, gait_state(e->steps[e->step_head].gait, e->state_pos), t);
     } else if (e->run == RUN_KIND_STATES) {
-        uint8_t s;
         if (e->st_count == 0) { finish(e, t); return; }
-        s = e->states[e->st_head];
-        e->st_head = (uint16_t)((e->st_head + 1) % TSR_MAX_STATES);
-        e->st_count--;
-        enter(e, s, t);
+        enter(e, pop_state(e), t);
     }
 }
 
@@ -176,41 +185,38 @@ uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t
     return EXEC_OK;
 }
 
-void exec_commit(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
-                 const exec_step_t *steps, const uint8_t *states, uint16_t n, uint32_t now)
+void exec_begin(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode, uint32_t now)
 {
-    uint8_t kind = is_states ? RUN_KIND_STATES : RUN_KIND_GAITS;
-    if (mode == MODE_APPEND) {
-        if (is_states) push_states(e, states, n);
-        else push_steps(e, steps, n);
-        return;
-    }
+    e->start_now = 0;
+    if (mode == MODE_APPEND) return;
     if (mode == MODE_REPLACE_NOW || e->run == RUN_KIND_IDLE) {
         if (e->run != RUN_KIND_IDLE) emit(e, EV_STOPPED, now, STOPR_REPLACED);
         clear_queues(e);
-        if (is_states) push_states(e, states, n);
-        else push_steps(e, steps, n);
-        e->next_run = kind;
-        e->next_plan_id = plan_id;
-        switch_to_next(e);
-        /* The new run starts now; limbs go straight from the old state to the new one. */
-        enter_next(e, now);
-        return;
-    }
-    /* REPLACE_AFTER_CYCLE / _STEP: keep only what runs now, queue the new content behind it. */
-    if (e->run == RUN_KIND_GAITS) {
-        if (e->step_count > 1) e->step_count = 1;
-        e->pending = (mode == MODE_REPLACE_AFTER_CYCLE) ? PEND_CYCLE : PEND_STEP;
+        e->start_now = 1;
     } else {
-        e->pending = PEND_STATE; /* a state sequence switches after its current state */
+        /* REPLACE_AFTER_CYCLE / _STEP: keep only what runs now, queue the new run behind it. */
+        if (e->run == RUN_KIND_GAITS) {
+            if (e->step_count > 1) e->step_count = 1;
+            e->pending = (mode == MODE_REPLACE_AFTER_CYCLE) ? PEND_CYCLE : PEND_STEP;
+        } else {
+            e->pending = PEND_STATE; /* a state sequence switches after its current state */
+            e->step_head = 0;
+            e->step_count = 0;
+        }
+        e->st_head = 0;
+        e->st_count = 0;
     }
-    e->st_head = 0;
-    e->st_count = 0;
-    if (e->run == RUN_KIND_STATES) { e->step_head = 0; e->step_count = 0; }
-    if (is_states) push_states(e, states, n);
-    else push_steps(e, steps, n);
-    e->next_run = kind;
+    e->next_run = is_states ? RUN_KIND_STATES : RUN_KIND_GAITS;
     e->next_plan_id = plan_id;
+}
+
+void exec_end(exec_t *e, uint32_t now)
+{
+    if (!e->start_now) return;
+    e->start_now = 0;
+    switch_to_next(e);
+    /* The new run starts now; limbs go straight from the old state to the new one. */
+    enter_next(e, now);
 }
 
 void exec_stop(exec_t *e, uint8_t reason, uint32_t now)

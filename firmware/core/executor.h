@@ -60,6 +60,7 @@ typedef struct {
     uint8_t pending;      /* 0, or the boundary: 1 = cycle, 2 = step, 3 = state */
     uint8_t next_run;
     uint32_t next_plan_id;
+    uint8_t start_now;    /* between exec_begin and exec_end: the new run starts at once */
 } exec_t;
 
 void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx, uint32_t now);
@@ -68,9 +69,14 @@ void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx
  * now? Returns EXEC_OK or an error code, with *detail as the protocol documents it. */
 uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
                    uint16_t n, uint32_t *detail);
-/* Commit what exec_check accepted. steps / states point at the staged, validated content. */
-void exec_commit(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
-                 const exec_step_t *steps, const uint8_t *states, uint16_t n, uint32_t now);
+/* Commit what exec_check accepted, in three calls: exec_begin (drops or truncates what runs,
+ * as the mode says), one exec_push_* per step or state, exec_end (starts the new run if it
+ * starts now). The firmware decodes the command a second time to feed exec_push_*, so no
+ * staging copy of a plan is ever held in RAM. */
+void exec_begin(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode, uint32_t now);
+void exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles);
+void exec_push_state(exec_t *e, uint8_t state);
+void exec_end(exec_t *e, uint32_t now);
 
 /* Release all limbs at once, drop everything queued, report STOPPED(reason) if running. */
 void exec_stop(exec_t *e, uint8_t reason, uint32_t now);

@@ -3,9 +3,17 @@
 #include "cobs.h"
 #include "crc16.h"
 #include "gaits.h"
-#include "pb_decode.h"
-#include "pb_encode.h"
+#include "pbreader.h"
+#include "pbwriter.h"
 #include "terresoro.pb.h"
+
+/* Messages are read by pbreader and written by pbwriter (see their headers for why not nanopb's
+ * runtime); the field numbers and enums are nanopb's generated terresoro.pb.h.
+ *
+ * Outgoing messages are small except Info and Status; those are built in the receive buffer
+ * (the command that asked for them has been read completely). Everything else is built on the
+ * stack in a buffer of this size. */
+#define SMALL_MSG 48
 
 /* ---- sending ---------------------------------------------------------------------------- */
 
@@ -15,127 +23,118 @@ static void hal_sink(void *ctx, const uint8_t *data, size_t len)
     hal->write(hal->ctx, data, len);
 }
 
-/* Frame msg[0..len) (there must be 2 spare bytes after it for the CRC) and write it out. */
-static void send_frame(fw_t *fw, uint8_t *msg, size_t len)
+/* Frame w's message (the buffer has 2 spare bytes after cap for the CRC) and write it out. */
+static void send_frame(fw_t *fw, pbw_t *w)
 {
     static const uint8_t zero = 0;
-    uint16_t crc = crc16_ccitt_false(msg, len);
-    msg[len] = (uint8_t)(crc & 0xFF);
-    msg[len + 1] = (uint8_t)(crc >> 8);
-    cobs_encode_to(msg, len + 2, hal_sink, (void *)fw->hal);
+    uint16_t crc;
+    if (w->overflow) return; /* never send a truncated message */
+    crc = crc16_ccitt_false(w->buf, w->len);
+    w->buf[w->len] = (uint8_t)(crc & 0xFF);
+    w->buf[w->len + 1] = (uint8_t)(crc >> 8);
+    cobs_encode_to(w->buf, w->len + 2, hal_sink, (void *)fw->hal);
     fw->hal->write(fw->hal->ctx, &zero, 1);
-}
-
-static void send_envelope(fw_t *fw, const terresoro_Envelope *env, uint8_t *buf, size_t cap)
-{
-    pb_ostream_t os = pb_ostream_from_buffer(buf, cap - 2);
-    if (pb_encode(&os, terresoro_Envelope_fields, env)) send_frame(fw, buf, os.bytes_written);
 }
 
 static void on_exec_event(void *ctx, const exec_event_t *ev)
 {
     fw_t *fw = (fw_t *)ctx;
-    uint8_t buf[terresoro_Event_size + 8];
-    terresoro_Envelope env = terresoro_Envelope_init_zero;
-    env.which_body = terresoro_Envelope_event_tag;
-    env.body.event.kind = (terresoro_EventKind)ev->kind;
-    env.body.event.time_ms = ev->time_ms;
-    env.body.event.plan_id = ev->plan_id;
-    env.body.event.step_index = ev->step_index;
-    env.body.event.cycle_index = ev->cycle_index;
-    env.body.event.state = ev->state;
-    env.body.event.reason = (terresoro_StopReason)ev->reason;
-    send_envelope(fw, &env, buf, sizeof buf);
+    uint8_t buf[SMALL_MSG + 2];
+    pbw_t w;
+    size_t m;
+    pbw_init(&w, buf, SMALL_MSG);
+    m = pbw_begin(&w, terresoro_Envelope_event_tag);
+    pbw_uint32(&w, terresoro_Event_kind_tag, ev->kind);
+    pbw_uint32(&w, terresoro_Event_time_ms_tag, ev->time_ms);
+    pbw_uint32(&w, terresoro_Event_plan_id_tag, ev->plan_id);
+    pbw_uint32(&w, terresoro_Event_step_index_tag, ev->step_index);
+    pbw_uint32(&w, terresoro_Event_cycle_index_tag, ev->cycle_index);
+    pbw_uint32(&w, terresoro_Event_state_tag, ev->state);
+    pbw_uint32(&w, terresoro_Event_reason_tag, ev->reason);
+    pbw_end(&w, m);
+    send_frame(fw, &w);
 }
 
-static void load_gait_info(uint8_t g, terresoro_GaitInfo *gi)
+/* Info.gaits straight from the flash table; gaits that would not fit in the reply buffer are
+ * left out (the library hash still covers them all, so a host notices). */
+static void write_gaits(pbw_t *w)
 {
-    uint8_t k;
-    memset(gi, 0, sizeof *gi);
-    gait_name(g, gi->name);
-    gi->states.size = gait_len(g);
-    for (k = 0; k < gi->states.size; k++) gi->states.bytes[k] = gait_state(g, k);
-}
-
-/* How many gaits Info can list without overflowing the reply buffer (the library hash still
- * covers them all). Decided before encoding: nanopb sizes a submessage in a first pass and
- * the second pass must produce the same bytes. */
-static uint8_t gaits_that_fit(void)
-{
-    /* everything in Info but the gaits, plus envelope, CRC and margin */
-    size_t used = 2 + 6 + 80 + 8; /* Info without gaits: at most ~72 bytes */
-    uint8_t g;
+    uint8_t g, k;
     for (g = 0; g < gait_count(); g++) {
-        terresoro_GaitInfo gi;
-        size_t size = 0;
-        load_gait_info(g, &gi);
-        pb_get_encoded_size(&size, terresoro_GaitInfo_fields, &gi);
-        if (used + size + 2 > TSR_RX_BUF) break;
-        used += size + 2;
+        char name[GAIT_NAME_MAX + 1];
+        uint8_t states[GAIT_STATES_MAX];
+        uint8_t n = gait_len(g);
+        size_t m;
+        /* room for this gait and for the fields after it (board, clock_speed) */
+        if (w->len + 2 + 2 + GAIT_NAME_MAX + 2 + n + 24 > w->cap) break;
+        gait_name(g, name);
+        for (k = 0; k < n && k < GAIT_STATES_MAX; k++) states[k] = gait_state(g, k);
+        m = pbw_begin(w, terresoro_Info_gaits_tag);
+        pbw_string(w, terresoro_GaitInfo_name_tag, name);
+        pbw_bytes(w, terresoro_GaitInfo_states_tag, states, k);
+        pbw_end(w, m);
     }
-    return g;
 }
 
-/* Info.gaits, encoded straight from the flash table. */
-static bool encode_gaits(pb_ostream_t *stream, const pb_field_t *field, void *const *arg)
+static void write_info(fw_t *fw, pbw_t *w)
 {
-    uint8_t g, n = (uint8_t)(uintptr_t)*arg;
-    for (g = 0; g < n; g++) {
-        terresoro_GaitInfo gi;
-        load_gait_info(g, &gi);
-        if (!pb_encode_tag_for_field(stream, field)) return false;
-        if (!pb_encode_submessage(stream, terresoro_GaitInfo_fields, &gi)) return false;
-    }
-    return true;
+    size_t m = pbw_begin(w, terresoro_Envelope_info_tag);
+    pbw_string(w, terresoro_Info_firmware_version_tag, TSR_VERSION);
+    pbw_fixed32(w, terresoro_Info_library_hash_tag, gait_library_hash());
+    pbw_uint32(w, terresoro_Info_transition_ms_tag, fw->exec.transition_ms);
+    pbw_uint32(w, terresoro_Info_max_steps_tag, TSR_MAX_STEPS);
+    pbw_uint32(w, terresoro_Info_max_states_tag, TSR_MAX_STATES);
+    pbw_uint32(w, terresoro_Info_max_frame_tag, FW_MAX_PAYLOAD);
+    pbw_uint32(w, terresoro_Info_watchdog_ms_tag, fw->watchdog_ms);
+    write_gaits(w);
+    pbw_string(w, terresoro_Info_board_tag, TSR_BOARD_NAME);
+    pbw_uint32(w, terresoro_Info_clock_speed_tag, fw->clock_speed);
+    pbw_end(w, m);
 }
 
-static void fill_info(fw_t *fw, terresoro_Info *info)
-{
-    strncpy(info->firmware_version, TSR_VERSION, sizeof info->firmware_version - 1);
-    info->library_hash = gait_library_hash();
-    info->transition_ms = fw->exec.transition_ms;
-    info->max_steps = TSR_MAX_STEPS;
-    info->max_states = TSR_MAX_STATES;
-    info->max_frame = FW_MAX_PAYLOAD;
-    info->watchdog_ms = fw->watchdog_ms;
-    info->gaits.funcs.encode = encode_gaits;
-    info->gaits.arg = (void *)(uintptr_t)gaits_that_fit();
-    strncpy(info->board, TSR_BOARD_NAME, sizeof info->board - 1);
-    info->clock_speed = fw->clock_speed;
-}
-
-static void fill_status(fw_t *fw, terresoro_Status *st)
+static void write_status(fw_t *fw, pbw_t *w)
 {
     const exec_t *e = &fw->exec;
-    st->time_ms = fw->hal->millis(fw->hal->ctx);
-    st->run = (terresoro_RunState)e->run;
-    st->plan_id = e->plan_id;
-    st->step_index = e->step_index;
-    st->cycle_index = e->cycle_index;
-    st->state = e->state;
-    st->queued = exec_queued(e);
-    st->frames_ok = fw->counters.frames_ok;
-    st->frames_bad_crc = fw->counters.frames_bad_crc;
-    st->frames_undecodable = fw->counters.frames_undecodable;
-    st->frames_too_long = fw->counters.frames_too_long;
-    st->stack_free = fw->hal->stack_free ? fw->hal->stack_free(fw->hal->ctx) : 0;
+    size_t m = pbw_begin(w, terresoro_Envelope_status_tag);
+    pbw_uint32(w, terresoro_Status_time_ms_tag, fw->hal->millis(fw->hal->ctx));
+    pbw_uint32(w, terresoro_Status_run_tag, e->run);
+    pbw_uint32(w, terresoro_Status_plan_id_tag, e->plan_id);
+    pbw_uint32(w, terresoro_Status_step_index_tag, e->step_index);
+    pbw_uint32(w, terresoro_Status_cycle_index_tag, e->cycle_index);
+    pbw_uint32(w, terresoro_Status_state_tag, e->state);
+    pbw_uint32(w, terresoro_Status_queued_tag, exec_queued(e));
+    pbw_uint32(w, terresoro_Status_frames_ok_tag, fw->counters.frames_ok);
+    pbw_uint32(w, terresoro_Status_frames_bad_crc_tag, fw->counters.frames_bad_crc);
+    pbw_uint32(w, terresoro_Status_frames_undecodable_tag, fw->counters.frames_undecodable);
+    pbw_uint32(w, terresoro_Status_frames_too_long_tag, fw->counters.frames_too_long);
+    pbw_uint32(w, terresoro_Status_stack_free_tag,
+               fw->hal->stack_free ? fw->hal->stack_free(fw->hal->ctx) : 0);
+    pbw_end(w, m);
 }
 
-/* Replies are encoded into the receive buffer: the command in it has been fully read. */
 static void send_reply(fw_t *fw, uint32_t seq, uint8_t tag, uint8_t error, uint32_t detail)
 {
-    terresoro_Envelope env = terresoro_Envelope_init_zero;
-    env.seq = seq;
-    env.which_body = tag;
-    if (tag == terresoro_Envelope_nack_tag) {
-        env.body.nack.error = (terresoro_Error)error;
-        env.body.nack.detail = detail;
-    } else if (tag == terresoro_Envelope_info_tag) {
-        fill_info(fw, &env.body.info);
+    uint8_t small[SMALL_MSG + 2];
+    pbw_t w;
+    size_t m;
+    if (tag == terresoro_Envelope_info_tag || tag == terresoro_Envelope_status_tag)
+        pbw_init(&w, fw->rx, sizeof fw->rx - 2);
+    else
+        pbw_init(&w, small, SMALL_MSG); /* keeps the command in fw->rx for its second pass */
+    pbw_uint32(&w, terresoro_Envelope_seq_tag, seq);
+    if (tag == terresoro_Envelope_info_tag) {
+        write_info(fw, &w);
     } else if (tag == terresoro_Envelope_status_tag) {
-        fill_status(fw, &env.body.status);
+        write_status(fw, &w);
+    } else {
+        m = pbw_begin(&w, tag);
+        if (tag == terresoro_Envelope_nack_tag) {
+            pbw_uint32(&w, terresoro_Nack_error_tag, error);
+            pbw_uint32(&w, terresoro_Nack_detail_tag, detail);
+        }
+        pbw_end(&w, m);
     }
-    send_envelope(fw, &env, fw->rx, sizeof fw->rx);
+    send_frame(fw, &w);
 }
 
 static void send_nack0(fw_t *fw, uint8_t error, uint32_t detail)
@@ -143,101 +142,117 @@ static void send_nack0(fw_t *fw, uint8_t error, uint32_t detail)
     send_reply(fw, 0, terresoro_Envelope_nack_tag, error, detail);
 }
 
-/* ---- decoding callbacks: straight into the staging area --------------------------------- */
+/* ---- decoding ----------------------------------------------------------------------------------
+ * A Plan or StateSequence is read twice from the receive buffer: the first pass validates and
+ * counts (nothing changes), the second, run only once the command is accepted, feeds the
+ * executor's queue directly. No staging copy is kept. */
 
-static void stage_fail(fw_t *fw, uint8_t error, uint32_t detail)
+#define UNDECODABLE 0xFF /* check_error value: malformed protobuf */
+
+static void check_fail(fw_t *fw, uint8_t error, uint32_t detail)
 {
-    if (fw->stage_error) return; /* report the first problem */
-    fw->stage_error = error;
-    fw->stage_detail = detail;
+    if (fw->check_error) return; /* report the first problem */
+    fw->check_error = error;
+    fw->check_detail = detail;
 }
 
-/* Step.gait: at most GAIT_NAME_MAX characters are kept; a longer name cannot be in the
- * library, so it is read past and reported as an unknown gait rather than as undecodable. */
-static bool decode_gait_name(pb_istream_t *stream, const pb_field_t *field, void **arg)
-{
-    char *name = (char *)*arg;
-    size_t n = stream->bytes_left;
-    (void)field;
-    if (n > GAIT_NAME_MAX) {
-        name[0] = '\x01'; /* matches no gait: names are printable */
-        name[1] = 0;
-        return pb_read(stream, NULL, n);
-    }
-    if (!pb_read(stream, (pb_byte_t *)name, n)) return false;
-    name[n] = 0;
-    return true;
-}
+/* A malformed field of the given wire type, or the wrong type for a known field. */
+static int want(const pbr_field_t *f, uint8_t wire_type) { return f->wire_type == wire_type; }
 
-static bool decode_step(pb_istream_t *stream, const pb_field_t *field, void **arg)
+static void read_step(fw_t *fw, pbr_t r)
 {
-    fw_t *fw = (fw_t *)*arg;
-    terresoro_Step step = terresoro_Step_init_zero;
+    pbr_field_t f;
     char name[GAIT_NAME_MAX + 1];
-    uint16_t index = fw->stage_n;
-    int g;
-    (void)field;
+    uint32_t cycles = 0;
+    uint16_t index = fw->check_n++;
+    int k, g;
     name[0] = 0;
-    step.gait.funcs.decode = decode_gait_name;
-    step.gait.arg = name;
-    if (!pb_decode(stream, terresoro_Step_fields, &step)) return false;
-    if (index >= TSR_MAX_STEPS) {
-        stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_MAX_STEPS);
-        return true;
-    }
-    fw->stage_n++;
-    g = gait_find(name);
-    if (g < 0) stage_fail(fw, terresoro_Error_ERROR_UNKNOWN_GAIT, index);
-    else if (step.cycles == 0 || step.cycles > 0xFFFF)
-        stage_fail(fw, terresoro_Error_ERROR_INVALID_CYCLES, index);
-    else {
-        fw->stage.steps[index].gait = (uint8_t)g;
-        fw->stage.steps[index].cycles = (uint16_t)step.cycles;
-    }
-    return true;
-}
-
-static bool decode_states(pb_istream_t *stream, const pb_field_t *field, void **arg)
-{
-    fw_t *fw = (fw_t *)*arg;
-    (void)field;
-    /* bytes fields arrive in one call; read them in small pieces to keep the stack small */
-    while (stream->bytes_left) {
-        uint8_t chunk[16];
-        size_t i, n = stream->bytes_left < sizeof chunk ? stream->bytes_left : sizeof chunk;
-        if (!pb_read(stream, chunk, n)) return false;
-        for (i = 0; i < n; i++) {
-            uint16_t index = fw->stage_n;
-            if (index >= TSR_CHUNK_STATES) {
-                stage_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_CHUNK_STATES);
-                continue;
+    while ((k = pbr_next(&r, &f)) > 0) {
+        if (f.field == terresoro_Step_gait_tag) {
+            size_t n = (size_t)(f.sub.end - f.sub.p);
+            if (!want(&f, 2)) break;
+            if (n > GAIT_NAME_MAX) {
+                name[0] = '\x01'; /* cannot be a library name: reported as an unknown gait */
+                n = 1;
+            } else {
+                memcpy(name, f.sub.p, n);
             }
-            if (chunk[i] > 15) stage_fail(fw, terresoro_Error_ERROR_INVALID_STATE, index);
-            fw->stage.states[index] = chunk[i];
-            fw->stage_n++;
+            name[n] = 0;
+        } else if (f.field == terresoro_Step_cycles_tag) {
+            if (!want(&f, 0)) break;
+            cycles = f.value;
         }
     }
-    return true;
+    if (k != 0) { check_fail(fw, UNDECODABLE, 0); return; }
+    if (index >= TSR_MAX_STEPS) { check_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_MAX_STEPS); return; }
+    g = gait_find(name);
+    if (g < 0) check_fail(fw, terresoro_Error_ERROR_UNKNOWN_GAIT, index);
+    else if (cycles == 0 || cycles > 0xFFFF) check_fail(fw, terresoro_Error_ERROR_INVALID_CYCLES, index);
+    else if (fw->committing) exec_push_step(&fw->exec, (uint8_t)g, (uint16_t)cycles);
 }
 
-/* Called by nanopb before a oneof member is decoded: install the inner callbacks. */
-static bool install_callbacks(pb_istream_t *stream, const pb_field_t *field, void **arg)
+static void read_states(fw_t *fw, pbr_t r)
 {
-    fw_t *fw = (fw_t *)*arg;
-    (void)stream;
-    fw->stage_n = 0;
-    fw->stage_error = 0;
-    fw->stage_detail = 0;
-    if (field->tag == terresoro_Envelope_plan_tag) {
-        terresoro_Plan *p = (terresoro_Plan *)field->pData;
-        p->steps.funcs.decode = decode_step;
-        p->steps.arg = fw;
-    } else if (field->tag == terresoro_Envelope_states_tag) {
-        terresoro_StateSequence *s = (terresoro_StateSequence *)field->pData;
-        s->states.funcs.decode = decode_states;
-        s->states.arg = fw;
+    for (; r.p < r.end; r.p++) {
+        uint16_t index = fw->check_n++;
+        if (index >= TSR_CHUNK_STATES) check_fail(fw, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_CHUNK_STATES);
+        else if (*r.p > 15) check_fail(fw, terresoro_Error_ERROR_INVALID_STATE, index);
+        else if (fw->committing) exec_push_state(&fw->exec, *r.p);
     }
-    return true;
+}
+
+/* Plan and StateSequence share their first two fields (plan_id = 1, mode = 2); field 3 is
+ * the steps or the states. */
+static void read_run(fw_t *fw, pbr_t r, uint8_t is_states, uint32_t *plan_id, uint32_t *mode)
+{
+    pbr_field_t f;
+    int k;
+    fw->check_n = 0;
+    fw->check_error = 0;
+    fw->check_detail = 0;
+    *plan_id = 0;
+    *mode = 0;
+    while ((k = pbr_next(&r, &f)) > 0) {
+        if (f.field == terresoro_Plan_plan_id_tag) {
+            if (!want(&f, 0)) break;
+            *plan_id = f.value;
+        } else if (f.field == terresoro_Plan_mode_tag) {
+            if (!want(&f, 0)) break;
+            *mode = f.value;
+        } else if (f.field == terresoro_Plan_steps_tag) {
+            if (!want(&f, 2)) break;
+            if (is_states) read_states(fw, f.sub);
+            else read_step(fw, f.sub);
+        }
+    }
+    if (k != 0) check_fail(fw, UNDECODABLE, 0);
+}
+
+typedef struct {
+    uint32_t seq;
+    uint32_t body;   /* field number of the oneof member, 0 if none */
+    pbr_t msg;       /* its bytes */
+} envelope_t;
+
+static int read_envelope(const uint8_t *buf, size_t n, envelope_t *env)
+{
+    pbr_t r;
+    pbr_field_t f;
+    int k;
+    pbr_init(&r, buf, n);
+    env->seq = 0;
+    env->body = 0;
+    while ((k = pbr_next(&r, &f)) > 0) {
+        if (f.field == terresoro_Envelope_seq_tag) {
+            if (!want(&f, 0)) return 0;
+            env->seq = f.value;
+        } else if (f.field >= terresoro_Envelope_hello_tag && f.field <= terresoro_Envelope_status_tag) {
+            if (!want(&f, 2) || !pbr_check(f.sub)) return 0;
+            env->body = f.field; /* a oneof: the last member on the wire wins */
+            env->msg = f.sub;
+        }
+    }
+    return k == 0;
 }
 
 /* ---- commands ----------------------------------------------------------------------------- */
@@ -253,32 +268,40 @@ static void reply(fw_t *fw, uint32_t seq, uint8_t tag, uint8_t error, uint32_t d
     send_reply(fw, seq, tag, error, detail);
 }
 
-/* Plan or StateSequence: everything validated before anything changes. */
-static void run_command(fw_t *fw, uint32_t seq, uint8_t is_states, uint32_t plan_id, uint32_t mode)
+/* Plan or StateSequence. */
+static void run_command(fw_t *fw, const envelope_t *env, uint8_t is_states)
 {
-    uint32_t detail = 0;
+    uint32_t detail = 0, plan_id, mode;
     uint8_t err;
-    if (fw->stage_error) {
-        reply(fw, seq, terresoro_Envelope_nack_tag, fw->stage_error, fw->stage_detail);
+    read_run(fw, env->msg, is_states, &plan_id, &mode);
+    if (fw->check_error == UNDECODABLE) {
+        fw->counters.frames_undecodable++;
+        fw->counters.frames_ok--; /* counted as read in handle_frame; it was not */
+        send_nack0(fw, terresoro_Error_ERROR_UNDECODABLE, 0);
+        return;
+    }
+    if (fw->check_error) {
+        reply(fw, env->seq, terresoro_Envelope_nack_tag, fw->check_error, fw->check_detail);
         return;
     }
     err = mode > MODE_APPEND ? (uint8_t)EXEC_BAD_MODE
-                             : exec_check(&fw->exec, is_states, plan_id, (uint8_t)mode, fw->stage_n, &detail);
+                             : exec_check(&fw->exec, is_states, plan_id, (uint8_t)mode, fw->check_n, &detail);
     if (err) {
-        reply(fw, seq, terresoro_Envelope_nack_tag, err, detail);
+        reply(fw, env->seq, terresoro_Envelope_nack_tag, err, detail);
         return;
     }
-    /* The Ack goes out before the events the new plan causes (STOPPED, STATE_ENTERED). The
-     * staging area is separate from the receive buffer the Ack is encoded into. */
-    reply(fw, seq, terresoro_Envelope_ack_tag, 0, 0);
-    exec_commit(&fw->exec, is_states, plan_id, (uint8_t)mode, fw->stage.steps, fw->stage.states,
-                fw->stage_n, now_ms(fw));
+    /* The Ack goes out before the events the new plan causes (STOPPED, STATE_ENTERED). */
+    reply(fw, env->seq, terresoro_Envelope_ack_tag, 0, 0);
+    exec_begin(&fw->exec, is_states, plan_id, (uint8_t)mode, now_ms(fw));
+    fw->committing = 1;
+    read_run(fw, env->msg, is_states, &plan_id, &mode); /* the same bytes, now for real */
+    fw->committing = 0;
+    exec_end(&fw->exec, now_ms(fw));
 }
 
 static void handle_frame(fw_t *fw, uint8_t *buf, size_t n)
 {
-    terresoro_Envelope env = terresoro_Envelope_init_zero;
-    pb_istream_t is;
+    envelope_t env;
     uint16_t crc;
     uint32_t seq;
 
@@ -288,27 +311,22 @@ static void handle_frame(fw_t *fw, uint8_t *buf, size_t n)
         return;
     }
     crc = (uint16_t)(buf[n - 2] | (buf[n - 1] << 8));
-    if (crc != crc16_ccitt_false(buf, n - 2)) {
+    n -= 2;
+    if (crc != crc16_ccitt_false(buf, n)) {
         fw->counters.frames_bad_crc++;
         send_nack0(fw, terresoro_Error_ERROR_BAD_CRC, 0);
         return;
     }
     fw->last_host_ms = now_ms(fw); /* any valid frame feeds the watchdog */
 
-    env.cb_body.funcs.decode = install_callbacks;
-    env.cb_body.arg = fw;
-    fw->stage_n = 0;
-    fw->stage_error = 0;
-    is = pb_istream_from_buffer(buf, n - 2);
-    if (!pb_decode(&is, terresoro_Envelope_fields, &env)) {
+    if (!read_envelope(buf, n, &env)) {
         fw->counters.frames_undecodable++;
         send_nack0(fw, terresoro_Error_ERROR_UNDECODABLE, 0);
         return;
     }
     fw->counters.frames_ok++;
     seq = env.seq;
-    if (seq == 0 || env.which_body < terresoro_Envelope_hello_tag ||
-        env.which_body > terresoro_Envelope_get_status_tag) {
+    if (seq == 0 || env.body < terresoro_Envelope_hello_tag || env.body > terresoro_Envelope_get_status_tag) {
         send_reply(fw, seq, terresoro_Envelope_nack_tag, terresoro_Error_ERROR_NOT_A_COMMAND, 0);
         return;
     }
@@ -318,7 +336,7 @@ static void handle_frame(fw_t *fw, uint8_t *buf, size_t n)
         send_reply(fw, seq, fw->last_reply, fw->last_error, fw->last_detail);
         return;
     }
-    switch (env.which_body) {
+    switch (env.body) {
     case terresoro_Envelope_hello_tag:
         reply(fw, seq, terresoro_Envelope_info_tag, 0, 0);
         break;
@@ -328,19 +346,25 @@ static void handle_frame(fw_t *fw, uint8_t *buf, size_t n)
     case terresoro_Envelope_ping_tag:
         reply(fw, seq, terresoro_Envelope_ack_tag, 0, 0);
         break;
-    case terresoro_Envelope_configure_tag:
-        fw->watchdog_ms = env.body.configure.watchdog_ms;
+    case terresoro_Envelope_configure_tag: {
+        pbr_field_t f;
+        pbr_t r = env.msg;
+        uint32_t wd = 0;
+        while (pbr_next(&r, &f) > 0)
+            if (f.field == terresoro_Configure_watchdog_ms_tag && f.wire_type == 0) wd = f.value;
+        fw->watchdog_ms = wd;
         reply(fw, seq, terresoro_Envelope_ack_tag, 0, 0);
         break;
+    }
     case terresoro_Envelope_stop_tag:
         reply(fw, seq, terresoro_Envelope_ack_tag, 0, 0);
         exec_stop(&fw->exec, STOPR_HOST, now_ms(fw));
         break;
     case terresoro_Envelope_plan_tag:
-        run_command(fw, seq, 0, env.body.plan.plan_id, (uint32_t)env.body.plan.mode);
+        run_command(fw, &env, 0);
         break;
     case terresoro_Envelope_states_tag:
-        run_command(fw, seq, 1, env.body.states.plan_id, (uint32_t)env.body.states.mode);
+        run_command(fw, &env, 1);
         break;
     }
 }
@@ -369,19 +393,17 @@ static void end_of_frame(fw_t *fw)
 void fw_init(fw_t *fw, const fw_hal_t *hal, uint32_t clock_speed)
 {
     uint32_t now = hal->millis(hal->ctx);
+    exec_event_t boot;
     memset(fw, 0, sizeof *fw);
     fw->hal = hal;
     fw->clock_speed = clock_speed;
     fw->watchdog_ms = TSR_WATCHDOG_MS;
     fw->last_host_ms = now;
-    exec_init(&fw->exec, hal, on_exec_event, fw, now);
-    {
-        exec_event_t ev;
-        memset(&ev, 0, sizeof ev);
-        ev.kind = EV_BOOT;
-        ev.time_ms = now;
-        on_exec_event(fw, &ev);
-    }
+    exec_init(&fw->exec, hal, on_exec_event, fw, now); /* all limbs coast, idle */
+    memset(&boot, 0, sizeof boot);
+    boot.kind = EV_BOOT;
+    boot.time_ms = now;
+    on_exec_event(fw, &boot);
 }
 
 void fw_set_watchdog(fw_t *fw, uint32_t watchdog_ms) { fw->watchdog_ms = watchdog_ms; }
@@ -413,11 +435,11 @@ void fw_poll(fw_t *fw)
 
 size_t fw_frame(const uint8_t *msg, size_t len, uint8_t *out, size_t cap)
 {
-    /* Tools and tests only: builds the same bytes send_frame writes. */
+    /* Tools and tests only (the board never calls it, so its buffer costs no RAM there). */
     uint8_t tmp[TSR_RX_BUF + 2];
     uint16_t crc;
     size_t n;
-    if (len + 2 > sizeof tmp) return 0;
+    if (len > TSR_RX_BUF) return 0;
     memcpy(tmp, msg, len);
     crc = crc16_ccitt_false(msg, len);
     tmp[len] = (uint8_t)(crc & 0xFF);

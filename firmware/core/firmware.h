@@ -43,14 +43,11 @@ typedef struct fw {
     uint8_t last_error;
     uint32_t last_detail;
 
-    /* Staging for the command being decoded: validated here, committed only when whole. */
-    union {
-        exec_step_t steps[TSR_MAX_STEPS];
-        uint8_t states[TSR_CHUNK_STATES];
-    } stage;
-    uint16_t stage_n;
-    uint8_t stage_error;
-    uint32_t stage_detail;
+    /* The command being decoded: first problem found, items counted, second pass running. */
+    uint16_t check_n;
+    uint8_t check_error;
+    uint8_t committing;
+    uint32_t check_detail;
 } fw_t;
 
 void fw_init(fw_t *fw, const fw_hal_t *hal, uint32_t clock_speed);
@@ -58,8 +55,8 @@ void fw_rx(fw_t *fw, const uint8_t *data, size_t len);
 void fw_poll(fw_t *fw);
 void fw_set_watchdog(fw_t *fw, uint32_t watchdog_ms);
 
-/* Encode one envelope-less frame helper for tools/tests: COBS(msg + CRC) + 0x00 into out.
- * Returns the frame length, or 0 if it does not fit. */
+/* For tools and tests: COBS(msg + CRC-16 LE) + 0x00 into out; the frame length, or 0 if it
+ * does not fit (out needs len + len/254 + 4 bytes at least). */
 size_t fw_frame(const uint8_t *msg, size_t len, uint8_t *out, size_t cap);
 
 #ifdef __cplusplus
