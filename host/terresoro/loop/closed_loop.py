@@ -212,6 +212,14 @@ class ClosedLoop:
                               " cm outside the goal radius")
         if hasattr(self.rig, "catch_up"):
             self.rig.catch_up()    # planning took wall time: drop the frames that went stale
+        cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(steps)
+        if len(steps) > cap:
+            # The firmware holds cap steps; the loop replans when they are done ("plan_ended"),
+            # so only the steps that fit are sent (and tracked).
+            self.log.write("plan_truncated", t_s, steps=len(steps), sent=cap)
+            steps = steps[:cap]
+            plan.steps = plan.steps[:cap]
+            plan.poses = [p for p in plan.poses if p.step < cap]
         self.s.plan_id = self.rig.link.send_plan(steps, mode="now")
         self.s.plan, self.s.plan_t0, self.s.plan_no = plan, t_s, self.s.plan_no + 1
         self.s.cycles_since_plan = 0

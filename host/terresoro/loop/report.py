@@ -62,7 +62,7 @@ def write_report(path, world, records, summary) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (cm)")
     ax.set_ylabel("y (cm)")
-    verdict = "reached" if summary.get("reached") else f"FAILED: {summary.get('failure')}"
+    verdict = "reached" if summary.get("reached") else f"FAILED: {str(summary.get('failure'))[:60]}"
     ax.set_title(f"{world.name}: {verdict}; {summary.get('replans', 0)} replans, "
                  f"{summary.get('collisions', 0)} collisions", fontsize=10)
     ax.legend(loc="lower right", fontsize=7, framealpha=0.85)
