@@ -14,7 +14,7 @@ from terresoro.loop import session
 from terresoro.sim.harness import CameraFault
 
 SCALE = 0.4
-SHORT_GOALS = {"world1": (22.0, 78.0), "world2": (44.0, 24.0), "world3": (36.0, 84.0)}
+SHORT_GOALS = {"world1": (22.0, 78.0), "world2": (28.0, 36.0), "world3": (36.0, 84.0)}
 
 
 def run(tmp_path, world="world1", **kw):
