@@ -259,3 +259,17 @@ def test_lattice_without_gaits_of_a_kind_is_refused():
     doc["gaits"] = [g for g in doc["gaits"] if g["kind"] == "translation"]
     with pytest.raises(PlanningError, match="needs a rotation gait"):
         Planner(world("open"), parse_library(doc))
+
+
+def test_minimal_library_one_rotation_one_translation(planners):
+    # any library with a rotation gait and a translation gait: here only R and T1
+    doc = LIB.to_json()
+    doc["gaits"] = [g for g in doc["gaits"] if g["name"] in ("R", "T1")]
+    minimal = parse_library(doc)
+    p = Planner(world("world3"), minimal)
+    plan = p.plan(search="complete")
+    check_plan(p.world, plan, minimal)
+    assert {s.gait for s in plan.steps} == {"R", "T1"}
+    # the greedy search cannot aim with these two gaits and says so instead of looping
+    with pytest.raises(PlanningError, match="greedy search stuck"):
+        p.plan(search="greedy")
