@@ -59,23 +59,34 @@ class MarkerSegmenter:
         n, _, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_32S)
         areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
         keep = (areas >= self.min_area) & (areas <= self.max_area)
+        if window is not None:
+            # A blob cut by the window's edge (not the frame's) has a biased centroid: drop it;
+            # the whole blob is seen by the window that holds it, or by the next search.
+            fh, fw = frame.shape[:2]
+            bx, by = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
+            bx1, by1 = bx + stats[1:, cv2.CC_STAT_WIDTH], by + stats[1:, cv2.CC_STAT_HEIGHT]
+            h, w = m.shape
+            cut = (((bx == 0) & (x0 > 0)) | ((by == 0) & (y0 > 0))
+                   | ((bx1 == w) & (x0 + w < fw)) | ((by1 == h) & (y0 + h < fh)))
+            keep &= ~cut
         c = cents[1:][keep] + (x0, y0)
         return Blobs(c.astype(float), areas[keep])
 
     def find_whole(self, frame, max_regions: int = 24) -> Blobs:
-        """Blobs anywhere in the frame, found cheaply: a colour mask of every other pixel picks
-        the regions worth looking at (a quarter of the work of the full-resolution mask), then
-        each region is segmented at full resolution, so centroids are as precise as find()'s.
-        Falls back to find() on the whole frame when markers are too small to survive the
-        subsampling or the frame is full of the marker colour."""
-        if self.expected_area_px < 60:
-            return self.find(frame)
+        """Blobs anywhere in the frame, found cheaply: a colour mask (of every other pixel when
+        the markers are big enough to survive that: a quarter of the work) picks the regions
+        worth looking at by their outer contours, then each region is segmented at full
+        resolution by find(), so centroids are as precise as find()'s on the whole frame.
+        Falls back to find() on the whole frame when the frame is full of the marker colour."""
         h, w = frame.shape[:2]
-        small = cv2.resize(frame, (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)  # every other pixel
+        step = 2 if self.expected_area_px >= 60 else 1
+        small = frame if step == 1 else cv2.resize(frame, (w // 2, h // 2),
+                                                   interpolation=cv2.INTER_NEAREST)
         m = cv2.inRange(cv2.cvtColor(small, cv2.COLOR_BGR2HSV), self.low, self.high)
         # Outer contours are much cheaper than labelling the whole mask; they only pick regions.
         contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        lo, hi = 0.25 * self.min_area / 4, 2 * self.max_area / 4   # generous, at half resolution
+        lo = 0.25 * self.min_area / step ** 2            # generous: subsampling, noise
+        hi = 2 * self.max_area / step ** 2
         regions = []
         for c in contours:
             x, y, bw, bh = cv2.boundingRect(c)
@@ -86,8 +97,8 @@ class MarkerSegmenter:
         pad = 4
         centroids, found = [], []
         for x, y, bw, bh in regions:
-            win = (max(0, 2 * x - pad), max(0, 2 * y - pad),
-                   min(w, 2 * (x + bw) + pad), min(h, 2 * (y + bh) + pad))
+            win = (max(0, step * x - pad), max(0, step * y - pad),
+                   min(w, step * (x + bw) + pad), min(h, step * (y + bh) + pad))
             b = self.find(frame, win)
             centroids.append(b.centroids)
             found.append(b.areas)
