@@ -52,12 +52,27 @@ def power(delta, n: int):
     dx, dy, dth = (float(v) for v in delta)
     if n == 0:
         return np.zeros(3)
-    if abs(dth) < 1e-12:
-        return np.array([n * dx, n * dy, 0.0])
-    # Rotation by n*dth; translation is the geometric series sum_k R(k*dth) [dx, dy].
-    # sum_{k=0}^{n-1} e^{i k t} = (1 - e^{i n t}) / (1 - e^{i t})
-    z = complex(dx, dy) * (1 - np.exp(1j * n * dth)) / (1 - np.exp(1j * dth))
+    # Rotation by n*dth; translation is the geometric series sum_{k<n} R(k*dth) [dx, dy]
+    # = e^{i (n-1) dth / 2} * sin(n dth / 2) / sin(dth / 2) * (dx + i dy), a form that stays
+    # accurate for tiny dth (the textbook (1 - e^{i n t}) / (1 - e^{i t}) cancels badly there).
+    z = complex(dx, dy) * np.exp(0.5j * (n - 1) * dth) * _series_gain(n, dth)
     return np.array([z.real, z.imag, float(wrap_angle(n * dth))])
+
+
+def powers(delta, n: int) -> np.ndarray:
+    """(n, 3): delta composed with itself 1, 2, ..., n times (the pose after each cycle)."""
+    dx, dy, dth = (float(v) for v in delta)
+    c = np.arange(1, n + 1)
+    z = complex(dx, dy) * np.exp(0.5j * (c - 1) * dth) * _series_gain(c, dth)
+    return np.column_stack([z.real, z.imag, wrap_angle(c * dth)])
+
+
+def _series_gain(n, dth):
+    """sin(n dth / 2) / sin(dth / 2), its limit n where dth is 0 (n may be an array)."""
+    half = 0.5 * dth
+    if abs(math.sin(half)) < 1e-300:
+        return np.asarray(n, dtype=float)
+    return np.sin(np.asarray(n) * half) / math.sin(half)
 
 
 def rotation(theta) -> np.ndarray:

@@ -73,3 +73,17 @@ def test_power_equals_repeated_compose(delta, n):
 @pytest.mark.parametrize("n", [0, 1, 7])
 def test_power_of_pure_translation(n):
     assert np.allclose(se2.power([0.5, -0.25, 0.0], n), [0.5 * n, -0.25 * n, 0.0])
+
+
+def test_power_with_tiny_turn_does_not_cancel():
+    # (1 - e^{int}) / (1 - e^{it}) loses all digits at t = 1e-9; the closed form must not
+    assert np.allclose(se2.power([0.0, 1.0, 1e-9], 3), [-3e-9, 3.0, 3e-9], atol=1e-12)
+    assert np.allclose(se2.power([0.5, 0.0, 0.0], 4), [2.0, 0.0, 0.0])
+
+
+def test_powers_lists_every_cycle():
+    delta = [0.538, -0.015, math.radians(-2.37)]
+    got = se2.powers(delta, 25)
+    assert got.shape == (25, 3)
+    for n in (1, 2, 13, 25):
+        assert np.allclose(got[n - 1], se2.power(delta, n))

@@ -311,18 +311,9 @@ class Planner:
         pose = np.asarray(pose0, dtype=float)
         for si, (gait, n) in enumerate(merged):
             steps.append(PlanStep(gait.name, int(n)))
-            run = se2.compose(pose, _cycles(gait.motion, n))      # (n, 3): after each cycle
+            run = se2.compose(pose, se2.powers(gait.motion, n))      # (n, 3): after each cycle
             poses += [PlannedPose(si, c + 1, float(x), float(y), float(math.degrees(t)))
                       for c, (x, y, t) in enumerate(run.tolist())]
             pose = run[-1]
         return steps, poses
 
-
-def _cycles(motion, n: int) -> np.ndarray:
-    """Body-frame poses after cycles 1..n of one gait: se2.power for every count at once."""
-    dx, dy, dth = motion
-    c = np.arange(1, n + 1)
-    if abs(dth) < 1e-12:
-        return np.column_stack([c * dx, c * dy, np.zeros(n)])
-    z = complex(dx, dy) * (1 - np.exp(1j * c * dth)) / (1 - np.exp(1j * dth))
-    return np.column_stack([z.real, z.imag, se2.wrap_angle(c * dth)])
