@@ -25,6 +25,7 @@ firmware-avr: setup
 
 firmware-test: setup
 	@$(PIO) test -e native
+	@$(PIO) test -e native_sanitize
 
 host-test: firmware
 	@$(PYTEST) -q tests/host

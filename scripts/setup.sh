@@ -14,6 +14,7 @@ APT_PACKAGES=(
   gcc-avr avr-libc binutils-avr avrdude arduino-core-avr   # AVR toolchain and Arduino core
   libgtest-dev googletest                                  # firmware unit tests (native)
   nanopb dpkg-dev                                          # nanopb generator; apt-get source
+  clang-14 libclang-rt-14-dev                              # libFuzzer + ASan/UBSan (bench/fuzz_firmware.sh)
 )
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

@@ -440,7 +440,7 @@ size_t fw_frame(const uint8_t *msg, size_t len, uint8_t *out, size_t cap)
     uint16_t crc;
     size_t n;
     if (len > TSR_RX_BUF) return 0;
-    memcpy(tmp, msg, len);
+    if (len) memcpy(tmp, msg, len); /* an empty message may come with msg == NULL (UBSan) */
     crc = crc16_ccitt_false(msg, len);
     tmp[len] = (uint8_t)(crc & 0xFF);
     tmp[len + 1] = (uint8_t)(crc >> 8);
