@@ -82,6 +82,7 @@ void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx
 static void enter(exec_t *e, uint8_t state, uint32_t t)
 {
     const fw_hal_t *hal = e->limbs.hal;
+    limbs_poll(&e->limbs, t); /* pulses that ended before t come first, so outputs stay in time order */
     e->state = state;
     e->t_state = t;
     if (hal->state) hal->state(hal->ctx, state, t);
