@@ -11,7 +11,9 @@ floor): ms per frame and fps for
              finds the robot from nothing),
   lost       frames without the robot (whole-frame search that finds nothing),
   render     OverheadCamera.render (tether on), and with motion blur,
-each also as a ratio to the baseline measured in the same run. Then the pose error (tracking).
+each also as a ratio to the baseline measured in the same run (every figure is the best of three
+passes' medians, so load from other jobs on a shared machine disturbs it less). Then the pose
+error while tracking.
 """
 from __future__ import annotations
 
@@ -42,29 +44,34 @@ def per_frame_ms(fn, items, repeat=1):
 
 def run(size, s, n, robot):
     w, h = size
-    cam = OverheadCamera(robot, px_per_cm=s, size=size, target_cm=(0.8 * w / s, 0.8 * h / s), seed=1)
     truths = [(0.3 * w / s + 0.1 * k, 0.4 * h / s + 0.05 * k, 10.0 + 0.5 * k) for k in range(n)]
     low, high = np.array(robot.hsv_low, np.uint8), np.array(robot.hsv_high, np.uint8)
-    loc = Localizer(robot, s)
-    loc.update(cam.render(truths[0], t_s=16.0), 0.0)     # first fix, not timed
-    t_render, t_base, t_track, estimates, kept = [], [], [], [], []
-    # Frame by frame, as a closed loop would: render, baseline, localize (each timed alone);
-    # only a few frames are kept, for the whole-frame searches below.
-    for k, p in enumerate(truths):
-        t0 = time.perf_counter()
-        f = cam.render(p, state=(k // 14) % 16, t_s=16.0 + 2 * k / 30)
-        t1 = time.perf_counter()
-        cv2.inRange(cv2.cvtColor(f, cv2.COLOR_BGR2HSV), low, high)
-        t2 = time.perf_counter()
-        estimates.append(loc.update(f, k / 30))
-        t3 = time.perf_counter()
-        t_render.append(t1 - t0)
-        t_base.append(t2 - t1)
-        t_track.append(t3 - t2)
-        if len(kept) < 20:
-            kept.append(f)
     med = lambda v: float(np.median(v)) * 1e3
-    blur_ms = per_frame_ms(lambda p: cam.render(p, motion=(15.0, 5.0, 20.0)), truths[:30])
+    best = {"render": math.inf, "base": math.inf, "track": math.inf}
+    # Frame by frame, as a closed loop would: render, baseline, localize (each timed alone).
+    # The machine is shared, so the pass is repeated and each figure's best median is kept.
+    for rep in range(3):
+        cam = OverheadCamera(robot, px_per_cm=s, size=size, target_cm=(0.8 * w / s, 0.8 * h / s),
+                             seed=1)
+        loc = Localizer(robot, s)
+        loc.update(cam.render(truths[0], t_s=16.0), 0.0)     # first fix, not timed
+        t_render, t_base, t_track, estimates, kept = [], [], [], [], []
+        for k, p in enumerate(truths):
+            t0 = time.perf_counter()
+            f = cam.render(p, state=(k // 14) % 16, t_s=16.0 + 2 * k / 30)
+            t1 = time.perf_counter()
+            cv2.inRange(cv2.cvtColor(f, cv2.COLOR_BGR2HSV), low, high)
+            t2 = time.perf_counter()
+            estimates.append(loc.update(f, k / 30))
+            t3 = time.perf_counter()
+            t_render.append(t1 - t0)
+            t_base.append(t2 - t1)
+            t_track.append(t3 - t2)
+            if len(kept) < 20:
+                kept.append(f)      # a few frames for the whole-frame searches below
+        for key, v in (("render", t_render), ("base", t_base), ("track", t_track)):
+            best[key] = min(best[key], med(v))
+    blur_ms = per_frame_ms(lambda p: cam.render(p, motion=(15.0, 5.0, 20.0)), truths[:30], repeat=3)
     empty = [cam.render((-100.0, -100.0, 0.0)) for _ in range(20)]
     statuses = [e.status for e in estimates]
 
@@ -72,16 +79,16 @@ def run(size, s, n, robot):
         loc.reset()
         loc.update(f, 0.0)
 
-    reacq_ms = per_frame_ms(reacquire, kept, repeat=2)
-    lost_ms = per_frame_ms(lambda f: loc.update(f, 0.0), empty, repeat=2)
+    reacq_ms = per_frame_ms(reacquire, kept, repeat=3)
+    lost_ms = per_frame_ms(lambda f: loc.update(f, 0.0), empty, repeat=3)
 
     dpos, dth = [], []
     for e, p in zip(estimates, truths):
         if e.pose is not None:
             dpos.append(math.hypot(e.pose[0] - p[0], e.pose[1] - p[1]))
             dth.append(abs((e.pose[2] - p[2] + 180) % 360 - 180))
-    return dict(base=med(t_base), track=med(t_track), reacquire=reacq_ms, lost=lost_ms,
-                render=med(t_render), render_blur=blur_ms, statuses=statuses,
+    return dict(base=best["base"], track=best["track"], reacquire=reacq_ms, lost=lost_ms,
+                render=best["render"], render_blur=blur_ms, statuses=statuses,
                 dpos=np.array(dpos), dth=np.array(dth),
                 visible=[e.markers_visible for e in estimates])
 
@@ -93,7 +100,7 @@ def main():
     cv2.setNumThreads(1)
     robot = load_robot()
     print(f"OpenCV {cv2.__version__}, cv2.setNumThreads(1), {args.frames} frames per size; "
-          f"median ms per frame")
+          f"ms per frame: the best of 3 passes' medians")
     for size, s in (((1920, 1080), 9.40609), ((640, 480), 4.7)):
         r = run(size, s, args.frames, robot)
         b = r["base"]
