@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Native cost of handling one full plan frame, against memcpy and framing-only baselines.
+#   bench/firmware_frame_cost.sh [frames_per_repeat]
+# Generates the gait table and protobuf header into a temporary folder, builds with g++ -O2.
+set -euo pipefail
+top=$(cd "$(dirname "$0")/.." && pwd)
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+cd "$top"
+nanopb_generator.py -q -I proto -f proto/terresoro.options -D "$tmp" proto/terresoro.proto
+python3 firmware/tools/gen_gait_table.py gaits/reference.json "$tmp" >/dev/null
+for f in firmware/core/*.c "$tmp"/gait_table.c; do
+  gcc -O2 -std=c99 -Ifirmware/core -I"$tmp" -I.deps/nanopb -c "$f" -o "$tmp/$(basename "$f").o"
+done
+g++ -O2 -std=c++14 -Ifirmware/core -I"$tmp" -I.deps/nanopb bench/firmware_frame_cost.cpp "$tmp"/*.o -o "$tmp/frame_cost"
+"$tmp/frame_cost" "$@"
