@@ -93,39 +93,93 @@ def _add_runner_args(p, what: str) -> None:
                    help=f"run {what} on the model learned from these primitives (a model, not a robot)")
     g.add_argument("--sim", action="store_true",
                    help=f"run {what} on the simulated robot: the native firmware's limb trace replayed "
-                        "into the simulator's truth model (poses at rest, no camera)")
+                        "into the simulator's truth model (true poses at rest; see --camera-track)")
+    g.add_argument("--port", help=f"run {what} on the real robot on this serial port (with --camera N): "
+                                  "tracked by the overhead camera")
+    p.add_argument("--camera", type=int, help="with --port: the overhead camera's index")
+    p.add_argument("--camera-track", action="store_true",
+                   help="with --sim: measure through the simulated overhead camera and the localizer, "
+                        "cutting the pose track at the firmware's transition times (as on the robot)")
+    p.add_argument("--world", default=str(REPO / "worlds" / "open.yaml"),
+                   help="with --camera-track or --port: the world the camera sees (default worlds/open.yaml)")
     p.add_argument("--truth", nargs="+", metavar="PRIMITIVES_CSV",
                    help="with --sim: the primitives of the simulator's truth model (default: its own)")
-    p.add_argument("--speed", type=int, default=100, help="with --sim: firmware speed-up (default 100)")
+    p.add_argument("--speed", default=None,
+                   help="with --sim: firmware speed-up (default 100; with --camera-track 'auto')")
 
 
 def _runner(args, seed: int):
-    """(runner, what it runs on) for --model or --sim; CommandError if neither is given."""
+    """(runner, what it runs on, close) for --model, --sim or --port; CommandError if none is given."""
     if args.truth and not args.sim:
         raise CommandError("--truth goes with --sim")
+    if args.camera_track and not args.sim:
+        raise CommandError("--camera-track goes with --sim (a real robot is always camera-tracked)")
     if args.model:
         from terresoro.gaits.characterize import ModelRunner
         runner = ModelRunner(_learn(args.model), np.random.default_rng(seed))
-        return runner, f"{runner.describes} learned from {', '.join(args.model)} (seed {seed})"
-    if args.sim:
+        return runner, f"{runner.describes} learned from {', '.join(args.model)} (seed {seed})", lambda: None
+    if not (args.sim or args.port):
+        raise CommandError("needs a runner: --model PRIMITIVES_CSV (the learned model), --sim (the simulated "
+                           "robot) or --port P --camera N (the robot)")
+    if args.sim or args.port:
         try:
-            from terresoro.gaitlib import DEFAULT_LIBRARY
+            from terresoro.gaitlib import DEFAULT_LIBRARY, load_library
             from terresoro.sim.characterize import FirmwareRunner
             from terresoro.sim.motion import TruthModel
         except ImportError as exc:
             raise CommandError(f"the simulator is not available ({exc})") from None
-        from terresoro.link import FirmwareNotFound, find_binary
+        from terresoro.link import FirmwareNotFound, LinkError, find_binary
+    if args.sim:
         try:
             find_binary()
         except FirmwareNotFound as exc:
             raise CommandError(str(exc)) from None
-        truth = TruthModel(args.truth, seed=seed)
-        # Ad-hoc state sequences do not use the firmware's gait table, so the handshake checks
-        # the library the native firmware was built with (the repo's default), whatever is run.
-        runner = FirmwareRunner(truth, DEFAULT_LIBRARY, speed=args.speed)
-        return runner, f"{FirmwareRunner.describes}, truth from {truth.source} (seed {seed})"
-    raise CommandError("needs a runner: --model PRIMITIVES_CSV (the learned model) or --sim (the simulated "
-                       "robot); running on the real robot is not wired yet, see docs/gait-synthesis.md")
+        speed = args.speed or ("auto" if args.camera_track else "100")
+        if speed != "auto" and not (speed.isdigit() and int(speed) > 0):
+            raise CommandError(f"--speed must be a positive integer or 'auto', got {speed!r}")
+        if not args.camera_track:
+            truth = TruthModel(args.truth, seed=seed)
+            # Ad-hoc state sequences do not use the firmware's gait table, so the handshake checks
+            # the library the native firmware was built with (the repo's default), whatever is run.
+            runner = FirmwareRunner(truth, DEFAULT_LIBRARY, speed=int(speed))
+            return runner, f"{FirmwareRunner.describes}, truth from {truth.source} (seed {seed})", lambda: None
+    world, robot = _world_and_robot(args) if (args.sim or args.port) else (None, None)
+    from terresoro.gaits.tracked import TrackedRunner
+    from terresoro.localize.localizer import Localizer
+    if args.sim:
+        from terresoro.sim.harness import SimRig
+        w, h = world.size_cm
+        # Start in the middle of the field: a tour wanders a few tens of cm.
+        rig = SimRig(world, load_library(DEFAULT_LIBRARY), robot, seed=seed, speed=speed,
+                     primitives=args.truth, start_pose=(w / 2, h / 2, 0.0))
+        what = (f"the simulated robot seen by the simulated overhead camera and the localizer (world "
+                f"{world.name}, truth from {rig.truth_model.source}, seed {seed}); pose track cut at the "
+                f"firmware's transition times")
+    else:
+        if args.camera is None:
+            raise CommandError("--port needs --camera N (the overhead camera's index)")
+        try:
+            from terresoro.loop.hardware import HardwareRig
+        except ImportError as exc:
+            raise CommandError(f"the hardware rig is not available ({exc})") from None
+        rig = HardwareRig(args.port, args.camera, DEFAULT_LIBRARY, world)
+        what = (f"the robot on {args.port}, tracked by camera {args.camera} (world {world.name}); pose track "
+                f"cut at the firmware's transition times")
+    try:
+        rig.start()
+    except (LinkError, RuntimeError, OSError) as exc:
+        raise CommandError(f"cannot start the {'simulator' if args.sim else 'robot'}: {exc}") from None
+    runner = TrackedRunner(rig, Localizer(robot, rig.px_per_cm), describes=what)
+    return runner, what, rig.close
+
+
+def _world_and_robot(args):
+    from terresoro.localize.robot import RobotFileError, load_robot
+    from terresoro.plan.world import WorldError, load_world
+    try:
+        return load_world(args.world), load_robot()
+    except (WorldError, RobotFileError) as exc:
+        raise CommandError(str(exc)) from None
 
 
 def _run(runner, states, on_step=None):
@@ -163,16 +217,16 @@ def cmd_euler(args) -> int:
         raise CommandError("--trials must be >= 1")
     if args.start is not None and not 0 <= args.start <= 15:
         raise CommandError(f"--start must be a state 0..15, got {args.start}")
-    run = bool(args.model or args.sim)
+    run = bool(args.model or args.sim or args.port)
     if args.out_primitives and not run:
         _runner(args, args.seed)          # raises: which runner to use
-    if args.sim and args.start == 0:
+    if args.sim and not args.camera_track and args.start == 0:
         raise CommandError("--start 0 with --sim: the simulated robot starts at rest in state 0, so the "
-                           "circuit's first state must be another one")
+                           "circuit's first state must be another one (or use --camera-track)")
     circuits = []
     for k in range(args.trials):
         start = args.start
-        if start is None and args.sim:
+        if start is None and args.sim and not args.camera_track:
             # The robot rests in state 0 before the tour, and the first pose is the one reached by
             # moving into the first state: draw the start among 1..15.
             start = int(np.random.default_rng(args.seed + k).integers(1, 16))
@@ -188,16 +242,19 @@ def cmd_euler(args) -> int:
         for t in doc["trials"]:
             print(f"trial {t['trial']} (seed {t['seed']}): {' '.join(map(str, t['states']))}")
     if run:
-        runner, what = _runner(args, args.seed)
+        runner, what, close = _runner(args, args.seed)
         tables = []
-        for k, c in enumerate(circuits):
-            bar = ProgressBar(len(c), f"tour {k + 1}/{len(circuits)}", enabled=not args.no_progress)
-            poses = _run(runner, c, on_step=bar)
-            bar.close()
-            tables.append(primitives_from_poses(c, poses, trial=k + 1))
+        try:
+            for k, c in enumerate(circuits):
+                bar = ProgressBar(len(c), f"tour {k + 1}/{len(circuits)}", enabled=not args.no_progress)
+                poses = _run(runner, c, on_step=bar)
+                bar.close()
+                tables.append(primitives_from_poses(c, poses, trial=k + 1))
+        finally:
+            close()
         table = PrimitivesTable.concat(tables)
         table.comments = [f"TerreSoRo (4 limbs, 16 states, 240 edges), {args.trials} Euler-cycle trials run on "
-                          f"{'the MODEL' if args.model else 'the SIMULATED robot'}: {what}; circuit seeds "
+                          f"{'the MODEL' if args.model else 'the SIMULATED robot' if args.sim else 'the ROBOT'}: {what}; circuit seeds "
                           f"{args.seed}..{args.seed + args.trials - 1}",
                           "units: dx_cm, dy_cm in the body frame of the from-state pose; dtheta_rad "
                           "counter-clockwise positive"]
@@ -283,9 +340,12 @@ def cmd_characterize(args) -> int:
         lib = load_library(args.library)
     except GaitLibraryError as exc:
         raise CommandError(str(exc)) from None
-    runner, what = _runner(args, args.seed)
-    out, _ = characterize_library(lib, lambda states, on_step=None: _run(runner, states, on_step), args.cycles,
-                                  provenance=what, progress=_progress(not args.no_progress))
+    runner, what, close = _runner(args, args.seed)
+    try:
+        out, _ = characterize_library(lib, lambda states, on_step=None: _run(runner, states, on_step), args.cycles,
+                                      provenance=what, progress=_progress(not args.no_progress))
+    finally:
+        close()
     out.save(args.out)
     load_library(args.out)
     for g in out.gaits:
