@@ -1,0 +1,353 @@
+/* The flashed firmware image under simavr: an ATmega328P (Arduino Uno) at 16 MHz whose UART0 is
+ * a pseudo-terminal and whose limb pins are traced on the AVR's cycle clock.
+ *
+ *   avr-emulator FIRMWARE.elf [--mcu NAME] [--freq HZ] [--speed S | --speed max]
+ *                [--trace FILE] [--uart-log FILE]
+ *
+ * Prints "PTY /dev/pts/N" (like the native program) and serves it until SIGINT/SIGTERM.
+ * --speed S   pace the emulated clock to S times wall time (default 1 = real time); if the
+ *             emulation cannot keep up it simply runs as fast as it can. "max": never wait.
+ * --trace     limb trace in the native program's format (docs/protocol.md "Trace format") with
+ *             times in ms from the cycle counter, as decimals: "<t_ms> L <limb> <F|R|C>", plus
+ *             "<t_ms> S <state>" whenever the set of curled limbs changes.
+ * --uart-log  every byte the firmware reads from UDR0 ("<cycle> R <hex>") and writes to it
+ *             ("<cycle> T <hex>"): bench/avr_timing.py measures frame handling time from it.
+ *
+ * Our own small UART bridge rather than simavr's uart_pty part: single-threaded (the emulated
+ * cycle clock is the only clock; no thread feeds bytes at wall-clock moments), no /tmp symlink
+ * shared between concurrent emulators, and the pty is raw from the start.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <simavr/avr_extint.h>
+#include <simavr/avr_ioport.h>
+#include <simavr/avr_uart.h>
+#include <simavr/sim_avr.h>
+#include <simavr/sim_elf.h>
+#include <simavr/sim_io.h>
+
+/* The firmware's default pin map (firmware/core/config.h, TSR_LIMB<i>_A/_B: 2,3 / 5,6 / 9,10 /
+ * 11,12) on the Uno's ports: D2..D7 are PD2..PD7, D8..D13 are PB0..PB5. */
+typedef struct { char port; int bit; } pin_t;
+static const pin_t PIN_A[4] = {{'D', 2}, {'D', 5}, {'B', 1}, {'B', 3}};
+static const pin_t PIN_B[4] = {{'D', 3}, {'D', 6}, {'B', 2}, {'B', 4}};
+
+/* Every pin change of one limb update (limbs_apply writes up to 8 pins, a few us apart) is one
+ * event at the time of its first pin change: the host's simulator groups limb changes by equal
+ * times, as the native program writes them. Firmware events are at least 1 ms apart. */
+#define BURST_US 200
+
+enum { COAST = 0, FORWARD = 1, REVERSE = 2, BOTH = 3 };
+static const char DRIVE_CODE[4] = {'C', 'F', 'R', 'X'};  /* X: both inputs high (never by design) */
+
+static avr_t *avr;
+static volatile sig_atomic_t g_quit = 0;
+static int pty_fd = -1;
+static FILE *trace, *uart_log;
+
+static uint8_t pin_a[4], pin_b[4];   /* the pins as the firmware last set them */
+static uint8_t drive_out[4];          /* the drive last written to the trace */
+static uint8_t state_out;             /* the curled set last written to the trace */
+static int burst_open;
+static avr_cycle_count_t burst_start;
+
+static uint8_t in_queue[4096];        /* host bytes not yet given to the UART */
+static size_t in_head, in_len;
+static int uart_xoff;
+static uint8_t out_buf[4096];         /* firmware bytes not yet written to the pty */
+static size_t out_len;
+
+static void on_signal(int sig) { (void)sig; g_quit = 1; }
+
+static double cycle_ms(avr_cycle_count_t c) { return (double)c * 1000.0 / (double)avr->frequency; }
+
+static uint8_t drive_of(int limb) { return (uint8_t)(pin_a[limb] | (pin_b[limb] << 1)); }
+
+/* ---- limb trace ---------------------------------------------------------------------------- */
+static avr_cycle_count_t burst_end(avr_t *a, avr_cycle_count_t when, void *param)
+{
+    int i;
+    uint8_t state = 0;
+    double t = cycle_ms(burst_start);
+    (void)a; (void)when; (void)param;
+    burst_open = 0;
+    for (i = 0; i < 4; i++)
+        if (drive_of(i) == FORWARD) state |= (uint8_t)(1 << (3 - i));   /* limb0 = MSB */
+    if (trace && state != state_out) fprintf(trace, "%.4f S %u\n", t, state);
+    state_out = state;
+    for (i = 0; i < 4; i++) {
+        uint8_t d = drive_of(i);
+        if (d == drive_out[i]) continue;   /* e.g. R -> C -> F: only F is a change */
+        drive_out[i] = d;
+        if (trace) fprintf(trace, "%.4f L %d %c\n", t, i, DRIVE_CODE[d]);
+    }
+    if (trace) fflush(trace);
+    return 0;
+}
+
+static void on_pin(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    int limb = (int)((intptr_t)param >> 1), side = (int)((intptr_t)param & 1);
+    (void)irq;
+    if (side == 0) pin_a[limb] = value ? 1 : 0;
+    else pin_b[limb] = value ? 1 : 0;
+    if (!burst_open) {
+        burst_open = 1;
+        burst_start = avr->cycle;
+        avr_cycle_timer_register_usec(avr, BURST_US, burst_end, NULL);
+    }
+}
+
+static void hook_pin(pin_t p, int limb, int side)
+{
+    avr_irq_t *irq = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(p.port), p.bit);
+    avr_irq_register_notify(irq, on_pin, (void *)(intptr_t)((limb << 1) | side));
+}
+
+/* ---- UART <-> pty -------------------------------------------------------------------------- */
+static void on_uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)param;
+    if (uart_log) fprintf(uart_log, "%llu T %02x\n", (unsigned long long)avr->cycle, value & 0xFF);
+    if (out_len < sizeof out_buf) out_buf[out_len++] = (uint8_t)value;
+    /* else: the host is not reading; a board's UART would lose the byte too */
+}
+
+static void on_xon(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)value; (void)param;
+    uart_xoff = 0;
+}
+
+static void on_xoff(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)value; (void)param;
+    uart_xoff = 1;
+}
+
+/* UDR0 reads go to simavr's UART first; we only watch what the firmware takes. */
+#define UDR0_ADDR 0xC6
+static avr_io_read_t udr_read_orig;
+static void *udr_read_param;
+static uint8_t udr_read(avr_t *a, avr_io_addr_t addr, void *param)
+{
+    uint8_t v = udr_read_orig(a, addr, udr_read_param);
+    (void)param;
+    fprintf(uart_log, "%llu R %02x\n", (unsigned long long)a->cycle, v);
+    return v;
+}
+
+static int open_pty(int *slave_keep)
+{
+    struct termios t;
+    char *name;
+    int m = posix_openpt(O_RDWR | O_NOCTTY);
+    if (m < 0 || grantpt(m) < 0 || unlockpt(m) < 0 || !(name = ptsname(m))) {
+        perror("avr-emulator: pty");
+        return -1;
+    }
+    /* Hold a slave descriptor ourselves so the raw line settings persist and a host closing
+     * its side never hangs up the master (the native program does the same). */
+    *slave_keep = open(name, O_RDWR | O_NOCTTY);
+    if (*slave_keep < 0) { perror("avr-emulator: open pty slave"); return -1; }
+    if (tcgetattr(*slave_keep, &t) == 0) {
+        cfmakeraw(&t);
+        cfsetispeed(&t, B115200);
+        cfsetospeed(&t, B115200);
+        tcsetattr(*slave_keep, TCSANOW, &t);
+    }
+    fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
+    printf("PTY %s\n", name);
+    fflush(stdout);
+    return m;
+}
+
+static void pump_pty(avr_irq_t *uart_in)
+{
+    ssize_t n;
+    size_t off = 0;
+    while (off < out_len) {   /* firmware -> host */
+        n = write(pty_fd, out_buf + off, out_len - off);
+        if (n > 0) { off += (size_t)n; continue; }
+        if (n < 0 && errno == EINTR) continue;
+        break;                /* EAGAIN/EIO: nobody reading, the bytes are lost as on a wire */
+    }
+    out_len = 0;
+    if (in_len == 0) {        /* host -> firmware */
+        n = read(pty_fd, in_queue, sizeof in_queue);
+        if (n > 0) { in_head = 0; in_len = (size_t)n; }
+    }
+    /* simavr's UART delivers queued bytes one per frame time at the baud rate the firmware
+     * programmed (UBRR0, U2X0): the wire's pace is modelled there, not here. */
+    while (in_len && !uart_xoff) {
+        avr_raise_irq(uart_in, in_queue[in_head++]);
+        in_len--;
+    }
+}
+
+static double wall_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f, "usage: avr-emulator FIRMWARE.elf [--mcu NAME] [--freq HZ] [--speed S|max]"
+               " [--trace FILE] [--uart-log FILE]\n");
+}
+
+int main(int argc, char **argv)
+{
+    const char *elf = NULL, *mcu = "atmega328p", *trace_path = NULL, *uart_path = NULL;
+    double speed = 1.0;   /* 0 = as fast as it goes */
+    unsigned long freq = 16000000UL;
+    elf_firmware_t fw;
+    int i, slave_keep = -1, state;
+    uint32_t flags = 0;
+    struct sigaction sa;
+    avr_irq_t *uart_in;
+    double wall0;
+    avr_cycle_count_t next_pump = 0, pump_every;
+
+    for (i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        if (!strcmp(a, "--help") || !strcmp(a, "-h")) { usage(stdout); return 0; }
+        if (a[0] == '-' && a[1] == '-') {
+            if (i + 1 >= argc) { fprintf(stderr, "avr-emulator: %s needs a value\n", a); return 2; }
+            const char *v = argv[++i];
+            char *end = NULL;
+            if (!strcmp(a, "--mcu")) mcu = v;
+            else if (!strcmp(a, "--trace")) trace_path = v;
+            else if (!strcmp(a, "--uart-log")) uart_path = v;
+            else if (!strcmp(a, "--freq")) {
+                freq = strtoul(v, &end, 10);
+                if (*end || freq < 1000000UL || freq > 32000000UL) {
+                    fprintf(stderr, "avr-emulator: --freq must be an integer in Hz (1e6..32e6), got '%s'\n", v);
+                    return 2;
+                }
+            } else if (!strcmp(a, "--speed")) {
+                if (!strcmp(v, "max")) speed = 0;
+                else {
+                    speed = strtod(v, &end);
+                    if (*end || !(speed > 0) || speed > 1e6) {
+                        fprintf(stderr, "avr-emulator: --speed must be a number > 0 or 'max', got '%s'\n", v);
+                        return 2;
+                    }
+                }
+            } else {
+                fprintf(stderr, "avr-emulator: unknown option '%s'\n", a);
+                usage(stderr);
+                return 2;
+            }
+        } else if (!elf) {
+            elf = a;
+        } else {
+            fprintf(stderr, "avr-emulator: one firmware file only, got '%s' and '%s'\n", elf, a);
+            return 2;
+        }
+    }
+    if (!elf) { usage(stderr); return 2; }
+    if (access(elf, R_OK) != 0) {
+        fprintf(stderr, "avr-emulator: cannot read firmware '%s': %s\n", elf, strerror(errno));
+        return 2;
+    }
+
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf, &fw) != 0) {
+        fprintf(stderr, "avr-emulator: '%s' is not a readable AVR ELF file\n", elf);
+        return 2;
+    }
+    avr = avr_make_mcu_by_name(mcu);
+    if (!avr) { fprintf(stderr, "avr-emulator: simavr has no MCU '%s'\n", mcu); return 2; }
+    avr_init(avr);
+    avr->log = LOG_ERROR;
+    avr_load_firmware(avr, &fw);
+    avr->frequency = (uint32_t)freq;   /* PlatformIO's ELF carries no .mmcu section */
+
+    if (trace_path) {
+        trace = fopen(trace_path, "w");
+        if (!trace) {
+            fprintf(stderr, "avr-emulator: cannot open trace file '%s': %s\n", trace_path, strerror(errno));
+            return 1;
+        }
+        fprintf(trace, "# terresoro limb trace v1 (avr %s %lu Hz, ms from the cycle counter)\n", mcu, freq);
+        for (i = 0; i < 4; i++) fprintf(trace, "0.0000 L %d C\n", i);  /* reset: all inputs, coast */
+        fflush(trace);
+    }
+    if (uart_path) {
+        uart_log = fopen(uart_path, "w");
+        if (!uart_log) {
+            fprintf(stderr, "avr-emulator: cannot open uart log '%s': %s\n", uart_path, strerror(errno));
+            return 1;
+        }
+    }
+
+    /* Limb 0 is on PD2/PD3, which are also INT0/INT1. In its default "strict" level-trigger mode
+     * simavr re-checks a low INT pin on every cycle (even with the interrupt masked), which
+     * made the emulation 3x slower; the firmware uses neither interrupt. */
+    avr_extint_set_strict_lvl_trig(avr, 0, 0);
+    avr_extint_set_strict_lvl_trig(avr, 1, 0);
+    for (i = 0; i < 4; i++) {
+        hook_pin(PIN_A[i], i, 0);
+        hook_pin(PIN_B[i], i, 1);
+    }
+    /* No usleep while the firmware polls the UART, no echo of its output on our console. */
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), on_xon, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), on_xoff, NULL);
+    if (uart_log) {
+        int io = AVR_DATA_TO_IO(UDR0_ADDR);
+        udr_read_orig = avr->io[io].r.c;
+        udr_read_param = avr->io[io].r.param;
+        if (!udr_read_orig) { fprintf(stderr, "avr-emulator: no UART at UDR0 on '%s'\n", mcu); return 2; }
+        avr->io[io].r.c = udr_read;
+    }
+
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+    pty_fd = open_pty(&slave_keep);
+    if (pty_fd < 0) return 1;
+
+    /* Exchange bytes with the pty every 100 us of AVR time: ~1 byte time at 115200 baud. */
+    pump_every = avr->frequency / 10000;
+    wall0 = wall_s();
+    state = cpu_Running;
+    while (!g_quit && state != cpu_Done && state != cpu_Crashed) {
+        state = avr_run(avr);
+        if (avr->cycle < next_pump) continue;
+        next_pump = avr->cycle + pump_every;
+        pump_pty(uart_in);
+        if (speed > 0) {
+            double ahead = (double)avr->cycle / avr->frequency / speed - (wall_s() - wall0);
+            if (ahead > 0.002) usleep((useconds_t)(ahead * 1e6));   /* paced: wait for the wall */
+        }
+    }
+    if (burst_open) burst_end(avr, avr->cycle, NULL);
+    if (trace) fclose(trace);
+    if (uart_log) fclose(uart_log);
+    if (slave_keep >= 0) close(slave_keep);
+    fprintf(stderr, "avr-emulator: %llu cycles (%.1f ms AVR time) in %.3f s wall\n",
+            (unsigned long long)avr->cycle, cycle_ms(avr->cycle), wall_s() - wall0);
+    if (state == cpu_Crashed) {
+        fprintf(stderr, "avr-emulator: the AVR crashed at pc 0x%04x, cycle %llu\n", avr->pc,
+                (unsigned long long)avr->cycle);
+        return 3;
+    }
+    return 0;
+}
