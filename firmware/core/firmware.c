@@ -330,12 +330,14 @@ static void handle_frame(fw_t *fw, uint8_t *buf, size_t n)
         send_reply(fw, seq, terresoro_Envelope_nack_tag, terresoro_Error_ERROR_NOT_A_COMMAND, 0);
         return;
     }
-    if (seq == fw->last_seq) {
-        /* A resend of the command just executed (its reply was lost): answer again, do not
-         * execute again. */
+    if (seq == fw->last_seq && crc == fw->last_crc) {
+        /* A resend of the command just answered (its reply was lost): answer again, do not
+         * execute again. Same seq with other bytes (a host that restarted its count) is a
+         * new command. */
         send_reply(fw, seq, fw->last_reply, fw->last_error, fw->last_detail);
         return;
     }
+    fw->last_crc = crc;
     switch (env.body) {
     case terresoro_Envelope_hello_tag:
         reply(fw, seq, terresoro_Envelope_info_tag, 0, 0);

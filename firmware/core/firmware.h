@@ -39,6 +39,7 @@ typedef struct fw {
 
     /* Idempotent resend: the last command's seq and what was answered. */
     uint32_t last_seq;
+    uint16_t last_crc;       /* CRC of its message bytes: a resend is the same bytes */
     uint8_t last_reply;      /* envelope tag of the reply (Ack, Nack, Info, Status) */
     uint8_t last_error;
     uint32_t last_detail;

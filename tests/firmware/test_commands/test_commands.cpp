@@ -197,6 +197,19 @@ TEST(Resend, SameSeqIsAnsweredAgainNotExecutedAgain) {
     EXPECT_EQ(b.events(terresoro_EventKind_EVENT_STATE_ENTERED).size(), 11u);
 }
 
+TEST(Resend, SameSeqWithOtherBytesIsANewCommand) {
+    // A host that restarted its seq count must not get the old command's reply.
+    Board b;
+    expect_ack(b.command(plan_msg(1, 1, 0, {{"R", 2}})), 1);
+    Msg r = b.command(empty_cmd(1, HELLO));
+    EXPECT_TRUE(r.is(terresoro_Envelope_info_tag));
+    EXPECT_EQ(r.seq, 1u);
+    // ...and that one is now the command a resend repeats.
+    Msg again = b.command(empty_cmd(1, HELLO));
+    EXPECT_TRUE(again.is(terresoro_Envelope_info_tag));
+    EXPECT_EQ(b.events(terresoro_EventKind_EVENT_STOPPED).size(), 0u);
+}
+
 TEST(Commands, PingAndConfigure) {
     Board b;
     expect_ack(b.command(empty_cmd(1, PING)), 1);
