@@ -64,6 +64,18 @@ def test_localize_frames_folder_to_csv_and_preview(frames, tmp_path, capsys):
     assert n == 12
 
 
+def test_localize_a_video_file(frames, tmp_path, capsys):
+    """The same frames through a lossy MJPG video: compression shifts colours a little."""
+    video = tmp_path / "run.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (W, H))
+    for f in sorted(frames.iterdir()):
+        w.write(cv2.imread(str(f)))
+    w.release()
+    out = tmp_path / "poses.csv"
+    assert main(["localize", "--video", str(video), "--px-per-cm", str(S), "--out", str(out)]) == 0
+    check_rows(read_rows(out))
+
+
 def test_calibrate_plane_then_localize_with_the_file(frames, tmp_path, capsys):
     m = ScaleMapping(S, H)
     world = [(10.0, 10.0), (120.0, 12.0), (125.0, 95.0), (8.0, 90.0)]

@@ -69,7 +69,7 @@ class Localizer:
     def __init__(self, robot: Robot, to_world, camera: CameraModel | None = None, *,
                  gate_cm: float = 1.3, fit_tol_cm: float = 0.25, acquire_tol_cm: float = 0.25,
                  window_margin_cm: float = 4.0, max_candidates: int = 24,
-                 partial_area_frac: float = 0.85):
+                 partial_area_frac: float | None = None):
         self.robot = robot
         self._to_world = to_world
         self.mapping: PlaneMapping | None = to_world if isinstance(to_world, PlaneMapping) else None
@@ -79,7 +79,7 @@ class Localizer:
         self.acquire_tol_cm = acquire_tol_cm
         self.window_margin_cm = window_margin_cm
         self.max_candidates = max_candidates
-        self.partial_area_frac = partial_area_frac
+        self._partial_area_frac = partial_area_frac
         self.model = np.asarray(robot.markers_cm, dtype=float)
         self.model_dist = robot.marker_distances_cm()
         self.segmenter: MarkerSegmenter | None = None
@@ -104,12 +104,12 @@ class Localizer:
         if self._history:
             pred = self._predict(t_s)
             window = self._window(pred, frame.shape)
-            world, areas, n_blobs = self._blobs_world(frame, window)
-            fix = self._track(world, areas, pred)
+            world, info, n_blobs = self._blobs_world(frame, window)
+            fix = self._track(world, info, pred)
         if fix is None:
             searched = "frame"
-            world, areas, n_blobs = self._blobs_world(frame, None)
-            fix = self._acquire(world, areas)
+            world, info, n_blobs = self._blobs_world(frame, None)
+            fix = self._acquire(world, info)
         if fix is None:
             self._history.clear()
             n = len(self.model)
@@ -135,18 +135,24 @@ class Localizer:
         if self.segmenter is None:
             area = marker_area_px(self.robot.marker_radius_cm, self.mapping.px_per_cm)
             self.segmenter = MarkerSegmenter(self.robot.hsv_low, self.robot.hsv_high, area)
+            if self._partial_area_frac is None:
+                # Whole markers' areas scatter by about a pixel round their rim (noise, blur,
+                # compression): relatively more for small markers, so the gate is looser there.
+                r_px = self.robot.marker_radius_cm * self.mapping.px_per_cm
+                self._partial_area_frac = max(0.6, 1.0 - 1.1 / r_px)
 
     def _blobs_world(self, frame, window):
         blobs = self.segmenter.find(frame, window) if window else self.segmenter.find_whole(frame)
-        px, areas = blobs.centroids, blobs.areas
+        px, areas, touched = blobs.centroids, blobs.areas, blobs.touched
         if len(px) > self.max_candidates:
             # Keep the blobs most like a marker in size; the rest are floor clutter.
-            order = np.argsort(np.abs(areas - self.segmenter.expected_area_px))
-            px, areas = px[order[: self.max_candidates]], areas[order[: self.max_candidates]]
+            order = np.argsort(np.abs(areas - self.segmenter.expected_area_px))[: self.max_candidates]
+            px, areas, touched = px[order], areas[order], touched[order]
         if self.camera is not None and len(px):
             px = self.camera.undistort_points(px)
         world = self.mapping.to_world(px) if len(px) else np.zeros((0, 2))
-        return world, areas, len(blobs)
+        # Partly covered blobs: touched by something dark, or smaller than their fellows.
+        return world, (areas, touched), len(blobs)
 
     def _world_to_frame_px(self, world):
         px = self.mapping.to_pixels(world)
@@ -179,28 +185,30 @@ class Localizer:
         return (x0, y0, max(x0, x1), max(y0, y1))
 
     # ---- matching ---------------------------------------------------------------------------
-    def _track(self, world, areas, pred) -> _Fix | None:
+    def _track(self, world, info, pred) -> _Fix | None:
         if len(world) < 2:
             return None
         expected = transform_points(pred, self.model)
         assigned = _greedy_match(expected, world, self.gate_cm)
-        fix = self._robust_fit(assigned, world, areas)
+        fix = self._robust_fit(assigned, world, info)
         if fix is None:
             return None
         # Second pass around the fitted pose: picks up a marker the prediction placed badly.
         again = _greedy_match(transform_points(fix.pose, self.model), world, 2 * self.fit_tol_cm)
         if len(again) > len(fix.assigned):
-            fix = self._robust_fit(again, world, areas) or fix
+            fix = self._robust_fit(again, world, info) or fix
         return fix
 
-    def _robust_fit(self, assigned: dict, world, areas) -> _Fix | None:
+    def _robust_fit(self, assigned: dict, world, blob_info) -> _Fix | None:
+        areas, touched = blob_info
         assigned = dict(assigned)
         # A marker partly under the tether keeps part of its area and a biased centroid; all
         # whole markers in one frame have nearly the same area (same light, same blur), so a
-        # blob much smaller than its fellows is left out while two or more others remain.
+        # blob much smaller than its fellows' median is left out while two or more remain.
         if len(assigned) >= 3:
-            biggest = max(areas[b] for b in assigned.values())
-            whole = {i: b for i, b in assigned.items() if areas[b] >= self.partial_area_frac * biggest}
+            typical = float(np.median([areas[b] for b in assigned.values()]))
+            whole = {i: b for i, b in assigned.items()
+                     if areas[b] >= self._partial_area_frac * typical and not touched[b]}
             if len(whole) >= 2:
                 assigned = whole
         while len(assigned) >= 2:
@@ -214,7 +222,7 @@ class Localizer:
             del assigned[idx[worst]]
         return None
 
-    def _acquire(self, world, areas) -> _Fix | None:
+    def _acquire(self, world, info) -> _Fix | None:
         n = len(self.model)
         if len(world) < 3:
             return None
@@ -248,7 +256,7 @@ class Localizer:
             if rms <= self.acquire_tol_cm and res.max() <= self.fit_tol_cm:
                 fits.append(_Fix(pose, a, rms))
         # Refit the plausible ones without partly hidden markers (as when tracking).
-        fits = [self._robust_fit(f.assigned, world, areas) or f for f in fits]
+        fits = [self._robust_fit(f.assigned, world, info) or f for f in fits]
         if not fits:
             return None
         most = max(len(f.assigned) for f in fits)

@@ -15,6 +15,11 @@ _KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 class Blobs:
     centroids: np.ndarray    # (N, 2) full-frame pixel coordinates (u, v), sub-pixel
     areas: np.ndarray        # (N,) pixels
+    touched: np.ndarray | None = None  # (N,) bool: something dark lies against the blob
+
+    def __post_init__(self):
+        if self.touched is None:
+            self.touched = np.zeros(len(self.areas), bool)
 
     def __len__(self):
         return len(self.areas)
@@ -39,12 +44,12 @@ class MarkerSegmenter:
         # Opening removes isolated noise pixels; skipped for tiny markers it would erase.
         self.open_mask = open_mask and expected_area_px >= 40
 
-    def mask(self, bgr):
+    def mask(self, bgr, return_hsv=False):
         hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
         m = cv2.inRange(hsv, self.low, self.high)
         if self.open_mask:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _KERNEL)
-        return m
+        return (m, hsv) if return_hsv else m
 
     def find(self, frame, window=None) -> Blobs:
         """Blobs in frame[y0:y1, x0:x1] for window = (x0, y0, x1, y1), or in the whole frame."""
@@ -55,8 +60,8 @@ class MarkerSegmenter:
             img = frame[y0:y1, x0:x1]
         if img.size == 0:
             return Blobs(np.zeros((0, 2)), np.zeros(0))
-        m = self.mask(img)
-        n, _, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_32S)
+        m, hsv = self.mask(img, return_hsv=True)
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_32S)
         areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
         keep = (areas >= self.min_area) & (areas <= self.max_area)
         if window is not None:
@@ -69,8 +74,29 @@ class MarkerSegmenter:
             cut = (((bx == 0) & (x0 > 0)) | ((by == 0) & (y0 > 0))
                    | ((bx1 == w) & (x0 + w < fw)) | ((by1 == h) & (y0 + h < fh)))
             keep &= ~cut
-        c = cents[1:][keep] + (x0, y0)
-        return Blobs(c.astype(float), areas[keep])
+        idx = np.flatnonzero(keep)
+        touched = np.array([self._touched(labels, hsv[..., 2], stats[i + 1], i + 1) for i in idx],
+                           dtype=bool)
+        c = cents[1:][idx] + (x0, y0)
+        return Blobs(c.astype(float), areas[idx], touched)
+
+    @staticmethod
+    def _touched(labels, value, stat, label, ring_px: int = 2, dark_frac: float = 0.08):
+        """Does something dark (the tether, a cable) lie against this blob? Its centroid is then
+        biased even when the area still looks whole: the hub round a marker is bright, so dark
+        pixels in a thin ring round the blob mean a cover, not the robot."""
+        x, y, w, h = stat[:4]
+        hh, ww = labels.shape
+        xa, ya = max(0, x - ring_px), max(0, y - ring_px)
+        xb, yb = min(ww, x + w + ring_px), min(hh, y + h + ring_px)
+        blob = (labels[ya:yb, xa:xb] == label).astype(np.uint8)
+        k = 2 * ring_px + 1
+        ring = cv2.dilate(blob, np.ones((k, k), np.uint8)).astype(bool) & ~blob.astype(bool)
+        if not ring.any():
+            return False
+        v = value[ya:yb, xa:xb]
+        dark = v[ring] < 0.4 * float(v[blob.astype(bool)].mean())
+        return bool(dark.mean() > dark_frac)
 
     def find_whole(self, frame, max_regions: int = 24) -> Blobs:
         """Blobs anywhere in the frame, found cheaply: a colour mask (of every other pixel when
@@ -95,22 +121,23 @@ class MarkerSegmenter:
         if len(regions) > max_regions:
             return self.find(frame)
         pad = 4
-        centroids, found = [], []
+        centroids, found, touched = [], [], []
         for x, y, bw, bh in regions:
             win = (max(0, step * x - pad), max(0, step * y - pad),
                    min(w, step * (x + bw) + pad), min(h, step * (y + bh) + pad))
             b = self.find(frame, win)
             centroids.append(b.centroids)
             found.append(b.areas)
+            touched.append(b.touched)
         if not centroids:
             return Blobs(np.zeros((0, 2)), np.zeros(0))
-        c, a = np.vstack(centroids), np.concatenate(found)
+        c, a, t = np.vstack(centroids), np.concatenate(found), np.concatenate(touched)
         # Neighbouring windows can overlap and see one blob twice.
         order, keep_idx = np.argsort(-a), []
         for j in order:
             if all(np.hypot(*(c[j] - c[k])) > 1.0 for k in keep_idx):
                 keep_idx.append(j)
-        return Blobs(c[keep_idx], a[keep_idx])
+        return Blobs(c[keep_idx], a[keep_idx], t[keep_idx])
 
 
 def marker_area_px(marker_radius_cm: float, px_per_cm: float) -> float:
