@@ -80,17 +80,22 @@ def main():
     baseline, _ = timed(lambda: cost_to_go(base_planner.costmap, worlds["open"].goal), 15)
     print(f"baseline: cost-to-go of the open field on the 336x336 grid = {baseline * 1e3:.2f} ms\n")
 
-    configs = [("authors' 336x336 @ 0.67 cm", lambda w: padded_to_authors_grid(w), 0.67, reps),
-               ("world @ 0.67 cm", lambda w: w, 0.67, reps)]
+    configs = [("authors' 336x336 @ 0.67 cm", lambda w: padded_to_authors_grid(w), 0.67, reps, library),
+               ("world @ 0.67 cm", lambda w: w, 0.67, reps, library)]
     if not args.quick:
-        configs.append(("world @ 0.1 cm (1 mm)", lambda w: w, 0.1, 1))
+        configs.append(("world @ 0.1 cm (1 mm)", lambda w: w, 0.1, 1, library))
+    sim = REPO / "gaits" / "sim.json"
+    if sim.exists():   # the gaits measured on the simulated robot (another library, same planner)
+        configs.append(("authors' 336x336 @ 0.67 cm, gaits/sim.json",
+                        lambda w: padded_to_authors_grid(w), 0.67, 1 if args.quick else 3,
+                        load_library(sim)))
     head = (f"{'world':9} {'grid':>10} {'costmap':>9} {'ctg':>8} {'greedy':>8} {'complete':>9}"
             f" {'replan':>8} {'x base':>7}  greedy cycles/cm  complete cycles/cm (expansions)")
-    for title, make, cell, r in configs:
+    for title, make, cell, r, lib in configs:
         print(f"== {title}: ms (replan = cost-to-go + complete search; x base = replan / baseline)")
         print(head)
         for name, world in worlds.items():
-            shape, t_map, t_lat, t_ctg, rows = run(make(world), library, cell, r)
+            shape, t_map, t_lat, t_ctg, rows = run(make(world), lib, cell, r)
             g, c = rows["greedy"], rows["complete"]
 
             def ms(v):

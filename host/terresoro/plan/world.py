@@ -38,7 +38,7 @@ PLANNER_DEFAULTS = {
     "border_is_obstacle": True,      # the robot must stay inside the camera's view
     "search": "complete",            # default search: "complete" or "greedy"
     "objective": "cycles",           # complete search minimises "cycles" or "length"
-    "heuristic_weight": 2.0,         # weighted A*: f = g + w * h (speed over optimality)
+    "heuristic_weight": 3.0,         # weighted A*: f = g + w * h (speed over optimality)
     "closed_xy_cm": 2.0,             # closed-set bins of the complete search
     "closed_theta_deg": 15.0,
     "max_expansions": 20000,         # the complete search gives up after this many expansions
