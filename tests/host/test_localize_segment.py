@@ -32,3 +32,32 @@ def test_blob_cut_by_a_window_edge_is_dropped():
     u, v = whole.centroids[np.argmax(whole.centroids[:, 0])]     # the right-most marker
     cut = seg.find(frame, (0, 0, int(u), 480))                    # window edge through it
     assert len(cut) == 3 and np.all(cut.centroids[:, 0] < u - 5)
+
+
+def test_a_marker_against_the_tether_is_flagged():
+    s = 9.40609
+    cam = OverheadCamera(ROBOT, px_per_cm=s, size=(960, 540), seed=3)
+    seg = MarkerSegmenter(ROBOT.hsv_low, ROBOT.hsv_high, marker_area_px(ROBOT.marker_radius_cm, s))
+    pose = (63.0, 32.0, 40.0)
+    partly, clear = 0, 0
+    for t in np.arange(0.0, 40.0, 0.5):
+        frame = cam.render(pose, t_s=float(t))
+        vis = cam.last_visible_fraction
+        blobs = seg.find(frame)
+        centres = cam.world_to_px(np.array(pose[:2]) + ROBOT.markers_cm @ np.array(
+            [[np.cos(np.radians(40)), np.sin(np.radians(40))],
+             [-np.sin(np.radians(40)), np.cos(np.radians(40))]]))
+        for i, c in enumerate(centres):
+            d = np.hypot(*(blobs.centroids - c).T) if len(blobs) else np.array([])
+            if not len(d) or d.min() > 3:
+                continue                     # not found at all (mostly hidden): fine
+            j = int(np.argmin(d))
+            if 0.5 < vis[i] < 0.95:
+                partly += 1
+                assert blobs.touched[j], f"t={t}: marker {i} {vis[i]:.2f} visible, not flagged"
+        # Without the tether nothing is flagged (the hub, limbs and floor are not dark).
+        if t % 4 == 0:
+            clean = seg.find(cam.render(pose, tether=False, t_s=float(t)))
+            assert len(clean) == 4 and not clean.touched.any()
+            clear += 1
+    assert partly >= 3 and clear >= 10
