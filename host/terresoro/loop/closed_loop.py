@@ -83,7 +83,10 @@ class ClosedLoop:
         self.cfg = config or LoopConfig()
         self.log = log or RunLog(None)
         self.progress = progress or Progress(enabled=False)
-        self.planner = planner or Planner(world, library)
+        # Planners to try in order: the first with the loop's safety margin, then (if the
+        # measured pose is inside that margin) the world's own c-space, to get out of it.
+        self.planners = list(planner) if isinstance(planner, (list, tuple)) else [planner or Planner(world, library)]
+        self.planner = self.planners[0]
         self.localizer = localizer or Localizer(robot, rig.px_per_cm)
         self.on_frame = on_frame        # e.g. a video writer: fn(frame, estimate)
         self.s = LoopState()
@@ -200,11 +203,23 @@ class ClosedLoop:
             self.plans[-1]["abandoned_at_cycle"] = self.s.cycles_since_plan
             self.plans[-1]["end_reason"] = reason
         t0 = time.perf_counter()
-        try:
-            plan = self.planner.plan(start=pose, search=self.cfg.search)
-        except PlanningError as exc:
+        plan, errors = None, []
+        free = self._free_start(pose)
+        if free is not None and free[:2] != tuple(pose[:2]):
+            self.log.write("start_projected", t_s, measured=list(pose), start=list(free),
+                           moved_cm=math.hypot(free[0] - pose[0], free[1] - pose[1]))
+            pose = free
+        for k, planner in enumerate(self.planners):
+            try:
+                plan = planner.plan(start=pose, search=self.cfg.search)
+                break
+            except PlanningError as exc:
+                errors.append(str(exc))
+                if k + 1 < len(self.planners):
+                    self.log.write("plan_fallback", t_s, error=str(exc))
+        if plan is None:
             raise PlanningError(f"from the measured pose ({pose[0]:.1f}, {pose[1]:.1f}) cm, "
-                                f"{pose[2]:.0f} deg ({reason}): {exc}") from None
+                                f"{pose[2]:.0f} deg ({reason}): {errors[-1]}")
         plan_s = time.perf_counter() - t0
         steps = [(st.gait, st.cycles) for st in plan.steps]
         if not steps:
@@ -226,7 +241,7 @@ class ClosedLoop:
         self.s.step, self.s.gait = 0, steps[0][0]
         entry = {"plan_no": self.s.plan_no, "plan_id": self.s.plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
-                 "n_cycles": plan.n_cycles, "planning_s": plan_s,
+                 "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": len(errors) > 0,
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]}
         self.plans.append(entry)
@@ -237,6 +252,32 @@ class ClosedLoop:
         else:
             self.progress.say(f"plan: {' '.join(f'{g}x{n}' for g, n in steps)} "
                               f"({plan.n_cycles} cycles, {plan.length_cm:.1f} cm)")
+
+    def _free_start(self, pose, reach_cm: float = 4.0, step_cm: float = 0.25):
+        """The measured pose, or the nearest point outside the c-space obstacle of the first
+        planner that has one within reach_cm (same heading); None if there is none.
+
+        Between replans the robot strays by a few centimetres; when that takes its centre into
+        the c-space margin (the body itself still clear) the planner refuses to start there.
+        Planning from the nearest free point instead leads it out; the next replan corrects the
+        small offset."""
+        x, y = pose[0], pose[1]
+        r = np.arange(-reach_cm, reach_cm + 1e-9, step_cm)
+        gx, gy = np.meshgrid(r, r)
+        d = np.hypot(gx, gy).ravel()
+        order = np.argsort(d, kind="stable")
+        px, py, d = x + gx.ravel()[order], y + gy.ravel()[order], d[order]
+        keep = d <= reach_cm
+        px, py = px[keep], py[keep]
+        for planner in self.planners:
+            occ = planner.costmap.occupied_at(px, py)
+            if not occ[0]:
+                return tuple(pose)
+            free = np.flatnonzero(~occ)
+            if len(free):
+                i = free[0]
+                return (float(px[i]), float(py[i]), float(pose[2]))
+        return None
 
     def _expected(self, step: int, cycle: int):
         for p in self.s.plan.poses:

@@ -48,6 +48,7 @@ class Options:
     video: bool = False
     report: bool = True
     progress: bool = True
+    margin_cm: float = 2.0              # extra clearance the loop plans with (see make_planners)
     start: tuple | None = None          # sim: true start pose (default: the world's)
     goal: tuple | None = None           # override the world's goal (x_cm, y_cm)
 
@@ -73,7 +74,7 @@ def run(opts: Options) -> dict:
         if opts.speed < 1:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed}")
     try:
-        planner = Planner(world, library)
+        planner = make_planners(world, library, opts.margin_cm)
     except PlanningError as exc:
         raise SessionError(str(exc)) from None
     config = LoopConfig(replan_threshold_cm=opts.replan_threshold_cm, replan_every=opts.replan_every,
@@ -108,6 +109,25 @@ def run(opts: Options) -> dict:
         from .report import write_report
         write_report(Path(opts.out) / "report.png", world, log.records, summary)
     return summary
+
+
+def make_planners(world, library, margin_cm: float) -> list:
+    """[planner with margin_cm more clearance, the world's own planner] (or just the latter).
+
+    The world's c-space rule (world.py: occupied where exp(-d / cost_decay_cm) exceeds
+    occupancy_threshold) leaves the body under a centimetre from an obstacle on the c-space
+    border, and the real (or simulated) robot strays by a few centimetres between replans. The
+    loop therefore plans with the inflation distance d grown by margin_cm; if the measured pose is
+    already inside that margin the world's own planner is the fallback that gets it out.
+    """
+    if margin_cm < 0:
+        raise SessionError(f"--margin-cm must be >= 0, got {margin_cm}")
+    base = Planner(world, library)
+    if margin_cm == 0:
+        return [base]
+    decay, thr = base.params["cost_decay_cm"], base.params["occupancy_threshold"]
+    d = decay * math.log(1.0 / thr) + margin_cm
+    return [Planner(world, library, occupancy_threshold=math.exp(-d / decay)), base]
 
 
 def _make_rig(opts: Options, world, library, robot):
