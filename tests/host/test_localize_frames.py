@@ -225,3 +225,20 @@ def test_homography_and_lens_distortion():
         cv2.remap(cam.render((25.0, 25.0, 10.0), tether=False), ideal[..., 0], ideal[..., 1],
                   cv2.INTER_LINEAR), 0.0)
     assert wrong.pose is None or pose_error(wrong, (25.0, 25.0, 10.0))[0] > 1.0
+
+
+def test_two_robots_in_view_is_ambiguous_from_nothing_but_tracked_when_known():
+    """A second set of markers (another robot, a printed test pattern): from nothing the pose is
+    not guessed; once tracking, the window keeps to the robot it follows."""
+    truth = (60.0, 50.0, 20.0)
+    twin = transform_points((140.0, 70.0, math.radians(-100.0)), ROBOT.markers_cm)
+    cam = OverheadCamera(ROBOT, px_per_cm=S, seed=6,
+                         spurious_cm=[(x, y, ROBOT.marker_radius_cm) for x, y in twin])
+    est = Localizer(ROBOT, S).update(cam.render(truth, tether=False), 0.0)
+    assert est.status == "lost" and est.pose is None
+    loc = Localizer(ROBOT, S)
+    plain = OverheadCamera(ROBOT, px_per_cm=S, seed=6)
+    assert loc.update(plain.render(truth, tether=False), 0.0).ok
+    est = loc.update(cam.render((60.3, 50.0, 21.0), tether=False), 1 / 30)
+    assert est.status == "tracking"
+    assert pose_error(est, (60.3, 50.0, 21.0))[0] < 0.3

@@ -263,9 +263,10 @@ class Localizer:
         best = sorted((f for f in fits if len(f.assigned) == most), key=lambda f: f.rms)
         winner = best[0]
         for other in best[1:]:
-            if other.rms < winner.rms + 0.15 and (math.hypot(other.pose[0] - winner.pose[0], other.pose[1] - winner.pose[1]) > 1.0
-                    or abs(_wrap(other.pose[2] - winner.pose[2])) > math.radians(10)):
-                return None              # two different robots fit as well: do not guess
+            elsewhere = (math.hypot(other.pose[0] - winner.pose[0], other.pose[1] - winner.pose[1]) > 1.0
+                         or abs(_wrap(other.pose[2] - winner.pose[2])) > math.radians(10))
+            if elsewhere and other.rms < winner.rms + 0.15:
+                return None              # two different robots fit nearly as well: do not guess
         return winner
 
 
