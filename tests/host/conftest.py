@@ -9,8 +9,15 @@
 
 The binary is `.pio/build/native/terresoro-firmware` (or $TERRESORO_FIRMWARE). If it is missing the
 fixture FAILS with the command that builds it: these tests never pass without the firmware.
+
+TERRESORO_TARGET=avr runs the same fixtures on the flashed uno image under simavr instead
+(terresoro.link.avr.AvrEmulator, docs/avr-emulation.md): it runs as fast as the emulation goes
+(speed "max"; its Info.clock_speed stays 1), so `speed` is ignored and tests that assume the
+native program's --speed see a different clock.
 """
 from __future__ import annotations
+
+import os
 
 import pytest
 
@@ -18,11 +25,18 @@ from terresoro.link.errors import FirmwareNotFound
 from terresoro.link.native import NativeFirmware, find_binary
 
 TEST_SPEED = 20   # firmware ms per wall ms: a 450 ms transition takes 22.5 ms
+TARGET = os.environ.get("TERRESORO_TARGET", "native")
+if TARGET not in ("native", "avr"):
+    raise pytest.UsageError(f"TERRESORO_TARGET must be 'native' or 'avr', got {TARGET!r}")
 
 
 @pytest.fixture(scope="session")
 def firmware_binary():
     try:
+        if TARGET == "avr":
+            from terresoro.link.avr import find_elf, find_emulator
+            find_emulator()
+            return find_elf()
         return find_binary()
     except FirmwareNotFound as exc:
         pytest.fail(str(exc), pytrace=False)
@@ -36,7 +50,11 @@ def start_firmware(firmware_binary, tmp_path):
 
     def start(speed: float = TEST_SPEED, trace: bool = True, watchdog_ms: int | None = None):
         trace_path = tmp_path / f"trace{len(started)}.txt" if trace else None
-        fw = NativeFirmware(firmware_binary, speed=speed, trace=trace_path, watchdog_ms=watchdog_ms)
+        if TARGET == "avr":
+            from terresoro.link.avr import AvrEmulator
+            fw = AvrEmulator(firmware_binary, speed="max", trace=trace_path, watchdog_ms=watchdog_ms)
+        else:
+            fw = NativeFirmware(firmware_binary, speed=speed, trace=trace_path, watchdog_ms=watchdog_ms)
         fw.start()
         started.append(fw)
         return fw

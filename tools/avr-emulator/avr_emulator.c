@@ -66,6 +66,8 @@ static int uart_xoff;
 static uint8_t out_buf[4096];         /* firmware bytes not yet written to the pty */
 static size_t out_len;
 
+static int announce_fd = 1;         /* our real stdout: only the PTY line goes there */
+
 static void on_signal(int sig) { (void)sig; g_quit = 1; }
 
 static double cycle_ms(avr_cycle_count_t c) { return (double)c * 1000.0 / (double)avr->frequency; }
@@ -166,8 +168,7 @@ static int open_pty(int *slave_keep)
         tcsetattr(*slave_keep, TCSANOW, &t);
     }
     fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
-    printf("PTY %s\n", name);
-    fflush(stdout);
+    dprintf(announce_fd, "PTY %s\n", name);
     return m;
 }
 
@@ -262,6 +263,12 @@ int main(int argc, char **argv)
         fprintf(stderr, "avr-emulator: cannot read firmware '%s': %s\n", elf, strerror(errno));
         return 2;
     }
+
+    /* simavr prints progress ("Loaded ... .text") on stdout; the host reads our stdout for the
+     * PTY line alone, so everything else goes to stderr. */
+    fflush(stdout);
+    announce_fd = dup(1);
+    dup2(2, 1);
 
     memset(&fw, 0, sizeof fw);
     if (elf_read_firmware(elf, &fw) != 0) {

@@ -1,6 +1,7 @@
 """Commands that talk to the firmware: `info`, `send`, `firmware-sim`."""
 from __future__ import annotations
 
+import argparse
 import signal
 import sys
 import time
@@ -8,6 +9,7 @@ import time
 from terresoro import gaitlib
 from terresoro.cli import CommandError
 from terresoro.link import (LinkError, NativeFirmware, RobotLink, load_plan_file, run_plan)
+from terresoro.link.avr import AvrEmulator
 from terresoro.link.errors import LibraryMismatch
 from terresoro.link.planfile import PlanFileError
 
@@ -28,11 +30,29 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("firmware-sim", help="run the native firmware on a pty and print the port")
     p.add_argument("--binary", help="native firmware program (default: $TERRESORO_FIRMWARE or"
-                                    " .pio/build/native/terresoro-firmware)")
-    p.add_argument("--speed", type=float, help="firmware ms per wall ms (default: the program's, 1)")
+                                    " .pio/build/native/terresoro-firmware); with --avr the emulator"
+                                    " (default: build/avr-emulator/avr-emulator)")
+    p.add_argument("--speed", type=_speed, help="firmware ms per wall ms (default: the program's, 1);"
+                                                 " with --avr also 'max' (as fast as it emulates)")
     p.add_argument("--trace", help="write the limb/state trace to this file")
     p.add_argument("--watchdog-ms", type=int, help="watchdog timeout, firmware ms (0 = off)")
+    p.add_argument("--avr", action="store_true",
+                   help="run the flashed uno image under simavr instead (docs/avr-emulation.md)")
+    p.add_argument("--elf", help="with --avr: the AVR image (default: $TERRESORO_AVR_ELF or"
+                                 " .pio/build/uno/firmware.elf)")
     p.set_defaults(func=cmd_firmware_sim)
+
+
+def _speed(text: str):
+    if text == "max":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speed must be a number or 'max', got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"--speed must be > 0, got {text!r}")
+    return value
 
 
 def _port_args(p) -> None:
@@ -106,14 +126,21 @@ def cmd_send(args) -> int:
 
 def cmd_firmware_sim(args) -> int:
     try:
-        fw = NativeFirmware(args.binary, speed=args.speed, trace=args.trace, watchdog_ms=args.watchdog_ms)
+        if args.avr:
+            fw = AvrEmulator(args.elf, speed=args.speed, trace=args.trace, watchdog_ms=args.watchdog_ms,
+                             emulator=args.binary)
+        elif args.speed == "max" or args.elf:
+            raise CommandError("--speed max and --elf need --avr (the native program takes a number)")
+        else:
+            fw = NativeFirmware(args.binary, speed=args.speed, trace=args.trace, watchdog_ms=args.watchdog_ms)
         port = fw.start()
     except LinkError as exc:
         raise CommandError(str(exc)) from None
     # SIGTERM ends the simulator as Ctrl-C does, so the firmware process never outlives us.
     signal.signal(signal.SIGTERM, _interrupt)
     print(port, flush=True)
-    print(f"firmware-sim: native firmware pid {fw.pid} serves {port}; e.g. `terresoro info --port {port}`."
+    what = "AVR emulator (uno image)" if args.avr else "native firmware"
+    print(f"firmware-sim: {what} pid {fw.pid} serves {port}; e.g. `terresoro info --port {port}`."
           f" Ctrl-C stops it.", file=sys.stderr, flush=True)
     try:
         while fw.alive():
@@ -123,7 +150,7 @@ def cmd_firmware_sim(args) -> int:
     finally:
         code = fw.stop()
     if code not in (0, None, -signal.SIGTERM):
-        raise CommandError(f"native firmware exited with code {code}: {fw.stderr_tail.strip()}")
+        raise CommandError(f"{what} exited with code {code}: {fw.stderr_tail.strip()}")
     return 0
 
 

@@ -158,12 +158,23 @@ class NativeFirmware:
 
 
 def parse_trace(text: str) -> list[tuple[int, str, tuple]]:
-    """Trace lines `<t_ms> L <limb> <F|R|C>` and `<t_ms> S <state>`; other lines are skipped."""
+    """Trace lines `<t_ms> L <limb> <F|R|C>` and `<t_ms> S <state>`; other lines are skipped.
+    t_ms is an int from the native program, a float (sub-ms, from the cycle counter) from the
+    AVR emulator (terresoro.link.avr)."""
     out = []
     for line in text.splitlines():
         parts = line.split()
-        if len(parts) == 4 and parts[1] == "L" and parts[0].isdigit():
-            out.append((int(parts[0]), "L", (int(parts[2]), parts[3])))
-        elif len(parts) == 3 and parts[1] == "S" and parts[0].isdigit():
-            out.append((int(parts[0]), "S", (int(parts[2]),)))
+        if len(parts) not in (3, 4) or (t := _trace_time(parts[0])) is None:
+            continue
+        if len(parts) == 4 and parts[1] == "L":
+            out.append((t, "L", (int(parts[2]), parts[3])))
+        elif len(parts) == 3 and parts[1] == "S":
+            out.append((t, "S", (int(parts[2]),)))
     return out
+
+
+def _trace_time(word: str):
+    if word.isdigit():
+        return int(word)
+    whole, dot, frac = word.partition(".")
+    return float(word) if dot and whole.isdigit() and frac.isdigit() else None

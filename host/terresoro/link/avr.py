@@ -1,0 +1,124 @@
+"""AvrEmulator: the flashed firmware image (the `uno` ELF) run under simavr on a pty.
+
+`build/avr-emulator/avr-emulator` (tools/avr-emulator, built by `make firmware-avr` or
+`make -C tools/avr-emulator`) loads `.pio/build/uno/firmware.elf` into an emulated ATmega328P at
+16 MHz, bridges its UART0 to a pseudo-terminal and prints `PTY /dev/pts/N`, exactly as the native
+program does. So this class has NativeFirmware's shape (start, `port`, `trace`, `read_trace`,
+stop, kill) and RobotLink talks to the emulated board through pyserial as to a real one.
+
+Differences from the native program, all consequences of emulating the real chip:
+- the clock is the AVR's cycle counter, paced to `speed` x wall time if the emulation keeps up
+  (speed=None: real time, what the firmware's Info.clock_speed = 1 tells the host);
+  speed="max" never waits (about 2 x real time on this project's machines, load-dependent);
+- trace times are decimals (ms from the cycle counter, 0.1 us resolution), and the `S` lines are
+  derived from the pins (a line whenever the set of curled limbs changes);
+- the watchdog setting is sent as a Configure command after start (the image boots with the
+  watchdog off, as a flashed board does).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from terresoro.link.errors import FirmwareNotFound, LinkError
+from terresoro.link.native import REPO, NativeFirmware
+
+DEFAULT_ELF = REPO / ".pio" / "build" / "uno" / "firmware.elf"
+DEFAULT_EMULATOR = REPO / "build" / "avr-emulator" / "avr-emulator"
+ELF_ENV_VAR = "TERRESORO_AVR_ELF"
+EMULATOR_ENV_VAR = "TERRESORO_AVR_EMULATOR"
+ELF_HINT = "scripts/pio run -e uno   (or make firmware-avr, from the repo root)"
+EMULATOR_HINT = "make -C tools/avr-emulator   (or make firmware-avr; needs Debian's libsimavr-dev)"
+AVR_HZ = 16_000_000
+
+
+def _find(path, env_var: str, default: Path, what: str, hint: str, executable: bool) -> Path:
+    if path is not None:
+        candidate, source = Path(path), "the given path"
+    elif os.environ.get(env_var):
+        candidate, source = Path(os.environ[env_var]), f"${env_var}"
+    else:
+        candidate, source = default, "the default build output"
+    ok = candidate.is_file() and (not executable or os.access(candidate, os.X_OK))
+    if not ok:
+        raise FirmwareNotFound(f"{what} {candidate} ({source}) does not exist"
+                               f"{' or is not executable' if executable else ''}; build it with: {hint}")
+    return candidate
+
+
+def find_elf(path: str | Path | None = None) -> Path:
+    """The AVR image: `path`, else $TERRESORO_AVR_ELF, else PlatformIO's uno build."""
+    return _find(path, ELF_ENV_VAR, DEFAULT_ELF, "AVR firmware image", ELF_HINT, executable=False)
+
+
+def find_emulator(path: str | Path | None = None) -> Path:
+    """The simavr runner: `path`, else $TERRESORO_AVR_EMULATOR, else build/avr-emulator/."""
+    return _find(path, EMULATOR_ENV_VAR, DEFAULT_EMULATOR, "AVR emulator", EMULATOR_HINT,
+                 executable=True)
+
+
+class AvrEmulator(NativeFirmware):
+    """Start the uno image under simavr; `port` is the pty to open.
+
+        with AvrEmulator(speed="max", trace="/tmp/trace.txt") as fw:
+            link = RobotLink.open(fw.port)
+    """
+
+    def __init__(self, elf: str | Path | None = None, *, speed: float | str | None = None,
+                 trace: str | Path | None = None, watchdog_ms: int | None = None,
+                 uart_log: str | Path | None = None, emulator: str | Path | None = None,
+                 extra_args: list[str] | None = None, start_timeout: float = 10.0):
+        self.elf = find_elf(elf)
+        self.binary = find_emulator(emulator)
+        if speed is not None and speed != "max":
+            if not isinstance(speed, (int, float)) or not speed > 0:
+                raise ValueError(f"AvrEmulator speed must be a number > 0 or 'max', got {speed!r}")
+        self.speed = speed
+        self.args = [str(self.binary), str(self.elf)]
+        if speed is not None:
+            self.args += ["--speed", speed if speed == "max" else f"{speed:g}"]
+        if trace is not None:
+            self.args += ["--trace", str(trace)]
+        if uart_log is not None:
+            self.args += ["--uart-log", str(uart_log)]
+        self.args += list(extra_args or [])
+        self.trace = Path(trace) if trace is not None else None
+        self.uart_log = Path(uart_log) if uart_log is not None else None
+        self.watchdog_ms = watchdog_ms
+        self.start_timeout = start_timeout
+        self.proc = None
+        self.port = None
+
+    def start(self) -> str:
+        try:
+            port = super().start()
+        except LinkError as exc:
+            raise LinkError(f"AVR emulator ({' '.join(self.args)}) did not start: {exc}") from None
+        if self.watchdog_ms is not None:
+            self._configure_watchdog(int(self.watchdog_ms))
+        return port
+
+    def _configure_watchdog(self, watchdog_ms: int) -> None:
+        from terresoro.link.robot import RobotLink   # robot imports native; keep avr light
+        try:
+            with RobotLink.open(self.port, library=None, boot_wait=2.0) as link:
+                link.configure(watchdog_ms)
+        except LinkError as exc:
+            self.stop()
+            raise LinkError(f"AVR emulator on {self.port}: setting the watchdog to {watchdog_ms} ms"
+                            f" failed: {exc}") from None
+
+    def read_uart_log(self) -> list[tuple[int, str, int]]:
+        """The UART log as [(cycle, 'R'|'T', byte)]: bytes the firmware read / wrote."""
+        if self.uart_log is None:
+            raise LinkError("this emulator was started without uart_log")
+        return parse_uart_log(self.uart_log.read_text())
+
+
+def parse_uart_log(text: str) -> list[tuple[int, str, int]]:
+    out = []
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[1] in ("R", "T") and parts[0].isdigit():
+            out.append((int(parts[0]), parts[1], int(parts[2], 16)))
+    return out
