@@ -273,3 +273,26 @@ def test_minimal_library_one_rotation_one_translation(planners):
     # the greedy search cannot aim with these two gaits and says so instead of looping
     with pytest.raises(PlanningError, match="greedy search stuck"):
         p.plan(search="greedy")
+
+
+@pytest.mark.parametrize("search", ["greedy", "complete"])
+def test_start_inside_the_margin_escapes(planners, search):
+    # after a tracking error the measured pose may sit in the inflation margin, where the body
+    # still clears the obstacles: the first pair may cross the margin, the rest stays free
+    p = planners("world1")
+    cm, params = p.costmap, p.params
+    band = (cm.distance_cm >= params["robot_radius_cm"] + params["cell_cm"] + 0.05) & cm.occupied
+    band &= ~cm.obstacle
+    xs, ys = cm.centres()
+    # a margin cell right of the first wall, at mid height
+    pick = band & (xs > 50) & (xs < 70) & (ys > 30) & (ys < 50)
+    iy, ix = np.argwhere(pick)[0]
+    start = (float(xs[iy, ix]), float(ys[iy, ix]), 0.0)
+    assert p.costmap.occupied_at(np.array([start[0]]), np.array([start[1]]))[0]
+    plan = p.plan(start=start, search=search)
+    check_plan(p.world, plan, LIB)
+    # closer than radius + one cell: refused, naming the reason
+    near = (cm.distance_cm < params["robot_radius_cm"]) & ~cm.obstacle
+    iy, ix = np.argwhere(near & (xs > 50) & (xs < 70) & (ys > 30) & (ys < 50))[0]
+    with pytest.raises(PlanningError, match="in the c-space obstacle"):
+        p.plan(start=(float(xs[iy, ix]), float(ys[iy, ix]), 0.0), search=search)

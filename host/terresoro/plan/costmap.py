@@ -29,6 +29,7 @@ class CostMap:
     cost: np.ndarray          # C = exp(-d / decay), 1 on obstacles
     occupied: np.ndarray      # bool: C > threshold, the c-space for a point robot
     graph: sp.csr_matrix      # 8-connected free cells, edge weight length * (1 + w * C)
+    touching: np.ndarray      # bool: the body may touch an obstacle (d < robot radius + 1 cell)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -47,6 +48,14 @@ class CostMap:
         inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
         flat = np.where(inside, iy * w + ix, 0)
         return ~inside | self.occupied.ravel()[flat]
+
+    def touching_at(self, x_cm, y_cm):
+        """Like occupied_at, for the thinner 'body may touch' grid (the start's escape test)."""
+        iy, ix = self.cell_of(x_cm, y_cm)
+        h, w = self.shape
+        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+        flat = np.where(inside, iy * w + ix, 0)
+        return ~inside | self.touching.ravel()[flat]
 
     def centres(self):
         """World coordinates of the cell centres, as two [iy, ix] arrays."""
@@ -92,7 +101,10 @@ def build_costmap(world: World, params: dict) -> CostMap:
     cost = np.exp(-distance_cm / params["cost_decay_cm"])
     occupied = obstacle | (distance_cm < inflation_cm(params))
     graph = _free_space_graph(occupied, cost, cell, params["cost_weight"])
-    return CostMap(cell, world.origin_cm, obstacle, distance_cm, cost, occupied, graph)
+    # A point anywhere in a cell is within ~0.91 cell of the cell's distance_cm (half a diagonal
+    # to the centre, plus the centre-to-edge approximation), so d >= radius + 1 cell is clear.
+    touching = obstacle | (distance_cm < params["robot_radius_cm"] + cell)
+    return CostMap(cell, world.origin_cm, obstacle, distance_cm, cost, occupied, graph, touching)
 
 
 def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weight: float):

@@ -143,17 +143,24 @@ class Planner:
             raise PlanningError(f"unknown objective {objective!r} (cycles or length)")
         ctg = self.cost_to_go(goal)
         x0, y0 = start[0], start[1]
-        if self.costmap.occupied_at(np.array([x0]), np.array([y0]))[0]:
+        # A start inside the c-space's inflation margin (after a tracking error, say) where the
+        # body still clears every obstacle may escape: its first rotate-translate pair is checked
+        # against the thinner "body may touch" grid and must end in free c-space.
+        escape = bool(self.costmap.occupied_at(np.array([x0]), np.array([y0]))[0])
+        if escape and self.costmap.touching_at(np.array([x0]), np.array([y0]))[0]:
             raise PlanningError(
                 f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
                 f" (radius {self.params['robot_radius_cm']} cm) would touch an obstacle or the border")
         c0 = float(self._ctg_at(ctg, np.array([x0]), np.array([y0]))[0])
+        if escape:
+            c0 = self._escape_ctg(ctg, x0, y0)
         if not math.isfinite(c0):
             raise PlanningError(f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from"
                                 f" the start ({x0:.1f}, {y0:.1f}) cm: no free corridor wide enough"
                                 " for the robot connects them")
         pose0 = np.array([x0, y0, math.radians(start[2])])
         t0 = time.perf_counter()
+        self._escape = escape
         if search == "greedy":
             chain, expanded, explored = self._greedy(pose0, goal, radius, ctg)
         else:
@@ -171,8 +178,18 @@ class Planner:
                     timings_s={"costmap": self.costmap_time_s,
                                "cost_to_go": self.cost_to_go_time_s(goal), "search": t_search})
 
-    def _expand(self, pose, ctg):
-        end, ok = successors(self.lattice, pose, self.costmap.occupied_at)
+    def _escape_ctg(self, ctg, x0, y0) -> float:
+        """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
+        cm = self.costmap
+        iy, ix = cm.cell_of(x0, y0)
+        r = int(math.ceil(3.0 / cm.cell_cm))
+        window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
+        return float(window.min()) if window.size else math.inf
+
+    def _expand(self, pose, ctg, root: bool = False):
+        # the root of an escaping start is checked against the "body may touch" grid
+        test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
+        end, ok = successors(self.lattice, pose, test)
         c = self._ctg_at(ctg, end[..., 0], end[..., 1])
         ok &= np.isfinite(c)
         return end, ok, c
@@ -186,9 +203,11 @@ class Planner:
         """The paper's search: always take the free successor of least cost-to-go."""
         chain, expanded, explored = [], [], []
         current = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
+        if self._escape:
+            current = math.inf       # any step into free c-space is progress
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
+            end, ok, c = self._expand(pose, ctg, root=not expanded)
             expanded.append(pose)
-            end, ok, c = self._expand(pose, ctg)
             explored.append(self._explored_rows(end, ok))
             if not ok.any():
                 raise PlanningError(self._stuck(pose, "no rotate-translate pair is collision-free"))
@@ -238,6 +257,8 @@ class Planner:
             return (by * nx + bx) * nt + bt
 
         c0 = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
+        if not math.isfinite(c0):
+            c0 = 0.0                 # an escaping start: it is expanded first anyway
         # Node store: growable arrays (pose, bin, parent, move (k, i, m)), id = row.
         cap = 4096
         poses, bins = np.empty((cap, 3)), np.empty(cap, dtype=np.intp)
@@ -262,8 +283,8 @@ class Planner:
                 raise PlanningError(
                     f"complete search gave up after {len(expanded)} expansions"
                     f" (max_expansions) without reaching the goal")
+            end, ok, c = self._expand(q, ctg, root=not expanded)
             expanded.append(q)
-            end, ok, c = self._expand(q, ctg)
             explored.append(self._explored_rows(end, ok))
             k, i, m = np.nonzero(ok)
             kb = keys(end[k, i, m])
