@@ -102,7 +102,8 @@ class OverheadCamera:
         albedo = np.empty((h, w, 3), np.float32)
         for c in range(3):
             albedo[..., c] = SUBSTRATE_BGR[c] * tex
-        albedo = np.clip(albedo, 0, 255).astype(np.uint8)
+        np.clip(albedo, 0, 255, out=albedo)
+        albedo = albedo.astype(np.uint8)
         if self.obstacle_mask is not None:
             albedo[self.obstacle_mask] = PINK_BGR
         if self.target_cm is not None:
@@ -123,9 +124,12 @@ class OverheadCamera:
         # Offset so that a saturating uint8 add of (background - offset) and the tile is
         # background + zero-mean noise: one fast pass instead of float arithmetic per frame.
         self._noise_offset = int(math.ceil(3 * self.noise))
-        tile = self.rng.normal(self._noise_offset, self.noise,
-                               (self.h + _NOISE_PAD, self.w + _NOISE_PAD, 3))
-        return np.clip(tile, 0, 255).astype(np.uint8)
+        tile = self.rng.standard_normal((self.h + _NOISE_PAD, self.w + _NOISE_PAD, 3),
+                                        dtype=np.float32)
+        tile *= self.noise
+        tile += self._noise_offset
+        np.clip(tile, 0, 255, out=tile)
+        return tile.astype(np.uint8)
 
     def set_light(self, light=None):
         """Change the lighting (recomputes the static background, ~tens of ms at 1080p)."""
@@ -141,7 +145,9 @@ class OverheadCamera:
         r2 = ((u / w - 0.5) ** 2 + (v / h - 0.5) ** 2) * 2.0
         field = light.gain * (1.0 + light.gradient * ramp) * (1.0 - light.vignette * r2)
         self._light3 = np.stack([field * t for t in light.tint_bgr], axis=-1).astype(np.float32)
-        self._background = np.clip(self._albedo * self._light3, 0, 255).astype(np.uint8)
+        lit = self._albedo * self._light3
+        np.clip(lit, 0, 255, out=lit)
+        self._background = lit.astype(np.uint8)
         if self._noise_tile is not None:
             self._background_low = cv2.subtract(self._background, self._noise_offset)
         else:
