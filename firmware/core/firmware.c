@@ -151,12 +151,14 @@ static void send_nack0(fw_t *fw, uint8_t error, uint32_t detail)
 
 static void check_fail(fw_t *fw, uint8_t error, uint32_t detail)
 {
-    if (fw->check_error) return; /* report the first problem */
+    /* Report the first problem, except that a malformed message is always reported as such:
+     * nothing in it, not even an earlier error's index, can be trusted then. */
+    if (fw->check_error && error != UNDECODABLE) return;
     fw->check_error = error;
     fw->check_detail = detail;
 }
 
-/* A malformed field of the given wire type, or the wrong type for a known field. */
+/* A known field must come with its schema's wire type; anything else is malformed. */
 static int want(const pbr_field_t *f, uint8_t wire_type) { return f->wire_type == wire_type; }
 
 static void read_step(fw_t *fw, pbr_t r)
@@ -169,8 +171,9 @@ static void read_step(fw_t *fw, pbr_t r)
     name[0] = 0;
     while ((k = pbr_next(&r, &f)) > 0) {
         if (f.field == terresoro_Step_gait_tag) {
-            size_t n = (size_t)(f.sub.end - f.sub.p);
+            size_t n;
             if (!want(&f, 2)) break;
+            n = (size_t)(f.sub.end - f.sub.p);
             if (n > GAIT_NAME_MAX) {
                 name[0] = '\x01'; /* cannot be a library name: reported as an unknown gait */
                 n = 1;

@@ -93,8 +93,19 @@ TEST(Nack, UndecodableCobsAndProtobufWithSeqZero) {
     from = b.msgs.size();
     b.send_bytes(frame_of({0x08, 0x03, 0x5a, 0x04, 0x1a, 0x02, 0x0a, 0x05}));  // a Step cut short
     expect_nack(b.reply_since(from), 0, terresoro_Error_ERROR_UNDECODABLE, 0);
+    from = b.msgs.size();
+    // An unknown gait first, then a malformed step: malformed wins (nothing can be trusted).
+    Pb plan;
+    plan.msg(3, Pb().str(1, "XX").u32(2, 1));
+    plan.b.insert(plan.b.end(), {0x1a, 0x02, 0x0a, 0x05});
+    b.send(envelope(7, 11, plan));
+    expect_nack(b.reply_since(from), 0, terresoro_Error_ERROR_UNDECODABLE, 0);
+    // A known field with the wrong wire type (plan_id as a length-delimited field).
+    from = b.msgs.size();
+    b.send(envelope(8, 11, Pb().str(1, "x")));
+    expect_nack(b.reply_since(from), 0, terresoro_Error_ERROR_UNDECODABLE, 0);
     Msg st = b.command(empty_cmd(5, GET_STATUS));
-    EXPECT_EQ(st.env.body.status.frames_undecodable, 3u);
+    EXPECT_EQ(st.env.body.status.frames_undecodable, 5u);
     b.expect_untouched();
 }
 
