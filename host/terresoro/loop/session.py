@@ -127,7 +127,10 @@ def make_planners(world, library, margin_cm: float) -> list:
         return [base]
     decay, thr = base.params["cost_decay_cm"], base.params["occupancy_threshold"]
     d = decay * math.log(1.0 / thr) + margin_cm
-    return [Planner(world, library, occupancy_threshold=math.exp(-d / decay)), base]
+    try:
+        return [Planner(world, library, occupancy_threshold=math.exp(-d / decay)), base]
+    except PlanningError:
+        return [base]     # e.g. the goal lies inside the margin: the world's c-space only
 
 
 def _make_rig(opts: Options, world, library, robot):

@@ -1,0 +1,43 @@
+"""plan-and-send argument handling (the hardware path cannot run here) and the robustness case."""
+import json
+
+import pytest
+
+from terresoro.cli import main
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--world", "worlds/world1.yaml"], "give either --sim or --port"),
+    (["--world", "worlds/world1.yaml", "--sim", "--port", "/dev/null"], "give either --sim or --port"),
+    (["--world", "worlds/world1.yaml", "--port", "/dev/ttyACM0"], "--port needs --camera"),
+    (["--world", "worlds/nope.yaml", "--sim"], "nope.yaml"),
+    (["--world", "worlds/world1.yaml", "--sim", "--speed", "fast"], "--speed must be an integer"),
+    (["--world", "worlds/world1.yaml", "--sim", "--camera-fault", "dark@5"], "--camera-fault"),
+    (["--world", "worlds/world1.yaml", "--sim", "--gaits", "gaits/missing.json"], "missing.json"),
+])
+def test_bad_arguments_are_named(capsys, argv, message):
+    assert main(["plan-and-send", *argv, "--quiet"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_hardware_port_that_does_not_exist_fails_clearly(capsys):
+    code = main(["plan-and-send", "--world", "worlds/world1.yaml", "--port", "/dev/does-not-exist",
+                 "--camera", "0", "--quiet"])
+    assert code == 2
+    assert "/dev/does-not-exist" in capsys.readouterr().err
+
+
+def test_reference_library_on_the_simulated_robot_survives_or_fails_clearly(tmp_path, capsys):
+    # The real robot's gait library on the simulated robot: predictions are off, so the loop
+    # must replan its way there or say why it could not.
+    out = tmp_path / "ref"
+    code = main(["plan-and-send", "--world", "worlds/world1.yaml", "--sim", "--seed", "5",
+                 "--gaits", "gaits/reference.json", "--camera-scale", "0.4", "--out", str(out),
+                 "--no-report", "--quiet", "--max-sim-s", "240"])
+    s = json.loads((out / "summary.json").read_text())
+    assert s["library"] == "reference"
+    if s["reached"]:
+        assert code == (0 if s["collisions"] == 0 else 1)
+        assert s["replans"] >= 1
+    else:
+        assert code == 1 and s["failure"]
