@@ -26,7 +26,7 @@ def run(tmp_path, world="world1", **kw):
 
 @pytest.mark.parametrize("world", ["world1", "world2", "world3"])
 def test_reaches_the_goal_without_collision(tmp_path, world):
-    summary, out = run(tmp_path, world, report=(world == "world1"))
+    summary, out = run(tmp_path, world, report=(world == "world1"), video=(world == "world2"))
     assert summary["reached"], summary["failure"]
     assert summary["collisions"] == 0
     assert summary["final_error_cm"] <= 3.0
@@ -38,6 +38,8 @@ def test_reaches_the_goal_without_collision(tmp_path, world):
     assert {"frame", "plan", "cycle", "goal_reached"} <= types
     if world == "world1":
         assert (out / "report.png").stat().st_size > 10_000
+    if world == "world2":
+        assert (out / "video.mp4").stat().st_size > 10_000
 
 
 def test_no_replan_when_the_error_never_passes_the_threshold(tmp_path):
