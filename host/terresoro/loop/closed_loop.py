@@ -190,9 +190,24 @@ class ClosedLoop:
                 raise LoopFailure(f"the robot could not be seen after stopping it for a replan"
                                   f" ({frame.t_s - t0:.1f} s)")
 
-    def _new_plan(self, t_s: float, reason: str, running: bool = False) -> None:
+    def _settle(self, t_from: float) -> None:
+        """Consume frames until the limbs' release after t_from is over and the robot is seen."""
+        settle = (self.library.transition_ms + 60) / 1000.0
+        while not (self.s.est.t_s >= t_from + settle and self.s.est.ok):
+            frame = self._frame()
+            for ev in self.rig.events_until(frame.t_s):
+                self.log.write("event", self.rig.event_time_s(ev), kind=ev.kind, plan_id=ev.plan_id,
+                               step=ev.step_index, cycle=ev.cycle_index, reason=ev.reason, current=False)
+            if frame.t_s - t_from > self.cfg.lost_timeout_s:
+                raise LoopFailure(f"the robot could not be seen after its plan ended"
+                                  f" ({frame.t_s - t_from:.1f} s)")
+
+    def _new_plan(self, t_s: float, reason: str, running: bool = False, settle_from=None) -> None:
         if running:
             self._halt()
+            t_s = self.s.est.t_s
+        elif settle_from is not None:
+            self._settle(settle_from)     # the firmware released the limbs at the plan's end
             t_s = self.s.est.t_s
         pose = self.s.last_pose
         if self.s.plan is not None:
@@ -319,7 +334,7 @@ class ClosedLoop:
             if not last and self.s.last_err_cm > self.cfg.replan_threshold_cm:
                 self._new_plan(frame.t_s, "threshold", running=True)
         elif ev.kind == "PLAN_DONE":
-            self._new_plan(frame.t_s, "plan_ended")
+            self._new_plan(frame.t_s, "plan_ended", settle_from=t)
         elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
             raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
 
