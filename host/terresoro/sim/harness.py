@@ -109,12 +109,14 @@ class SimRig:
         self.t_wall0 = None
 
     # ---- start and stop -------------------------------------------------------------------
-    def calibrate(self, frames: int = 8) -> float:
-        """Wall seconds to render and localize one frame (a throw-away localizer)."""
+    def calibrate(self, frames: int = 12) -> float:
+        """Wall seconds to render and localize one tracked frame (a throw-away localizer; the
+        first two frames, searched whole, are not timed)."""
         loc = Localizer(self.robot_def, self.px_per_cm)
         x, y, th = self.start_pose
-        t0 = time.perf_counter()
-        for k in range(frames):
+        for k in range(frames + 2):
+            if k == 2:
+                t0 = time.perf_counter()
             img = self.camera.render((x, y, th), 0, t_s=0.0)
             loc.update(img, k / self.fps)
         return (time.perf_counter() - t0) / frames
