@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from terresoro import se2
-from terresoro.primitives import N_EDGES, N_STATES, PrimitivesError, PrimitivesTable, edge_index, path_edges
+from terresoro.primitives import N_EDGES, N_STATES, PrimitivesTable, path_edges
 
 
 def euler_circuit(seed: int | None = None, start: int | None = None) -> list[int]:
@@ -123,7 +123,3 @@ def sample_tour_poses(model, states: Sequence[int], rng: np.random.Generator,
         poses.append(se2.compose(poses[-1], d))
     return np.array(poses)
 
-
-__all__ = ["euler_circuit", "check_circuit", "cut_times_from_starts", "poses_at",
-           "primitives_from_poses", "primitives_from_track", "sample_tour_poses", "edge_index",
-           "PrimitivesError"]

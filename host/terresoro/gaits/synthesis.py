@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 from scipy.optimize import LinearConstraint, milp
 
-from terresoro.primitives import N_EDGES, N_STATES, EdgeModel, cycle_edges, edge_states
+from terresoro.primitives import N_EDGES, N_STATES, EdgeModel, cycle_edges, edge_index, edge_states
 
 KINDS = ("translation", "rotation")
 
@@ -325,7 +325,6 @@ def limb_shift_between(a, b) -> int | None:
 
 def permute_edge(edge: int, k: int) -> int:
     """The edge between the limb-shifted from- and to-states."""
-    from terresoro.primitives import edge_index
     f, t = edge_states(edge)
     return edge_index(shift_limbs(f, k), shift_limbs(t, k))
 
