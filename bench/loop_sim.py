@@ -21,6 +21,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "host"))
 from terresoro.loop import session  # noqa: E402
 
 
+def report(world, rows) -> None:
+    ok = [r for r in rows if r["reached"]]
+    nan = float("nan")
+    print(f"== {world}: success {len(ok)}/{len(rows)}, runs with collisions "
+          f"{sum(1 for r in rows if r['collisions'])}/{len(rows)}, replans mean "
+          f"{statistics.mean(r['replans'] for r in rows):.1f}, gait cycles mean (reached) "
+          f"{statistics.mean(r['gait_cycles'] for r in ok) if ok else nan:.0f}, path actual/planned "
+          f"(reached) {statistics.mean(r['path_length_actual_cm'] / r['path_length_planned_cm'] for r in ok) if ok else nan:.2f}, "
+          f"sim speed vs real time {statistics.mean(r['realtime_factor'] for r in rows):.2f}x "
+          f"(min {min(r['realtime_factor'] for r in rows):.2f}x)", flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -32,28 +44,31 @@ def main() -> int:
     args = ap.parse_args()
     print(f"{'world':8} {'seed':>4} {'ok':>3} {'coll':>4} {'repl':>4} {'cyc':>4} {'path':>7} {'plan':>7} "
           f"{'sim_s':>7} {'wall_s':>7} {'rt':>5}  failure")
+    rows = {w: [] for w in args.worlds}
+    # Seed-major: after any number of seeds every world has as many runs (a partial bench is fair).
+    try:
+        run_all(args, rows)
+    except KeyboardInterrupt:
+        print("interrupted: figures over the runs done so far", flush=True)
     for world in args.worlds:
-        rows = []
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
+        if rows[world]:
+            report(world, rows[world])
+    return 0
+
+
+def run_all(args, rows) -> None:
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        for world in args.worlds:
             with tempfile.TemporaryDirectory() as tmp:
                 opts = session.Options(world=f"worlds/{world}.yaml", sim=True, seed=seed, out=tmp,
                                        camera_scale=args.camera_scale, gaits=args.gaits,
                                        speed=args.speed, progress=False, report=False)
                 s = session.run(opts)
-            rows.append(s)
+            rows[world].append(s)
             print(f"{world:8} {seed:4d} {int(s['reached']):3d} {s['collisions']:4d} {s['replans']:4d} "
                   f"{s['gait_cycles']:4d} {s.get('path_length_actual_cm', 0):7.1f} "
                   f"{s['path_length_planned_cm'] or 0:7.1f} {s['duration_s']:7.1f} "
                   f"{s['duration_wall_s']:7.1f} {s['realtime_factor']:5.2f}  {s['failure'] or ''}", flush=True)
-        ok = [r for r in rows if r["reached"]]
-        print(f"== {world}: success {len(ok)}/{len(rows)}, runs with collisions "
-              f"{sum(1 for r in rows if r['collisions'])}/{len(rows)}, replans mean "
-              f"{statistics.mean(r['replans'] for r in rows):.1f}, gait cycles mean (reached) "
-              f"{statistics.mean(r['gait_cycles'] for r in ok) if ok else float('nan'):.0f}, "
-              f"path actual/planned (reached) "
-              f"{statistics.mean(r['path_length_actual_cm'] / r['path_length_planned_cm'] for r in ok) if ok else float('nan'):.2f}, "
-              f"sim speed vs real time {statistics.mean(r['realtime_factor'] for r in rows):.2f}x", flush=True)
-    return 0
 
 
 if __name__ == "__main__":
