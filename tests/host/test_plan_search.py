@@ -296,3 +296,11 @@ def test_start_inside_the_margin_escapes(planners, search):
     iy, ix = np.argwhere(near & (xs > 50) & (xs < 70) & (ys > 30) & (ys < 50))[0]
     with pytest.raises(PlanningError, match="in the c-space obstacle"):
         p.plan(start=(float(xs[iy, ix]), float(ys[iy, ix]), 0.0), search=search)
+
+
+def test_blocked_world_goal_is_reported_by_plan_not_the_constructor():
+    w = world("open").with_task(goal=(5.0, 50.0))       # 5 cm from the border: in the c-space
+    p = Planner(w, LIB)
+    with pytest.raises(PlanningError, match=r"goal \(5.0, 50.0\) cm lies in the c-space obstacle"):
+        p.plan()
+    check_plan(p.world, p.plan(goal=(60.0, 60.0)), LIB)

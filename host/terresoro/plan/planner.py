@@ -100,7 +100,10 @@ class Planner:
         except LatticeError as exc:
             raise PlanningError(str(exc)) from None
         self._ctg: dict[tuple[float, float], tuple[np.ndarray, float]] = {}
-        self.cost_to_go(world.goal)
+        try:
+            self.cost_to_go(world.goal)
+        except PlanningError:
+            pass    # a blocked world goal is reported by plan(), which may be given another goal
 
     # -- maps ---------------------------------------------------------------------------------
     def cost_to_go(self, goal=None) -> np.ndarray:
