@@ -33,7 +33,7 @@ def test_reference_library_on_the_simulated_robot_survives_or_fails_clearly(tmp_
     out = tmp_path / "ref"
     code = main(["plan-and-send", "--world", "worlds/world1.yaml", "--sim", "--seed", "5",
                  "--gaits", "gaits/reference.json", "--camera-scale", "0.4", "--out", str(out),
-                 "--no-report", "--quiet", "--max-sim-s", "240"])
+                 "--no-report", "--quiet", "--max-sim-s", "150", "--goal", "22", "80"])
     s = json.loads((out / "summary.json").read_text())
     assert s["library"] == "reference"
     if s["reached"]:

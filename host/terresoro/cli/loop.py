@@ -31,7 +31,7 @@ def cmd_plan_and_send(args) -> int:
         raise CommandError("--port needs --camera N (the overhead camera's index)")
     opts = session.Options(
         world=args.world, sim=args.sim, port=args.port, camera=args.camera, gaits=args.gaits,
-        robot=args.robot, seed=args.seed, out=args.out, speed=args.speed, fps=args.fps,
+        robot=args.robot, seed=args.seed, goal=tuple(args.goal) if args.goal else None, out=args.out, speed=args.speed, fps=args.fps,
         camera_scale=args.camera_scale, primitives=args.primitives,
         replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
         search=args.search, margin_cm=args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
@@ -88,6 +88,8 @@ def add_commands(sub) -> None:
     p.add_argument("--camera", type=int, help="hardware: the overhead camera's index (OpenCV)")
     p.add_argument("--gaits", help="gait library to plan with (default: gaits/sim.json with --sim, "
                                    "gaits/reference.json on hardware)")
+    p.add_argument("--goal", nargs=2, type=float, metavar=("X_CM", "Y_CM"),
+                   help="another goal than the world file's (same goal radius)")
     p.add_argument("--robot", help="robot file (default: robots/terresoro.yaml)")
     p.add_argument("--seed", type=int, default=0, help="simulation seed (robot motion, camera)")
     p.add_argument("--out", help="output folder (log.jsonl, summary.json, report.png)")
