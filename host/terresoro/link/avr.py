@@ -18,6 +18,8 @@ Differences from the native program, all consequences of emulating the real chip
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
 from pathlib import Path
 
 from terresoro.link.errors import FirmwareNotFound, LinkError
@@ -55,6 +57,27 @@ def find_emulator(path: str | Path | None = None) -> Path:
     """The simavr runner: `path`, else $TERRESORO_AVR_EMULATOR, else build/avr-emulator/."""
     return _find(path, EMULATOR_ENV_VAR, DEFAULT_EMULATOR, "AVR emulator", EMULATOR_HINT,
                  executable=True)
+
+
+def ram_layout(elf: str | Path) -> dict:
+    """Where the image's RAM goes, from its symbols (binutils-avr's avr-nm): `static` bytes of
+    .data + .bss from the start of RAM, `painted` bytes from _end to the top of RAM, which the
+    firmware fills with 0xC5 at reset and Status.stack_free counts back (stack used =
+    painted - stack_free)."""
+    nm = shutil.which("avr-nm")
+    if nm is None:
+        raise FirmwareNotFound("avr-nm (Debian's binutils-avr) is needed to read the RAM layout")
+    out = subprocess.run([nm, str(elf)], capture_output=True, text=True, check=True).stdout
+    sym = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3:
+            sym[parts[2]] = int(parts[0], 16) & 0xFFFF   # data addresses carry 0x800000
+    missing = [s for s in ("__data_start", "_end", "__stack") if s not in sym]
+    if missing:
+        raise LinkError(f"{elf}: symbols {', '.join(missing)} not found: not an avr-gcc image?")
+    return {"static": sym["_end"] - sym["__data_start"], "painted": sym["__stack"] - sym["_end"] + 1,
+            "ram_start": sym["__data_start"], "ram_end": sym["__stack"]}
 
 
 class AvrEmulator(NativeFirmware):
