@@ -83,6 +83,14 @@ class Plan:
 
 
 class Planner:
+    """Cost map, successor table and cost-to-go of one world and one gait library.
+
+    ``overrides`` replace the world file's planner parameters (see PLANNER_DEFAULTS). The
+    cost-to-go is computed per goal and kept for the last few goals.
+    """
+
+    CTG_CACHE = 4   # goals whose cost-to-go is kept
+
     def __init__(self, world: World, library: GaitLibrary, **overrides):
         where = f"{world.path or world.name}: planner overrides"
         try:
@@ -116,6 +124,8 @@ class Planner:
             except ValueError as exc:
                 raise PlanningError(f"world {self.world.name}: {exc}") from None
             self._ctg[goal] = (ctg, time.perf_counter() - t0)
+            while len(self._ctg) > self.CTG_CACHE:            # forget the oldest goal
+                self._ctg.pop(next(iter(self._ctg)))
         return self._ctg[goal][0]
 
     def cost_to_go_time_s(self, goal=None) -> float:
