@@ -9,8 +9,22 @@ from __future__ import annotations
 import threading
 import time
 
+from dataclasses import dataclass, field
+
+import numpy as np
+
 from terresoro.link import RobotLink
-from terresoro.sim.harness import Frame
+
+
+@dataclass
+class Frame:
+    """A camera frame as the loop takes it (the simulator's Frame has the same fields)."""
+    t_s: float
+    image: np.ndarray
+    truth: tuple | None = None
+    state: int | None = None
+    collided: bool = False
+    info: dict = field(default_factory=dict)
 
 
 class HardwareRig:

@@ -239,6 +239,3 @@ class SimRig:
 
     def event_time_s(self, ev) -> float:
         return ev.time_ms / 1000.0
-
-    def truth_now(self):
-        return self.robot.pose_deg(self.robot.last_t_ms)
