@@ -22,6 +22,7 @@ firmware: setup
 firmware-avr: setup
 	@$(PIO) run -e uno -e nano -e mega | grep -E "^(Processing|RAM|Flash)|SUCCESS|FAILED|rror"
 	@scripts/firmware_size.sh uno nano mega
+	@$(MAKE) -s -C tools/avr-emulator   # the simavr runner for the uno image (docs/avr-emulation.md)
 
 firmware-test: setup
 	@$(PIO) test -e native

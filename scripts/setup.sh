@@ -15,6 +15,7 @@ APT_PACKAGES=(
   libgtest-dev googletest                                  # firmware unit tests (native)
   nanopb dpkg-dev                                          # nanopb generator; apt-get source
   clang-14 libclang-rt-14-dev                              # libFuzzer + ASan/UBSan (bench/fuzz_firmware.sh)
+  simavr libsimavr-dev libsimavrparts1 libelf1             # the uno image under simavr (tools/avr-emulator)
 )
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
