@@ -51,6 +51,15 @@ def cmd_plan_and_send(args) -> int:
     return 0 if summary["reached"] and not summary["collisions"] else 1
 
 
+def _repo_relative(sources: str) -> str:
+    from terresoro.sim.motion import REPO
+    out = []
+    for src in sources.split(" + "):
+        p = Path(src).resolve()
+        out.append(str(p.relative_to(REPO)) if p.is_relative_to(REPO) else src)
+    return " + ".join(out)
+
+
 def cmd_sim_characterize(args) -> int:
     from terresoro import gaitlib
     from terresoro.gaits.characterize import characterize_library
@@ -64,7 +73,7 @@ def cmd_sim_characterize(args) -> int:
     runner = FirmwareRunner(truth, ref, speed=args.speed)
     lib, raw = characterize_library(
         ref, runner, args.cycles, name="sim",
-        provenance=f"{runner.describes}; primitives {truth.source}; seed {args.seed}; "
+        provenance=f"{runner.describes}; primitives {_repo_relative(truth.source)}; seed {args.seed}; "
                    f"firmware --speed {args.speed}; measured from the simulated robot's true poses")
     from dataclasses import replace
     lib = replace(lib, description=(
