@@ -29,8 +29,10 @@ def test_plan_command_writes_plan_json_and_plot(tmp_path, capsys):
     last = doc["poses"][-1]
     assert math.hypot(last["x_cm"] - 72.0, last["y_cm"] - 62.0) <= doc["goal_radius_cm"]
     assert set(doc["poses"][0]) == {"step", "cycle", "x_cm", "y_cm", "theta_deg"}
+    assert doc["planner"]["robot_radius_cm"] == 11.0 and doc["planner"]["search"] == "complete"
     plan = load_plan(out)
     assert [s.gait for s in plan.steps] == [s["gait"] for s in doc["steps"]]
+    assert plan.params == doc["planner"]
     assert plan.library_hash == lib.hash
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
 

@@ -36,6 +36,7 @@ def plan_to_json(plan: Plan, world_file: str | Path | None = None,
                          else str(library.path)},
         "search": plan.search,
         "objective": plan.objective,
+        "planner": dict(plan.params),
         "summary": {
             "cycles": plan.n_cycles,
             "duration_s": None if library is None else round(plan.duration_s(library), 3),
@@ -124,4 +125,5 @@ def load_plan(path: str | Path) -> Plan:
         cost_to_go_at_end=float(summary.get("cost_to_go_at_end", math.nan)),
         expansions=int(summary.get("expansions", 0)),
         expanded=np.zeros((0, 3)), explored=np.zeros((0, 3)),
-        timings_s=dict(summary.get("timings_s", {})))
+        timings_s=dict(summary.get("timings_s", {})),
+        params=dict(doc.get("planner", {}) or {}))

@@ -59,6 +59,7 @@ class Plan:
     expanded: np.ndarray = field(repr=False)   # (E, 3) expansion poses x_cm, y_cm, theta_rad
     explored: np.ndarray = field(repr=False)   # (M, 3) free successor ends x_cm, y_cm, T index
     timings_s: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)    # the planner parameters it was made with
 
     @property
     def n_cycles(self) -> int:
@@ -189,7 +190,8 @@ class Planner:
                     expanded=np.asarray(expanded).reshape(-1, 3),
                     explored=np.concatenate(explored) if explored else np.zeros((0, 3)),
                     timings_s={"costmap": self.costmap_time_s,
-                               "cost_to_go": self.cost_to_go_time_s(goal), "search": t_search})
+                               "cost_to_go": self.cost_to_go_time_s(goal), "search": t_search},
+                    params=dict(self.params))
 
     def _escape_ctg(self, ctg, x0, y0) -> float:
         """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
