@@ -53,8 +53,16 @@ def test_replans_when_the_error_passes_a_tiny_threshold(tmp_path):
     summary, out = run(tmp_path, replan_threshold_cm=0.05, replan_every=0, goal=(13.0, 76.0))
     assert summary["replan_reasons"].get("threshold", 0) >= 1, summary
     recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
-    switch = [r for r in recs if r["type"] == "gait_switch" and not r["last_step"]]
-    assert switch and all(r["pos_err_cm"] > 0.05 for r in switch)
+    # Every gait switch (error above 0.05 cm, as measured) is followed by a threshold replan
+    # before anything else happens to the plan.
+    decisions = [r for r in recs if r["type"] == "gait_switch" and not r["last_step"]
+                 or r["type"] == "plan" and r["reason"] != "start"]
+    switches = [i for i, r in enumerate(decisions) if r["type"] == "gait_switch"]
+    assert switches
+    for i in switches:
+        assert decisions[i]["pos_err_cm"] > 0.05
+        assert i + 1 < len(decisions) and decisions[i + 1]["type"] == "plan"
+        assert decisions[i + 1]["reason"] == "threshold"
 
 
 def test_replans_every_n_cycles(tmp_path):
