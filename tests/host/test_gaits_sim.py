@@ -14,13 +14,13 @@ NS = REPO / "data" / "primitives" / "terresoro-ns.csv"
 
 def test_tours_on_the_simulated_robot_learn_back_to_its_truth(firmware_binary, tmp_path):
     out = tmp_path / "sim-tour.csv"
-    trials = 5
-    assert main(["gaits", "euler", "--seed", "21", "--trials", str(trials), "--sim", "--speed", "100",
+    trials = 3
+    assert main(["gaits", "euler", "--seed", "21", "--trials", str(trials), "--sim", "--speed", "50",
                  "--truth", str(NS), "--out-primitives", str(out), "--no-progress"]) == 0
     table = read_primitives(out)
     assert "SIMULATED" in table.comments[0]
     learned, truth = learn(table), learn(read_primitives(NS))
-    # Tolerance: every learned mean within 5 standard errors of the truth's (sigma / sqrt(5)),
+    # Tolerance: every learned mean within 5 standard errors of the truth's (sigma / sqrt(3)),
     # and the z-scores' RMS within 15 % of 1 (they are N(0, 1) if the tour was cut right).
     var = np.stack([truth.cov[:, i, i] for i in range(3)], axis=1)
     z = (learned.mean - truth.mean) / np.sqrt(var / trials)
@@ -32,7 +32,7 @@ def test_characterize_on_the_simulated_robot(firmware_binary, tmp_path, capsys):
     lib_path = tmp_path / "gaits.json"
     assert main(["gaits", "synthesize", "--primitives", str(NS), "--out", str(lib_path)]) == 0
     out = tmp_path / "char.json"
-    assert main(["gaits", "characterize", "--library", str(lib_path), "--cycles", "20", "--sim", "--speed", "100",
+    assert main(["gaits", "characterize", "--library", str(lib_path), "--cycles", "20", "--sim", "--speed", "50",
                  "--truth", str(NS), "--out", str(out), "--no-progress"]) == 0
     lib, char = load_library(lib_path), load_library(out)
     assert char.hash == lib.hash

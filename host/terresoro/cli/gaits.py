@@ -105,7 +105,9 @@ def _add_runner_args(p, what: str) -> None:
     p.add_argument("--truth", nargs="+", metavar="PRIMITIVES_CSV",
                    help="with --sim: the primitives of the simulator's truth model (default: its own)")
     p.add_argument("--speed", default=None,
-                   help="with --sim: firmware speed-up (default 100; with --camera-track 'auto')")
+                   help="with --sim: firmware speed-up (default 25; with --camera-track 'auto'). Faster "
+                        "runs on a loaded machine have ended early: the link could not keep the "
+                        "firmware's state buffer fed")
 
 
 def _runner(args, seed: int):
@@ -134,7 +136,7 @@ def _runner(args, seed: int):
             find_binary()
         except FirmwareNotFound as exc:
             raise CommandError(str(exc)) from None
-        speed = args.speed or ("auto" if args.camera_track else "100")
+        speed = args.speed or ("auto" if args.camera_track else "25")
         if speed != "auto" and not (speed.isdigit() and int(speed) > 0):
             raise CommandError(f"--speed must be a positive integer or 'auto', got {speed!r}")
         if not args.camera_track:
@@ -188,7 +190,10 @@ def _run(runner, states, on_step=None):
     except Exception as exc:    # the simulator's firmware/link errors, as one line
         if isinstance(exc, CommandError):
             raise
-        raise CommandError(f"running {len(states)} states failed: {type(exc).__name__}: {exc}") from None
+        hint = ""
+        if isinstance(exc, (IndexError, RuntimeError)) and getattr(runner, "speed", None):
+            hint = f" (did the simulated run end early? try a lower --speed than {runner.speed})"
+        raise CommandError(f"running {len(states)} states failed: {type(exc).__name__}: {exc}{hint}") from None
 
 def _learn(paths):
     from terresoro.primitives import PrimitivesError, learn, read_many
