@@ -12,8 +12,10 @@ Tolerances, from the firmware's design (docs/avr-emulation.md):
   Serial.write waits once its 64-byte buffer is full (~1 ms more); the first start waits for the
   plan frame's handling (0.6-1.4 ms). So each pin change is 0..LATE_MAX_MS after
   T_0 + k x 450, nothing drifts, and against the first start |t_k - t_0 - k x 450| <= START_TOL_MS;
-- unspool pulse: 50 ms on millis(), so 50 +- PULSE_TOL_MS on the cycle clock while the host
-  sends nothing (a frame being handled delays the executor: up to 6.6 ms for a 32-step plan);
+- unspool pulse: 50 ms on millis() from the release's scheduled time, so on the cycle clock it
+  is shorter by the release's lateness (<= LATE_MAX_MS) and longer by at most one millis() step
+  (MILLIS_STEP_MS) while the host sends nothing (a frame being handled delays the executor: up
+  to 6.6 ms for a 32-step plan);
 - stack: at least STACK_MARGIN bytes of the painted RAM never touched after the whole plan.
 """
 from __future__ import annotations
@@ -34,7 +36,7 @@ STATES = {g.name: g.states for g in LIB.gaits}
 PLAN = [("T1", 2), ("R", 2)]
 START_TOL_MS = 2.5
 LATE_MAX_MS = 3.0       # pin change after the firmware's own (millis) time of the state
-PULSE_TOL_MS = 1.5
+MILLIS_STEP_MS = 1.1     # 1.024 ms timer-0 overflow, plus loop latency
 STACK_MARGIN = 512      # bytes; the uno has 2048 B of RAM (851 B static in this image)
 FRAME_MAX_US = 5000     # frame end read -> first reply byte written
 
@@ -127,7 +129,8 @@ def test_unspool_pulses_last_50_ms(plan_run):
     releases = sum(bin(a & ~b & 0xF).count("1") for a, b in zip(states, states[1:]))
     assert len(pulses) == releases
     lengths = [n for _, _, n in pulses]
-    assert all(abs(n - 50.0) <= PULSE_TOL_MS for n in lengths), ' '.join(f'{n:.3f}' for n in lengths)
+    assert all(50.0 - LATE_MAX_MS <= n <= 50.0 + MILLIS_STEP_MS for n in lengths), \
+        ' '.join(f'{n:.3f}' for n in lengths)
 
 
 def test_stack_headroom_after_a_full_plan(plan_run):
