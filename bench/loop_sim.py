@@ -41,6 +41,7 @@ def main() -> int:
     ap.add_argument("--camera-scale", type=float, default=1.0)
     ap.add_argument("--gaits", help="gait library (default gaits/sim.json)")
     ap.add_argument("--speed", default="auto")
+    ap.add_argument("--keep", help="copy the output folder of every run that failed or collided here")
     args = ap.parse_args()
     print(f"{'world':8} {'seed':>4} {'ok':>3} {'coll':>4} {'repl':>4} {'cyc':>4} {'path':>7} {'plan':>7} "
           f"{'sim_s':>7} {'wall_s':>7} {'rt':>5}  failure")
@@ -62,8 +63,11 @@ def run_all(args, rows) -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 opts = session.Options(world=f"worlds/{world}.yaml", sim=True, seed=seed, out=tmp,
                                        camera_scale=args.camera_scale, gaits=args.gaits,
-                                       speed=args.speed, progress=False, report=False)
+                                       speed=args.speed, progress=False, report=bool(args.keep))
                 s = session.run(opts)
+                if args.keep and (not s["reached"] or s["collisions"]):
+                    import shutil
+                    shutil.copytree(tmp, Path(args.keep) / f"{world}-seed{seed}", dirs_exist_ok=True)
             rows[world].append(s)
             print(f"{world:8} {seed:4d} {int(s['reached']):3d} {s['collisions']:4d} {s['replans']:4d} "
                   f"{s['gait_cycles']:4d} {s.get('path_length_actual_cm', 0):7.1f} "
