@@ -10,8 +10,13 @@ import math
 
 import pytest
 
+from terresoro import gaitlib
+from terresoro.localize.robot import load_robot
 from terresoro.loop import session
-from terresoro.sim.harness import CameraFault
+from terresoro.loop.closed_loop import ClosedLoop
+from terresoro.loop.runlog import RunLog
+from terresoro.plan.world import load_world
+from terresoro.sim.harness import CameraFault, SimRig
 
 SCALE = 0.4
 SHORT_GOALS = {"world1": (22.0, 78.0), "world2": (28.0, 36.0), "world3": (36.0, 84.0)}
@@ -88,3 +93,25 @@ def test_robot_lost_for_good_fails_clearly(tmp_path):
     summary, _ = run(tmp_path, faults=[CameraFault(3.0, 60.0, "cover")], lost_timeout_s=2.0)
     assert not summary["reached"]
     assert "robot lost" in summary["failure"]
+
+
+def test_firmware_dying_mid_run_is_a_clear_failure(tmp_path):
+    world = load_world("worlds/world1.yaml").with_task(goal=SHORT_GOALS["world1"])
+    library, robot = gaitlib.load_library(session.SIM_LIBRARY), load_robot(None)
+    rig = SimRig(world, library, robot, seed=2, camera_scale=SCALE)
+    rig.start()
+    try:
+        frames = {"n": 0}
+
+        def kill_after_a_while(frame, est):
+            frames["n"] += 1
+            if frames["n"] == 90:
+                rig.fw.kill()
+
+        loop = ClosedLoop(rig, world, library, robot, log=RunLog(tmp_path), on_frame=kill_after_a_while,
+                          planner=session.make_planners(world, library, 2.0))
+        summary = loop.run()
+    finally:
+        rig.close()
+    assert not summary["reached"]
+    assert "link to the robot failed" in summary["failure"]

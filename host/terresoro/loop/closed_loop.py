@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from terresoro.link.errors import LinkError
 from terresoro.localize.localizer import Localizer
 from terresoro.plan.planner import Plan, Planner, PlanningError
 
@@ -112,6 +113,12 @@ class ClosedLoop:
             self.s.failure = str(exc)
             self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=str(exc))
             self.progress.say(f"FAILED: {exc}")
+            self._stop_limbs()
+        except LinkError as exc:
+            # The firmware died, the port went away, a command was refused: the run is over.
+            self.s.failure = f"link to the robot failed: {exc}"
+            self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=self.s.failure)
+            self.progress.say(f"FAILED: {self.s.failure}")
             self._stop_limbs()
         except PlanningError as exc:
             self.s.failure = f"planning failed: {exc}"
