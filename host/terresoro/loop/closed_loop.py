@@ -136,7 +136,10 @@ class ClosedLoop:
             self.log.write("stop_failed", 0.0, error=str(exc))
 
     def _frame(self):
-        frame = self.rig.next_frame()
+        try:
+            frame = self.rig.next_frame()
+        except RuntimeError as exc:   # the camera stopped delivering frames: stop, report it
+            raise LoopFailure(f"camera: {exc}") from None
         est = self.localizer.update(frame.image, frame.t_s)
         self.s.est = est
         self.s.frames += 1
