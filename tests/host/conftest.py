@@ -11,9 +11,9 @@ The binary is `.pio/build/native/terresoro-firmware` (or $TERRESORO_FIRMWARE). I
 fixture FAILS with the command that builds it: these tests never pass without the firmware.
 
 TERRESORO_TARGET=avr runs the same fixtures on the flashed uno image under simavr instead
-(terresoro.link.avr.AvrEmulator, docs/avr-emulation.md): it runs as fast as the emulation goes
-(speed "max"; its Info.clock_speed stays 1), so `speed` is ignored and tests that assume the
-native program's --speed see a different clock.
+(terresoro.link.avr.AvrEmulator, docs/avr-emulation.md), paced to real time (its Info.clock_speed
+is 1; TERRESORO_AVR_SPEED=max or a number changes that), so `speed` is ignored and tests that
+assume the native program's --speed see a different clock.
 """
 from __future__ import annotations
 
@@ -28,6 +28,10 @@ TEST_SPEED = 20   # firmware ms per wall ms: a 450 ms transition takes 22.5 ms
 TARGET = os.environ.get("TERRESORO_TARGET", "native")
 if TARGET not in ("native", "avr"):
     raise pytest.UsageError(f"TERRESORO_TARGET must be 'native' or 'avr', got {TARGET!r}")
+# The emulated board's pace: real time by default, which is what its Info.clock_speed = 1 tells
+# the host (watchdog feeding, state streaming); TERRESORO_AVR_SPEED=max runs it unpaced.
+AVR_SPEED = os.environ.get("TERRESORO_AVR_SPEED", "1")
+AVR_SPEED = AVR_SPEED if AVR_SPEED == "max" else float(AVR_SPEED)
 
 
 @pytest.fixture(scope="session")
@@ -52,7 +56,7 @@ def start_firmware(firmware_binary, tmp_path):
         trace_path = tmp_path / f"trace{len(started)}.txt" if trace else None
         if TARGET == "avr":
             from terresoro.link.avr import AvrEmulator
-            fw = AvrEmulator(firmware_binary, speed="max", trace=trace_path, watchdog_ms=watchdog_ms)
+            fw = AvrEmulator(firmware_binary, speed=AVR_SPEED, trace=trace_path, watchdog_ms=watchdog_ms)
         else:
             fw = NativeFirmware(firmware_binary, speed=speed, trace=trace_path, watchdog_ms=watchdog_ms)
         fw.start()
