@@ -14,8 +14,11 @@ set -euo pipefail
 top=$(cd "$(dirname "$0")/.." && pwd)
 cd "$top"
 secs=${1:-60}
+# FUZZ_CORE: another copy of firmware/core to fuzz (e.g. one with a bug planted on purpose, to
+# see that the oracle and the sanitizers catch it); FUZZ_OUT: where to build and keep the corpus.
+core=${FUZZ_CORE:-firmware/core}
 jobs=${FUZZ_JOBS:-1}
-out=.pio/fuzz
+out=${FUZZ_OUT:-.pio/fuzz}
 CXX=${CXX:-clang++-14}
 CC=${CC:-clang-14}
 command -v "$CXX" >/dev/null || { echo "fuzz_firmware: $CXX not found (Debian: clang-14 libclang-rt-14-dev; scripts/setup.sh installs them)" >&2; exit 2; }
@@ -27,9 +30,9 @@ nanopb_generator.py -q -I proto -f proto/terresoro.options -D "$out/gen" proto/t
 python3 firmware/tools/gen_gait_table.py gaits/reference.json "$out/gen" >/dev/null
 
 SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
-INC="-I firmware/core -I $out/gen -I .deps/nanopb"
+INC="-I $core -I $out/gen -I .deps/nanopb"
 objs=()
-for c in firmware/core/*.c "$out/gen/gait_table.c"; do
+for c in "$core"/*.c "$out/gen/gait_table.c"; do
   o="$out/obj/$(basename "${c%.c}").o"
   $CC -g -O1 -DTSR_BOARD_NAME=\"native\" ${SAN/fuzzer,/fuzzer-no-link,} $INC -c "$c" -o "$o"
   objs+=("$o")
@@ -51,12 +54,14 @@ fi
 rc=$?
 set -e
 if [ "$jobs" -gt 1 ]; then cat fuzz-*.log >>"$log" 2>/dev/null || true; rm -f fuzz-*.log; fi
+set +o pipefail   # a crashed run lacks some of these lines
 execs=$(grep -h "stat::number_of_executed_units" "$log" | awk '{s+=$2} END {print s+0}')
 rate=$(grep -h "stat::average_exec_per_sec" "$log" | awk '{s+=$2} END {print s+0}')
 last=$(grep -h -E "^#[0-9]+" "$log" | tail -1)
 cov=$(echo "$last" | grep -o "cov: [0-9]*" | awk '{print $2}')
 ft=$(echo "$last" | grep -o "ft: [0-9]*" | awk '{print $2}')
 corp=$(echo "$last" | grep -o "corp: [0-9]*" | awk '{print $2}')
+[ "$execs" -gt 0 ] || execs=$(echo "$last" | grep -o "^#[0-9]*" | tr -d '#')
 crashes=$(find "$out" -maxdepth 1 \( -name 'crash-*' -o -name 'timeout-*' -o -name 'leak-*' -o -name 'oom-*' \) | wc -l)
 echo "executions:       $execs"
 echo "exec/s:           $rate"

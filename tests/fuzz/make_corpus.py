@@ -104,6 +104,11 @@ def main():
     seeds["msgs_session_watchdog"] = bytes([0x80 | 127]) + lp(session[:3])
     for v in vectors:
         seeds["msgs_vec_" + v["name"]] = bytes([0x80 | 28]) + lp([bytes.fromhex(v["message_hex"])])
+    # Frames at the receive buffer's edges (1024 bytes on the native build): one byte under,
+    # exactly full, one over, far over; then a valid Hello, which must still be answered.
+    hello = frames["hello"]
+    for n in (1023, 1024, 1025, 1500):
+        seeds["rxbuf_%d" % n] = bytes([1]) + bytes((i % 255) + 1 for i in range(n)) + b"\x00" + hello
     os.makedirs(out_dir, exist_ok=True)
     for name, data in sorted(seeds.items()):
         with open(os.path.join(out_dir, name), "wb") as f:
