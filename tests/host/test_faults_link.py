@@ -224,6 +224,7 @@ def test_host_vanishes_mid_plan_watchdog_stops_within_its_setting(start_firmware
         stop, _ = link.wait_for(lambda e: e.kind == "STOPPED", timeout=watchdog_ms / speed / 1000 + 2)
     assert stop.reason == "WATCHDOG" and stop.plan_id == plan_id
     late = stop.time_ms - last.time_ms - watchdog_ms
+    print(f"watchdog {watchdog_ms} ms: STOPPED {late} ms after it ran out (firmware clock)")
     # The firmware checks the watchdog on every loop pass (1 ms of wall time = `speed` ms of
     # its clock here): the stop comes after the setting and at most a few passes later.
     assert 0 < late <= 3 * speed, f"stopped {late} ms after the {watchdog_ms} ms watchdog ran out"
