@@ -107,7 +107,9 @@ class ClosedLoop:
                     raise LoopFailure(f"goal not reached within {self.cfg.max_duration_s:g} s")
                 for ev in self.rig.events_until(frame.t_s):
                     self._on_event(ev, frame)
-                if self._check_frame(frame):
+                    if self.s.reached:
+                        break
+                if self.s.reached or self._check_frame(frame):
                     break
         except LoopFailure as exc:
             self.s.failure = str(exc)
@@ -220,6 +222,8 @@ class ClosedLoop:
             self._settle(settle_from)     # the firmware released the limbs at the plan's end
             t_s = self.s.est.t_s
         pose = self.s.last_pose
+        if self._at_goal(t_s):
+            return     # the robot came inside the goal radius while it was being stopped
         if self.s.plan is not None:
             if self.s.replans >= self.cfg.max_replans:
                 raise LoopFailure(f"gave up after {self.s.replans} replans without reaching the goal")
@@ -304,6 +308,23 @@ class ClosedLoop:
                 return (float(px[i]), float(py[i]), float(pose[2]))
         return None
 
+    def _at_goal(self, t_s: float) -> bool:
+        """If the last measured pose is inside the goal radius: stop the limbs, mark reached."""
+        if self.s.reached:
+            return True
+        est = self.s.est
+        if est is None or not est.ok:
+            return False
+        gx, gy = self.world.goal
+        dist = math.hypot(est.pose[0] - gx, est.pose[1] - gy)
+        if dist > self.world.goal_radius_cm:
+            return False
+        self.rig.link.stop()
+        self.s.reached = True
+        self.log.write("goal_reached", est.t_s, pose=list(est.pose), dist_cm=dist)
+        self.progress.say(f"t={est.t_s:.1f}s goal reached: {dist:.2f} cm from the goal")
+        return True
+
     def _expected(self, step: int, cycle: int):
         for p in self.s.plan.poses:
             if p.step == step and p.cycle == cycle + 1:
@@ -363,11 +384,7 @@ class ClosedLoop:
                     s.stopped_for_lost = False
                     self._new_plan(frame.t_s, "reacquired")
             dist = math.hypot(est.pose[0] - gx, est.pose[1] - gy)
-            if dist <= self.world.goal_radius_cm:
-                self.rig.link.stop()
-                s.reached = True
-                self.log.write("goal_reached", frame.t_s, pose=list(est.pose), dist_cm=dist)
-                self.progress.say(f"t={frame.t_s:.1f}s goal reached: {dist:.2f} cm from the goal")
+            if self._at_goal(frame.t_s):
                 return True
             self.progress.update(f"t={frame.t_s:6.1f}s  plan {s.plan_no} gait {s.gait:<3} "
                                  f"step {s.step + 1}/{len(s.plan.steps)}  cycle {s.cycles:4d}  "
