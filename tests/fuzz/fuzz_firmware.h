@@ -19,7 +19,8 @@
 //   - exactly one reply per non-empty frame received, none for a lone 0x00 or a partial frame
 //   - frames_ok + frames_bad_crc + frames_undecodable + frames_too_long = frames received
 //   - the executor's queues stay within their capacities, every queued step names a library
-//     gait with cycles >= 1, the state is 4 bits, an idle robot has no limb curled
+//     gait with cycles >= 1, the state is 4 bits and, while gaits run, the state of the running
+//     gait at its position; an idle robot has no limb curled
 //   - each limb's output is a valid drive, its changes are in time order and never in the
 //     future, and a limb is driven forward exactly while its bit of the current state is set
 //   - event times never go backwards
@@ -146,6 +147,8 @@ struct Board {
         if (e.run == RUN_KIND_GAITS) {
             if (e.step_count == 0) fail("running gaits with an empty queue");
             else if (e.state_pos >= gait_len(e.steps[e.step_head].gait)) fail("state position past its gait");
+            else if (e.state != gait_state(e.steps[e.step_head].gait, e.state_pos))
+                fail("current state is not its gait's state at its position");
         }
         if (e.run == RUN_KIND_IDLE && e.state != 0) fail("idle with a curled state");
         for (uint8_t i = 0; i < FW_LIMBS; i++) {

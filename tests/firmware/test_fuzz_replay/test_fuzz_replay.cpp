@@ -120,3 +120,19 @@ TEST(FuzzHarness, MessageModeReachesARunningPlan) {
     EXPECT_EQ(b.fw.exec.plan_id, 7u);
     EXPECT_EQ(b.error, nullptr);
 }
+
+TEST(FuzzOracle, CatchesAStateThatIsNotTheGaits) {
+    tsr_fuzz::Board b;
+    b.parse_output();
+    bool pending = false;
+    // seq 2, plan 7: T1 x 2
+    std::vector<uint8_t> plan = {0x08, 0x02, 0x5a, 0x0a, 0x08, 0x07, 0x1a, 0x06, 0x0a, 0x02, 0x54, 0x31, 0x10, 0x02};
+    auto f = framed(plan);
+    tsr_fuzz::run_piece(b, f.data(), f.size(), pending);
+    b.poll_to(b.now + 10);
+    ASSERT_EQ(b.fw.exec.run, RUN_KIND_GAITS);
+    ASSERT_EQ(b.error, nullptr);
+    b.fw.exec.state ^= 0x01;  // a state the running gait does not have at this position
+    b.check_state();
+    EXPECT_STREQ(b.error, "current state is not its gait's state at its position");
+}
