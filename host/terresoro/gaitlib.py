@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .docfile import read_json
+
 FORMAT = "terresoro-gait-library/1"
 KINDS = ("rotation", "translation")
 MAX_NAME_LEN = 8       # proto/terresoro.options: Step.gait max_size
@@ -172,10 +174,4 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
 def load_library(path: str | Path | None = None) -> GaitLibrary:
     """Load and validate a gait library file (default: the repo's reference library)."""
     path = Path(path) if path is not None else DEFAULT_LIBRARY
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise GaitLibraryError(f"{path}: gait library file not found") from None
-    except json.JSONDecodeError as exc:
-        raise GaitLibraryError(f"{path}: not valid JSON ({exc})") from None
-    return parse_library(doc, path)
+    return parse_library(read_json(path, "gait library file", GaitLibraryError), path)

@@ -23,6 +23,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from terresoro import se2
+from terresoro.docfile import read_json
 
 N_STATES = 16
 N_EDGES = N_STATES * (N_STATES - 1)   # 240
@@ -295,14 +296,8 @@ def save_model(path: str | Path, model: EdgeModel) -> None:
 
 def load_model(path: str | Path) -> EdgeModel:
     """Read a model file written by :func:`save_model`; errors name the file and the field."""
-    import json
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise PrimitivesError(f"{path}: edge model file not found") from None
-    except json.JSONDecodeError as exc:
-        raise PrimitivesError(f"{path}: not valid JSON ({exc})") from None
+    doc = read_json(path, "edge model file", PrimitivesError)
     if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
         raise PrimitivesError(f"{path}: field 'format' must be {MODEL_FORMAT!r}")
     edges = doc.get("edges")

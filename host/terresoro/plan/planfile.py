@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from terresoro.docfile import read_json
 from terresoro.gaitlib import GaitLibrary
 
 from .planner import Plan, PlannedPose, PlanStep
@@ -73,12 +74,7 @@ def _num(value, name, path) -> float:
 def load_plan(path: str | Path) -> Plan:
     """Read plan.json back into a Plan (without the search's explored expansions)."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise PlanFileError(f"{path}: plan file not found") from None
-    except json.JSONDecodeError as exc:
-        raise PlanFileError(f"{path}: not valid JSON ({exc})") from None
+    doc = read_json(path, "plan file", PlanFileError)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise PlanFileError(f"{path}: field 'format' must be {FORMAT!r}")
     start = _field(doc, "start", "", path)

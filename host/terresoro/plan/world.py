@@ -19,7 +19,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
+
+from terresoro.docfile import read_yaml
 
 
 class WorldError(ValueError):
@@ -240,10 +241,4 @@ def parse_world(doc, path: str | Path, image: np.ndarray | None = None) -> World
 def load_world(path: str | Path) -> World:
     """Load and validate a world file; errors name the file and the field."""
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise WorldError(f"{path}: world file not found") from None
-    except yaml.YAMLError as exc:
-        raise WorldError(f"{path}: not valid YAML ({exc})") from None
-    return parse_world(doc, path)
+    return parse_world(read_yaml(path, "world file", WorldError), path)
