@@ -18,13 +18,13 @@ import pytest
 
 from terresoro import gaitlib
 from terresoro.link import (CommandRejected, FirmwareReset, LibraryMismatch, LinkTimeout, PortLost,
-                            RobotLink)
+                            RobotLink, run_plan)
 from cobs import cobs
 
 from terresoro.link.frame import FrameSplitter, crc16, encode_frame
 from terresoro.link.messages import decode_envelope, encode_command, pb
 
-from conftest import TEST_SPEED
+from conftest import TARGET, TEST_SPEED
 
 LIB = gaitlib.load_library()
 STATES = {g.name: g.states for g in LIB.gaits}
@@ -311,7 +311,8 @@ def test_firmware_restart_mid_plan_raises_firmware_reset(firmware_binary):
 
 class LossyLine:
     """The native firmware (--stdio) behind a pty, with a relay in between that can lose the
-    next Ack on its way to the host: a bad cable, not a fake firmware."""
+    next Ack, or damage events of chosen kinds, on their way to the host: a bad cable, not a
+    fake firmware."""
 
     def __init__(self, binary):
         self.master, self.slave = os.openpty()
@@ -321,6 +322,8 @@ class LossyLine:
                                      stderr=subprocess.DEVNULL, bufsize=0)
         self.drop_next_ack = False
         self.dropped = []
+        self.damage_events = set()   # event kinds ('PLAN_DONE', ...) whose frames arrive damaged
+        self.damaged = []
         self.seen_by_firmware = []
         threading.Thread(target=self._up, daemon=True).start()
         threading.Thread(target=self._down, daemon=True).start()
@@ -347,7 +350,13 @@ class LossyLine:
                     self.drop_next_ack = False
                     self.dropped.append(env.seq)
                     continue
-                os.write(self.master, encode_frame(msg))
+                frame = encode_frame(msg)
+                if (env.WhichOneof("body") == "event"
+                        and pb.EventKind.Name(env.event.kind).removeprefix("EVENT_") in self.damage_events):
+                    self.damaged.append(env.event)
+                    i = len(frame) // 2           # one bit flipped mid-frame: the CRC fails
+                    frame = frame[:i] + bytes([frame[i] ^ 0x01 or 0x02]) + frame[i + 1:]
+                os.write(self.master, frame)
 
     def close(self):
         self.proc.kill()
@@ -385,3 +394,87 @@ def test_a_silent_port_times_out_and_a_missing_one_is_named():
         os.close(slave)
     with pytest.raises(PortLost, match="/dev/nonexistent-tty"):
         RobotLink.open("/dev/nonexistent-tty")
+
+
+# ---- findings of the robustness review (docs/robustness.md, "host link") -------------------
+
+def test_a_watchdog_shorter_than_50_ms_wall_is_fed_from_the_first_transition(link):
+    """The keeper used to look every 50 ms of wall time while idle: a watchdog of 20 ms wall
+    fired before its first Ping. Now it pings on the watchdog's period from the plan's Ack."""
+    speed = link.info.clock_speed or 1
+    link.configure(watchdog_ms=max(20, int(0.020 * speed * 1000)))   # 20 ms of wall time
+    for _ in range(4):          # each plan starts after an idle gap, at a new keeper phase
+        plan_id = link.send_plan([("T1", 3)])
+        end, _ = link.wait_plan_end(plan_id, timeout=5 + link.plan_wall_time([("T1", 3)]) * 3)
+        assert (end.kind, end.reason) == ("PLAN_DONE", "NONE"), end
+        time.sleep(0.03)
+
+
+def test_raw_bytes_do_not_count_as_feeding_the_watchdog(link):
+    before = link._last_tx
+    link.write_raw(b"\x00")
+    assert link._last_tx == before, "write_raw counted as a command"
+    # Lone delimiters every 2 ms (frames the firmware discards) while a plan runs with a
+    # watchdog of 40 ms wall: the keeper must still ping, or the watchdog stops the plan.
+    speed = link.info.clock_speed or 1
+    link.configure(watchdog_ms=max(40, int(0.040 * speed * 1000)))
+    steps = [("T1", 6)]
+    plan_id = link.send_plan(steps)
+    done = threading.Event()
+
+    def noise():
+        while not done.is_set():
+            link.write_raw(b"\x00")
+            time.sleep(0.002)
+
+    t = threading.Thread(target=noise, daemon=True)
+    t.start()
+    try:
+        end, _ = link.wait_plan_end(plan_id, timeout=5 + link.plan_wall_time(steps) * 3)
+    finally:
+        done.set()
+        t.join()
+    assert (end.kind, end.reason) == ("PLAN_DONE", "NONE"), end
+
+
+@pytest.mark.skipif(TARGET == "avr", reason="runs the native program itself (--stdio) behind a relay")
+@pytest.mark.parametrize("how", ["wait_plan_end", "run_plan"])
+def test_a_damaged_plan_done_is_recovered_from_status(firmware_binary, how):
+    line = LossyLine(firmware_binary)
+    line.damage_events = {"PLAN_DONE"}
+    steps = [("T1", 1), ("R", 1)]
+    try:
+        with RobotLink.open(line.port, timeout=0.5) as link:
+            t0 = time.monotonic()
+            if how == "run_plan":
+                run = run_plan(link, steps)
+                end, events = run.end, run.events
+                assert run.done and run.end_lost
+            else:
+                plan_id = link.send_plan(steps)
+                end, events = link.wait_plan_end(plan_id, timeout=10, total_steps=len(steps))
+            waited = time.monotonic() - t0
+            assert (end.kind, end.reason) == ("PLAN_DONE", "END_LOST")
+            assert len(line.damaged) == 1 and link.rx_bad_frames == 1 and link.lost_end_events == 1
+            assert not link.plan_running
+            # Found within the plan's time plus the overdue bound, not after a long timeout.
+            assert waited < link.plan_wall_time(steps) + link.end_overdue_s() + 1.0, waited
+            assert shape(events[:-1]) == expected_events(steps, end.plan_id)
+    finally:
+        line.close()
+
+
+@pytest.mark.skipif(TARGET == "avr", reason="runs the native program itself (--stdio) behind a relay")
+def test_a_damaged_stopped_is_recovered_from_status(firmware_binary):
+    line = LossyLine(firmware_binary)
+    line.damage_events = {"STOPPED"}
+    try:
+        with RobotLink.open(line.port, timeout=0.5) as link:
+            plan_id = link.send_plan([("R", 50)])
+            link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
+            link.stop()                   # the firmware's STOPPED is damaged on the way
+            end, _ = link.wait_plan_end(plan_id, timeout=5, total_steps=1)
+            assert (end.kind, end.reason) == ("STOPPED", "END_LOST")
+            assert len(line.damaged) == 1 and link.lost_end_events == 1
+    finally:
+        line.close()

@@ -34,6 +34,13 @@ TERMINAL_EVENTS = ("PLAN_DONE", "STOPPED")
 # flight was damaged on the way (resend it) or is one the firmware can never take (too long).
 _LINE_ERRORS = (pb.ERROR_BAD_CRC, pb.ERROR_UNDECODABLE)
 MAX_CHUNK_STATES = 64   # proto/terresoro.options: StateSequence.states max_size
+# The watchdog keeper pings every quarter of the watchdog's wall time, but never more often than
+# this: below it Pings would crowd out real commands (and a 1 ms Python timer is not reliable).
+FEED_FLOOR_S = 0.002
+# While a plan runs the firmware sends at least one event per transition (STATE_ENTERED). When
+# none has come for two transitions plus this slack, the end event is overdue: ask Status.
+END_OVERDUE_SLACK_S = 0.25
+END_LOST = "END_LOST"   # LinkEvent.reason of an end the host concluded from Status
 
 
 def _steps_pb(steps) -> list:
@@ -84,8 +91,10 @@ class RobotLink:
         self._stream_error: LinkError | None = None
         self._stream_cancel = threading.Event()
         self._streamer: threading.Thread | None = None
-        self._last_tx = time.monotonic()
+        self._last_tx = time.monotonic()      # last well-formed command written (feeds the watchdog)
+        self.lost_end_events = 0               # plan ends concluded from Status (end event lost)
         self._closing = threading.Event()
+        self._keeper_wake = threading.Event()  # a plan started, the watchdog changed, or closing
         self._reader = threading.Thread(target=self._read_loop, name="terresoro-link-reader", daemon=True)
         self._keeper = threading.Thread(target=self._keep_alive, name="terresoro-link-watchdog", daemon=True)
         self._reader.start()
@@ -142,6 +151,7 @@ class RobotLink:
     def close(self) -> None:
         self._stream_cancel.set()
         self._closing.set()
+        self._keeper_wake.set()
         for t in (self._reader, self._keeper, self._streamer):
             if t is not None and t.is_alive() and t is not threading.current_thread():
                 t.join(timeout=1.0)
@@ -240,7 +250,6 @@ class RobotLink:
         except (serial.SerialException, OSError) as exc:
             self._fail(PortLost(f"serial port {self.port_name} lost while writing: {exc}"))
             raise self._lost from None
-        self._last_tx = time.monotonic()
 
     def _take_seq(self) -> int:
         seq = self._seq
@@ -253,7 +262,8 @@ class RobotLink:
             return self._take_seq()
 
     def write_raw(self, data: bytes) -> None:
-        """Write bytes as they are (tests: corrupted or truncated frames)."""
+        """Write bytes as they are (tests: corrupted or truncated frames). They do not count as
+        feeding the watchdog: the firmware may discard them."""
         with self._cmd_lock:
             self._write(data)
 
@@ -271,6 +281,7 @@ class RobotLink:
                 with self._cond:
                     self._pending, self._reply, self._line_nack = seq, None, None
                 self._write(frame)
+                self._last_tx = time.monotonic()   # a well-formed command: it feeds the watchdog
                 reply, line_nack = self._wait_reply(seq, timeout)
                 if reply is not None:
                     break
@@ -325,6 +336,7 @@ class RobotLink:
         self.command("configure", pb.Configure(watchdog_ms=watchdog_ms))
         if self.info is not None:
             self.info.watchdog_ms = watchdog_ms
+        self._keeper_wake.set()   # the feeding period changed
 
     def _new_plan_id(self, plan_id, mode: int) -> int:
         if plan_id is not None:
@@ -350,6 +362,9 @@ class RobotLink:
             # A very short plan may have ended before its Ack was read.
             if self._last_ended != plan_id:
                 self._active_plan = plan_id
+        # The keeper sleeps while nothing runs; from now on it pings on the watchdog's period,
+        # counted from the command just sent (a Ping follows at once if its Ack was slow).
+        self._keeper_wake.set()
 
     def stop(self) -> None:
         """Release all limbs at once and drop the plan (and any state stream)."""
@@ -433,21 +448,27 @@ class RobotLink:
 
     # ---- the watchdog keeper ------------------------------------------------------------
     def feed_interval(self) -> float | None:
-        """Wall seconds between Pings: a quarter of the watchdog's wall time; None if it is off."""
+        """Wall seconds between Pings: a quarter of the watchdog's wall time
+        (watchdog_ms / clock_speed), at least FEED_FLOOR_S; None if the watchdog is off."""
         if self.info is None or not self.info.watchdog_ms:
             return None
-        return max(0.002, self.info.watchdog_ms / (self.info.clock_speed or 1) / 1000.0 / 4)
+        return max(FEED_FLOOR_S, self.info.watchdog_ms / (self.info.clock_speed or 1) / 1000.0 / 4)
 
     def _keep_alive(self) -> None:
         while not self._closing.is_set():
+            # Cleared before looking, so a wake-up that comes while we look is not missed.
+            self._keeper_wake.clear()
             interval = self.feed_interval()
-            self._closing.wait(interval / 2 if interval else 0.05)
             if interval is None or self._active_plan is None or self._lost is not None:
+                self._keeper_wake.wait()   # nothing to feed until a plan starts
                 continue
-            if time.monotonic() - self._last_tx < interval:
+            due = self._last_tx + interval - time.monotonic()
+            if due > 0:
+                self._keeper_wake.wait(due)
                 continue
-            # Any command feeds the watchdog: if one is in flight there is nothing to do.
+            # Any command feeds the watchdog: if one is in flight, look again shortly.
             if not self._cmd_lock.acquire(blocking=False):
+                self._keeper_wake.wait(interval / 4)
                 continue
             self._cmd_lock.release()
             try:
@@ -504,9 +525,59 @@ class RobotLink:
             if predicate(ev):
                 return ev, seen
 
-    def wait_plan_end(self, plan_id: int, timeout: float) -> tuple[LinkEvent, list[LinkEvent]]:
-        """Wait for PLAN_DONE or STOPPED of plan_id; returns (that event, all events consumed)."""
-        return self.wait_for(lambda e: e.plan_id == plan_id and e.kind in TERMINAL_EVENTS, timeout)
+    def wait_plan_end(self, plan_id: int, timeout: float, *,
+                      total_steps: int | None = None) -> tuple[LinkEvent, list[LinkEvent]]:
+        """Wait for PLAN_DONE or STOPPED of plan_id; returns (that event, all events consumed).
+
+        Events are never resent, so when none has come for end_overdue_s() the firmware's Status
+        decides (recover_end): a plan that is no longer running ended and its end event was
+        lost; the returned event then has reason END_LOST (see recover_end for its kind).
+        LinkTimeout if the plan still runs after timeout seconds."""
+        deadline = time.monotonic() + timeout
+        seen = []
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LinkTimeout(f"plan {plan_id} did not end within {timeout:g} s on {self.port_name}"
+                                  f" (saw {len(seen)} events, last: {seen[-1] if seen else 'none'})")
+            ev = self.next_event(min(left, self.end_overdue_s()))
+            if ev is None:
+                ev = self.recover_end(plan_id, total_steps)
+                if ev is None:
+                    continue
+            seen.append(ev)
+            if ev.plan_id == plan_id and ev.kind in TERMINAL_EVENTS:
+                return ev, seen
+
+    def end_overdue_s(self) -> float:
+        """Wall seconds without any event after which a running plan's end is overdue."""
+        return 2 * self._wall_transition_s() + END_OVERDUE_SLACK_S
+
+    def recover_end(self, plan_id: int, total_steps: int | None = None) -> LinkEvent | None:
+        """Ask Status whether plan_id ended although its PLAN_DONE / STOPPED never arrived.
+
+        None: the plan still runs (or its end event is queued after all). Otherwise a stand-in
+        end event with reason END_LOST: kind PLAN_DONE if Status shows all total_steps gait
+        steps done (the firmware's step_index counts finished steps), else STOPPED, since the
+        host cannot tell a completed plan from a stopped one without knowing its length."""
+        st = self.status()
+        with self._cond:
+            if st.run != pb.RUN_IDLE and st.plan_id == plan_id:
+                return None
+            if any(e.plan_id == plan_id and e.kind in TERMINAL_EVENTS for e in self._events):
+                return None   # it came after all, while we asked
+            if self._active_plan == plan_id:
+                self._active_plan = None
+            self._last_ended = plan_id
+            self.lost_end_events += 1
+        done = (st.plan_id == plan_id and st.run == pb.RUN_IDLE and total_steps is not None
+                and st.step_index >= total_steps)
+        ev = LinkEvent(kind="PLAN_DONE" if done else "STOPPED", time_ms=st.time_ms, plan_id=plan_id,
+                       step_index=st.step_index if st.plan_id == plan_id else 0, cycle_index=0,
+                       state=st.state, reason=END_LOST, host_time=time.monotonic())
+        log.warning("plan %d ended but its end event was lost (firmware: %s, plan %d); concluded %s",
+                    plan_id, "idle" if st.run == pb.RUN_IDLE else "running", st.plan_id, ev.kind)
+        return ev
 
     def plan_wall_time(self, steps) -> float:
         """Wall seconds the steps take at the firmware's clock (needs the library's state counts

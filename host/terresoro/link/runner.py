@@ -5,11 +5,12 @@ fits, and the rest is appended (mode APPEND, same plan_id) as finished steps fre
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 from terresoro.link.errors import CommandRejected, LinkTimeout
 from terresoro.link.messages import LinkEvent
-from terresoro.link.robot import TERMINAL_EVENTS, RobotLink
+from terresoro.link.robot import END_LOST, TERMINAL_EVENTS, RobotLink
 
 
 @dataclass
@@ -23,12 +24,19 @@ class PlanRun:
     def done(self) -> bool:
         return self.end is not None and self.end.kind == "PLAN_DONE"
 
+    @property
+    def end_lost(self) -> bool:
+        """The end was concluded from Status: the firmware's end event never arrived."""
+        return self.end is not None and self.end.reason == END_LOST
+
 
 def run_plan(link: RobotLink, steps, *, mode="now", on_event=None, slack_s: float = 5.0) -> PlanRun:
     """Send `steps` [(gait, cycles), ...] and follow the plan's events until PLAN_DONE or STOPPED.
 
-    on_event(run, event) is called for each event of this plan. Gives up with LinkTimeout if the
-    firmware goes silent for longer than the longest step plus slack_s (wall seconds).
+    on_event(run, event) is called for each event of this plan. An end event damaged on the line
+    is recovered from Status (run.end.reason == 'END_LOST', run.end_lost). Gives up with
+    LinkTimeout if the firmware goes silent for longer than the longest step plus slack_s (wall
+    seconds) while Status says the plan still runs.
     """
     steps = tuple((g, c) for g, c in steps)
     cap = max(1, link.info.max_steps or len(steps))
@@ -36,10 +44,19 @@ def run_plan(link: RobotLink, steps, *, mode="now", on_event=None, slack_s: floa
     run = PlanRun(plan_id, steps)
     sent = min(cap, len(steps))
     quiet = max([link.plan_wall_time([s]) for s in steps] or [0.0]) + slack_s
+    heard = time.monotonic()
     while True:
-        ev = link.next_event(timeout=quiet)
+        # Events are never resent: after a short silence the firmware's Status says whether the
+        # plan ended with its end event lost (RobotLink.recover_end).
+        ev = link.next_event(timeout=min(quiet, link.end_overdue_s()))
         if ev is None:
-            raise LinkTimeout(f"plan {plan_id}: no event from the firmware for {quiet:.1f} s")
+            if time.monotonic() - heard >= quiet:
+                raise LinkTimeout(f"plan {plan_id}: no event from the firmware for {quiet:.1f} s")
+            ev = link.recover_end(plan_id, total_steps=sent)
+            if ev is None:
+                continue
+        else:
+            heard = time.monotonic()
         if ev.plan_id != plan_id:
             continue
         run.events.append(ev)
