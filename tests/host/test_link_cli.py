@@ -7,10 +7,14 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from terresoro import gaitlib
 from terresoro.cli import main
 from terresoro.link import RobotLink
 from terresoro.link.messages import pb
+
+from conftest import TARGET
 
 LIB = gaitlib.load_library()
 CLI = [str(Path(sys.executable).with_name("terresoro"))]   # the installed console script
@@ -93,6 +97,8 @@ def test_send_ctrl_c_stops_the_robot(firmware_port, tmp_path):
         assert link.status().run == pb.RUN_IDLE
 
 
+@pytest.mark.skipif(TARGET == "avr", reason="starts the native program through `firmware-sim`;"
+                    " the uno image's `firmware-sim --avr` is tests/host/test_avr_cli.py")
 def test_firmware_sim_serves_a_port_until_terminated(firmware_binary):
     proc = subprocess.Popen(CLI + ["firmware-sim", "--speed", "20"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,

@@ -3,6 +3,10 @@
 Every test starts a fresh firmware at --speed 20 (conftest.py): a 450 ms transition takes
 22.5 ms of wall time. Expected event sequences come from the firmware's documented semantics
 (firmware/core/executor.h, docs/protocol.md).
+
+TERRESORO_TARGET=avr runs them on the emulated uno instead (its Info.clock_speed is 1): timing
+bounds come from the handshake's Info (clock_speed, transition_ms), never from TEST_SPEED, and the
+tests that run the native program itself are skipped by name (`make test-avr`).
 """
 import json
 import os
@@ -28,7 +32,18 @@ from conftest import TARGET, TEST_SPEED
 
 LIB = gaitlib.load_library()
 STATES = {g.name: g.states for g in LIB.gaits}
-WALL_TRANSITION = LIB.transition_ms / TEST_SPEED / 1000.0
+NATIVE_ONLY = pytest.mark.skipif(TARGET == "avr", reason="runs the native program itself (--stdio)"
+                                 " behind a pty or relay; the emulated uno has no such mode")
+
+
+def wall_transition(link):
+    """Wall seconds of one transition at the firmware's clock (Info.clock_speed)."""
+    return link.info.transition_ms / (link.info.clock_speed or 1) / 1000.0
+
+
+def watchdog_ms_for(link, wall_s):
+    """A watchdog setting (firmware ms) that lasts wall_s seconds of wall time."""
+    return max(1, round(wall_s * (link.info.clock_speed or 1) * 1000))
 
 
 def expected_events(steps, plan_id, first_step=0):
@@ -60,7 +75,7 @@ def test_handshake_reports_firmware_and_library(link):
     assert [g.name for g in info.gaits] == LIB.names()
     assert [tuple(g.states) for g in info.gaits] == [g.states for g in LIB.gaits]
     assert info.transition_ms == LIB.transition_ms
-    assert info.clock_speed == TEST_SPEED
+    assert info.clock_speed == (TEST_SPEED if TARGET == "native" else 1)   # the uno: real time
     assert info.firmware_version and info.max_steps >= 1 and info.max_states >= 1
 
 
@@ -93,7 +108,7 @@ def test_plan_runs_with_events_in_order_and_plausible_timing(link):
     assert end.time_ms - entered[0].time_ms == len(entered) * LIB.transition_ms
     # Host clock: the run takes the sped-up wall time, give or take the machine's load.
     wall = end.host_time - t_send
-    expect = len(entered) * WALL_TRANSITION
+    expect = len(entered) * wall_transition(link)
     assert 0.9 * expect <= wall <= 2.0 * expect + 0.3, (wall, expect)
     assert all(a.host_time <= b.host_time for a, b in zip(events, events[1:]))
     status = link.status()
@@ -207,10 +222,12 @@ def test_a_resent_command_runs_once(link):
 
 
 def test_watchdog_is_fed_while_a_plan_runs(link):
-    link.configure(watchdog_ms=2000)       # 100 ms of wall time at --speed 20
-    steps = [("T1", 12)]                   # 36 transitions: 0.8 s of wall time
+    link.configure(watchdog_ms=watchdog_ms_for(link, 0.1))   # 2000 ms at --speed 20
+    # T1 x 12 (36 transitions, 0.8 s) at --speed 20; at least 2 cycles (2.7 s) in real time.
+    cycles = max(2, round(0.8 / (len(STATES["T1"]) * wall_transition(link))))
+    steps = [("T1", cycles)]
     plan_id = link.send_plan(steps)
-    end, _ = link.wait_plan_end(plan_id, timeout=10)
+    end, _ = link.wait_plan_end(plan_id, timeout=5 + 2 * link.plan_wall_time(steps))
     assert end.kind == "PLAN_DONE", end
 
 
@@ -218,7 +235,7 @@ HOST_SCRIPT = textwrap.dedent("""
     import sys, time
     from terresoro.link import RobotLink
     link = RobotLink.open(sys.argv[1])
-    link.configure(watchdog_ms=int(sys.argv[2]))
+    link.configure(watchdog_ms=max(1, round(float(sys.argv[2]) * (link.info.clock_speed or 1) * 1000)))
     link.send_plan([("R", 200)])
     link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
     print("running", flush=True)
@@ -229,22 +246,24 @@ HOST_SCRIPT = textwrap.dedent("""
 def test_host_killed_mid_plan_watchdog_stops_the_limbs(native_firmware, tmp_path):
     script = tmp_path / "host.py"
     script.write_text(HOST_SCRIPT)
-    host = subprocess.Popen([sys.executable, str(script), native_firmware.port, "2000"],
+    wd_wall = 0.1                            # the watchdog in wall seconds: 2000 ms at --speed 20
+    host = subprocess.Popen([sys.executable, str(script), native_firmware.port, str(wd_wall)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert host.stdout.readline().strip() == "running", host.stderr.read()
-        time.sleep(0.3)                      # three watchdog periods: the host keeps it fed
+        time.sleep(3 * wd_wall)              # three watchdog periods: the host keeps it fed
         assert host.poll() is None
         host.send_signal(signal.SIGKILL)
         host.wait(timeout=5)
         t_kill = time.monotonic()
-        time.sleep(0.4)                      # watchdog 2000 ms = 100 ms wall, then unspool
+        time.sleep(4 * wd_wall + 0.1)        # the watchdog fires, then the unspool pulse (50 fw ms)
     finally:
         if host.poll() is None:
             host.kill()
     with RobotLink.open(native_firmware.port, timeout=1.0) as lk:
         status = lk.status()
-    # R x 200 is 1000 transitions, 22 s of wall time: only the watchdog can have ended it.
+    # R x 200 is 1000 transitions, 22 s of wall time at --speed 20, 450 s in real time: only the
+    # watchdog can have ended it.
     assert status.run == pb.RUN_IDLE, "the plan of 200 cycles still runs after the host died"
     assert time.monotonic() - t_kill < 5
     assert last_limb_drives(native_firmware) == ["C"] * 4
@@ -262,6 +281,8 @@ def test_firmware_killed_mid_plan_raises_port_lost(link, native_firmware):
         link.ping()
 
 
+@pytest.mark.skipif(TARGET == "avr", reason="2 x Info.max_states + 37 states are 293 transitions on"
+                    " the uno, over 2 minutes paced to real time; the native program runs them at --speed 100")
 def test_long_state_sequence_is_streamed_in_chunks(start_firmware):
     fw = start_firmware(speed=100)
     with RobotLink.open(fw.port) as link:
@@ -277,6 +298,7 @@ def test_long_state_sequence_is_streamed_in_chunks(start_firmware):
         assert gaps == {link.info.transition_ms}   # never ran dry between chunks
 
 
+@NATIVE_ONLY
 def test_firmware_restart_mid_plan_raises_firmware_reset(firmware_binary):
     """A board that reboots keeps its serial port: here a pty pair whose master side we hand to
     one native program (--stdio), then, after killing it, to a fresh one that sends BOOT."""
@@ -365,6 +387,7 @@ class LossyLine:
         os.close(self.slave)
 
 
+@NATIVE_ONLY
 def test_a_lost_ack_is_resent_with_the_same_seq_and_runs_once(firmware_binary):
     line = LossyLine(firmware_binary)
     try:
@@ -401,8 +424,9 @@ def test_a_silent_port_times_out_and_a_missing_one_is_named():
 def test_a_watchdog_shorter_than_50_ms_wall_is_fed_from_the_first_transition(link):
     """The keeper used to look every 50 ms of wall time while idle: a watchdog of 20 ms wall
     fired before its first Ping. Now it pings on the watchdog's period from the plan's Ack."""
-    speed = link.info.clock_speed or 1
-    link.configure(watchdog_ms=max(20, int(0.020 * speed * 1000)))   # 20 ms of wall time
+    # 20 ms of wall time (400 ms at --speed 20); 40 ms on the emulated uno, whose UART and
+    # simavr's pty add milliseconds to every Ping's way (docs/avr-emulation.md).
+    link.configure(watchdog_ms=watchdog_ms_for(link, 0.020 if TARGET == "native" else 0.040))
     for _ in range(4):          # each plan starts after an idle gap, at a new keeper phase
         plan_id = link.send_plan([("T1", 3)])
         end, _ = link.wait_plan_end(plan_id, timeout=5 + link.plan_wall_time([("T1", 3)]) * 3)
@@ -416,8 +440,7 @@ def test_raw_bytes_do_not_count_as_feeding_the_watchdog(link):
     assert link._last_tx == before, "write_raw counted as a command"
     # Lone delimiters every 2 ms (frames the firmware discards) while a plan runs with a
     # watchdog of 40 ms wall: the keeper must still ping, or the watchdog stops the plan.
-    speed = link.info.clock_speed or 1
-    link.configure(watchdog_ms=max(40, int(0.040 * speed * 1000)))
+    link.configure(watchdog_ms=watchdog_ms_for(link, 0.040))
     steps = [("T1", 6)]
     plan_id = link.send_plan(steps)
     done = threading.Event()
@@ -437,7 +460,7 @@ def test_raw_bytes_do_not_count_as_feeding_the_watchdog(link):
     assert (end.kind, end.reason) == ("PLAN_DONE", "NONE"), end
 
 
-@pytest.mark.skipif(TARGET == "avr", reason="runs the native program itself (--stdio) behind a relay")
+@NATIVE_ONLY
 @pytest.mark.parametrize("how", ["wait_plan_end", "run_plan"])
 def test_a_damaged_plan_done_is_recovered_from_status(firmware_binary, how):
     line = LossyLine(firmware_binary)
@@ -464,7 +487,7 @@ def test_a_damaged_plan_done_is_recovered_from_status(firmware_binary, how):
         line.close()
 
 
-@pytest.mark.skipif(TARGET == "avr", reason="runs the native program itself (--stdio) behind a relay")
+@NATIVE_ONLY
 def test_a_damaged_stopped_is_recovered_from_status(firmware_binary):
     line = LossyLine(firmware_binary)
     line.damage_events = {"STOPPED"}
