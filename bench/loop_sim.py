@@ -41,6 +41,7 @@ def main() -> int:
     ap.add_argument("--camera-scale", type=float, default=1.0)
     ap.add_argument("--gaits", help="gait library (default gaits/sim.json)")
     ap.add_argument("--speed", default="auto")
+    ap.add_argument("--margin-cm", type=float, default=2.0, help="the loop's planning margin")
     ap.add_argument("--keep", help="copy the output folder of every run that failed or collided here")
     args = ap.parse_args()
     print(f"{'world':8} {'seed':>4} {'ok':>3} {'coll':>4} {'repl':>4} {'cyc':>4} {'path':>7} {'plan':>7} "
@@ -63,7 +64,8 @@ def run_all(args, rows) -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 opts = session.Options(world=f"worlds/{world}.yaml", sim=True, seed=seed, out=tmp,
                                        camera_scale=args.camera_scale, gaits=args.gaits,
-                                       speed=args.speed, progress=False, report=bool(args.keep))
+                                       speed=args.speed, margin_cm=args.margin_cm,
+                                       progress=False, report=bool(args.keep))
                 s = session.run(opts)
                 if args.keep and (not s["reached"] or s["collisions"]):
                     import shutil
