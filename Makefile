@@ -9,7 +9,7 @@ PYTEST := .venv/bin/pytest
 WORLD  ?= worlds/world1.yaml
 OUT    ?= out/run
 
-.PHONY: setup firmware firmware-avr firmware-test host-test test run clean
+.PHONY: setup firmware firmware-avr firmware-test host-test test test-avr run clean
 
 setup:
 	@scripts/setup.sh
@@ -32,6 +32,10 @@ host-test: firmware
 	@$(PYTEST) -q tests/host
 
 test: firmware-test firmware-avr host-test
+
+# The host-link tests on the emulated uno, paced to real time (about 2.5 min; not part of `make test`).
+test-avr: firmware-avr
+	@TERRESORO_TARGET=avr $(PYTEST) -q -rs tests/host/test_link_firmware.py tests/host/test_link_cli.py
 
 run: firmware
 	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT)

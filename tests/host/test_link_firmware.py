@@ -501,3 +501,12 @@ def test_a_damaged_stopped_is_recovered_from_status(firmware_binary):
             assert len(line.damaged) == 1 and link.lost_end_events == 1
     finally:
         line.close()
+
+
+def test_recover_end_keeps_waiting_for_a_running_or_a_queued_plan(link):
+    running = link.send_plan([("R", 50)])
+    queued = link.send_plan([("T1", 1)], mode="after_step")   # waits for R's step to end
+    assert link.recover_end(running, total_steps=1) is None
+    assert link.recover_end(queued, total_steps=1) is None
+    assert link.lost_end_events == 0 and link.plan_running
+    link.stop()

@@ -556,13 +556,15 @@ class RobotLink:
     def recover_end(self, plan_id: int, total_steps: int | None = None) -> LinkEvent | None:
         """Ask Status whether plan_id ended although its PLAN_DONE / STOPPED never arrived.
 
-        None: the plan still runs (or its end event is queued after all). Otherwise a stand-in
-        end event with reason END_LOST: kind PLAN_DONE if Status shows all total_steps gait
-        steps done (the firmware's step_index counts finished steps), else STOPPED, since the
-        host cannot tell a completed plan from a stopped one without knowing its length."""
+        None: the plan still runs, waits behind the running one (a higher plan_id), or its end
+        event is queued after all. Otherwise a stand-in end event with reason END_LOST: kind
+        PLAN_DONE if Status shows all total_steps gait steps done (the firmware's step_index
+        counts finished steps), else STOPPED, since without the plan's length a completed plan
+        and a stopped one look the same in Status."""
         st = self.status()
         with self._cond:
-            if st.run != pb.RUN_IDLE and st.plan_id == plan_id:
+            # Still running, or newer than the running plan: queued behind it (after_cycle/step).
+            if st.run != pb.RUN_IDLE and plan_id >= st.plan_id:
                 return None
             if any(e.plan_id == plan_id and e.kind in TERMINAL_EVENTS for e in self._events):
                 return None   # it came after all, while we asked
