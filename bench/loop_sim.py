@@ -41,7 +41,7 @@ def main() -> int:
     ap.add_argument("--camera-scale", type=float, default=1.0)
     ap.add_argument("--gaits", help="gait library (default gaits/sim.json)")
     ap.add_argument("--speed", default="auto")
-    ap.add_argument("--margin-cm", type=float, default=2.0, help="the loop's planning margin")
+    ap.add_argument("--margin-cm", type=float, default=session.DEFAULT_MARGIN_CM, help="the loop's planning margin")
     ap.add_argument("--keep", help="copy the output folder of every run that failed or collided here")
     args = ap.parse_args()
     print(f"{'world':8} {'seed':>4} {'ok':>3} {'coll':>4} {'repl':>4} {'cyc':>4} {'path':>7} {'plan':>7} "

@@ -34,7 +34,7 @@ def cmd_plan_and_send(args) -> int:
         robot=args.robot, seed=args.seed, goal=tuple(args.goal) if args.goal else None, out=args.out, speed=args.speed, fps=args.fps,
         camera_scale=args.camera_scale, primitives=args.primitives,
         replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
-        search=args.search, margin_cm=args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
+        search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet)
     try:
@@ -112,8 +112,9 @@ def add_commands(sub) -> None:
     p.add_argument("--replan-threshold-cm", type=float, default=3.0,
                    help="replan at a gait switch when the position error exceeds this (inf: never)")
     p.add_argument("--replan-every", type=int, default=10, help="also replan every N gait cycles (0: off)")
-    p.add_argument("--margin-cm", type=float, default=2.0,
-                   help="extra clearance from obstacles the loop plans with (0: the world's c-space as is)")
+    p.add_argument("--margin-cm", type=float, default=None,
+                   help="extra clearance from obstacles the loop plans with (default: the replan"
+                        " threshold 3 cm + localisation noise 0.5 cm; 0: the world's c-space as is)")
     p.add_argument("--search", choices=("complete", "greedy"), help="planner search (default: the world's)")
     p.add_argument("--lost-timeout-s", type=float, default=20.0, help="give up when the robot is lost this long")
     p.add_argument("--max-sim-s", type=float, default=1800.0, help="give up after this much (simulated) time")

@@ -232,23 +232,21 @@ class ClosedLoop:
             self.plans[-1]["abandoned_at_cycle"] = self.s.cycles_since_plan
             self.plans[-1]["end_reason"] = reason
         t0 = time.perf_counter()
-        plan, errors = None, []
-        free = self._free_start(pose)
-        if free is not None and free[:2] != tuple(pose[:2]):
-            self.log.write("start_projected", t_s, measured=list(pose), start=list(free),
-                           moved_cm=math.hypot(free[0] - pose[0], free[1] - pose[1]))
-            pose = free
-        for k, planner in enumerate(self.planners):
+        plan, errors, used = None, [], 0
+        for k, (planner, start) in enumerate(self._attempts(pose)):
             try:
-                plan = planner.plan(start=pose, search=self.cfg.search)
+                plan = planner.plan(start=start, search=self.cfg.search)
+                used = k
                 break
             except PlanningError as exc:
                 errors.append(str(exc))
-                if k + 1 < len(self.planners):
-                    self.log.write("plan_fallback", t_s, error=str(exc))
+                self.log.write("plan_fallback", t_s, error=str(exc))
         if plan is None:
             raise PlanningError(f"from the measured pose ({pose[0]:.1f}, {pose[1]:.1f}) cm, "
-                                f"{pose[2]:.0f} deg ({reason}): {errors[-1]}")
+                                f"{pose[2]:.0f} deg ({reason}): {errors[-1] if errors else 'no free start within reach'}")
+        if tuple(plan.start[:2]) != tuple(pose[:2]):
+            self.log.write("start_projected", t_s, measured=list(pose), start=list(plan.start),
+                           moved_cm=math.hypot(plan.start[0] - pose[0], plan.start[1] - pose[1]))
         plan_s = time.perf_counter() - t0
         steps = [(st.gait, st.cycles) for st in plan.steps]
         if not steps:
@@ -270,7 +268,7 @@ class ClosedLoop:
         self.s.step, self.s.gait = 0, steps[0][0]
         entry = {"plan_no": self.s.plan_no, "plan_id": self.s.plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
-                 "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": len(errors) > 0,
+                 "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": used > 0,
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]}
         self.plans.append(entry)
@@ -281,6 +279,23 @@ class ClosedLoop:
         else:
             self.progress.say(f"plan: {' '.join(f'{g}x{n}' for g, n in steps)} "
                               f"({plan.n_cycles} cycles, {plan.length_cm:.1f} cm)")
+
+    def _attempts(self, pose):
+        """(planner, start) pairs to try in order: every planner from the measured pose first,
+        then from the nearest free point (``_free_start``).
+
+        A measured pose inside a planner's inflation margin is still a valid start for it: the
+        planner lets such a start escape (its first rotate-translate pair is checked against the
+        thinner "body may touch" grid). Starting from a projected point instead is the last
+        resort, because the robot is not there: the plan then runs parallel to its planned path
+        offset by up to the projection distance, towards the obstacle it strayed to. That offset
+        is what made World 2's corner contacts (see docs/closed-loop.md)."""
+        for planner in self.planners:
+            yield planner, tuple(pose)
+        free = self._free_start(pose)
+        if free is not None and free[:2] != tuple(pose[:2]):
+            for planner in self.planners:
+                yield planner, free
 
     def _free_start(self, pose, reach_cm: float = 4.0, step_cm: float = 0.25):
         """The measured pose, or the nearest point outside the c-space obstacle of the first

@@ -19,6 +19,9 @@ from .runlog import RunLog
 
 REPO = Path(__file__).resolve().parents[3]
 SIM_LIBRARY = REPO / "gaits" / "sim.json"
+# The loop's planning margin covers the tracking error it lets pass before replanning: the
+# default replan threshold (3 cm) plus the localizer's noise (about 0.5 cm at 0.4 camera scale).
+DEFAULT_MARGIN_CM = 3.5
 
 
 class SessionError(Exception):
@@ -48,7 +51,7 @@ class Options:
     video: bool = False
     report: bool = True
     progress: bool = True
-    margin_cm: float = 2.0              # extra clearance the loop plans with (see make_planners)
+    margin_cm: float = DEFAULT_MARGIN_CM  # extra clearance the loop plans with (see make_planners)
     start: tuple | None = None          # sim: true start pose (default: the world's)
     goal: tuple | None = None           # override the world's goal (x_cm, y_cm)
 
