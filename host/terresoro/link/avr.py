@@ -12,8 +12,9 @@ Differences from the native program, all consequences of emulating the real chip
   speed="max" never waits (about 2 x real time on this project's machines, load-dependent);
 - trace times are decimals (ms from the cycle counter, 0.1 us resolution), and the `S` lines are
   derived from the pins (a line whenever the set of curled limbs changes);
-- the watchdog setting is sent as a Configure command after start (the image boots with the
-  watchdog off, as a flashed board does).
+- the image boots with the boards' watchdog (3000 ms, as a flashed board does); a `watchdog_ms`
+  given here is sent as a Configure command after start, and an emulation paced faster than real
+  time turns it off unless one is given (the host feeds it on wall time).
 """
 from __future__ import annotations
 
@@ -117,8 +118,13 @@ class AvrEmulator(NativeFirmware):
             port = super().start()
         except LinkError as exc:
             raise LinkError(f"AVR emulator ({' '.join(self.args)}) did not start: {exc}") from None
-        if self.watchdog_ms is not None:
-            self._configure_watchdog(int(self.watchdog_ms))
+        watchdog_ms = self.watchdog_ms
+        if watchdog_ms is None and self.speed is not None and self.speed != 1:
+            # The image reports clock_speed 1, so a host feeds the board's watchdog on wall time;
+            # an emulation running faster than real time would starve it. Off unless asked for.
+            watchdog_ms = 0
+        if watchdog_ms is not None:
+            self._configure_watchdog(int(watchdog_ms))
         return port
 
     def _configure_watchdog(self, watchdog_ms: int) -> None:
