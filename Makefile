@@ -3,6 +3,9 @@
 #   make test   set up, build every firmware environment, run every test
 # Both set up everything on a fresh Debian 12 machine first (scripts/setup.sh, idempotent).
 
+SHELL       := /bin/bash
+.SHELLFLAGS := -o pipefail -c   # a failing build piped into grep still fails
+
 PIO    := scripts/pio
 PY     := .venv/bin/python
 PYTEST := .venv/bin/pytest
