@@ -8,6 +8,7 @@ rendered camera through the real Localizer).
 The camera going dark or the markers being covered (frames keep coming, no pose) is the loop's
 "lost" path, tested in test_loop_sim.py.
 """
+import json
 import time
 
 import pytest
@@ -86,3 +87,46 @@ def test_camera_stops_delivering_frames_robot_stopped_and_run_reports_it(sim, tm
         if kind == "L":
             last[args[0]] = args[1]
     assert set(last.values()) == {"C"}
+
+
+def test_firmware_resets_mid_plan_loop_reconnects_replans_and_reaches_the_goal(tmp_path):
+    """The board resets 6 s into a short world1 task (the rig kills the firmware process and
+    boots a fresh one behind the same pty, as a rebooting board keeps its port). The loop must
+    notice (BOOT), handshake again, replan from the measured pose and still reach the goal."""
+    from terresoro.loop import session
+    out = tmp_path / "reset"
+    opts = session.Options(world="worlds/world1.yaml", sim=True, seed=3, out=str(out),
+                           camera_scale=SCALE, progress=False, report=False,
+                           goal=(22.0, 78.0), firmware_resets_s=[6.0])
+    summary = session.run(opts)
+    assert summary["reached"], summary["failure"]
+    assert summary["collisions"] == 0
+    assert summary["firmware_resets"] == 1
+    assert summary["replan_reasons"].get("firmware_reset") == 1, summary["replan_reasons"]
+    disk = json.loads((out / "summary.json").read_text())
+    assert disk["firmware_resets"] == 1 and disk["reached"]
+    recs = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    kinds = [r["type"] for r in recs]
+    i_reset, i_again = kinds.index("firmware_reset"), kinds.index("reconnected")
+    assert 6.0 <= recs[i_reset]["t"] < 8.0          # noticed within 2 s of the reset
+    assert i_reset < i_again
+    assert "restarted" in recs[i_reset]["reason"]      # the link's FirmwareReset, or the BOOT
+    # the new plan starts from the pose measured after the reset, and the robot walks on
+    replan = next(r for r in recs[i_again:] if r["type"] == "plan")
+    assert replan["reason"] == "firmware_reset"
+    assert any(r["type"] == "cycle" and r["plan_no"] == replan["plan_no"] for r in recs)
+    # the gaits were running when it reset: cycles before and after
+    assert any(r["type"] == "cycle" for r in recs[:i_reset])
+    # the fresh boot wrote its own trace, next to the first
+    assert (out / "trace.boot1.txt").exists()
+
+
+def test_too_many_firmware_resets_end_the_run_clearly(tmp_path):
+    from terresoro.loop import session
+    opts = session.Options(world="worlds/world1.yaml", sim=True, seed=3, out=str(tmp_path / "r"),
+                           camera_scale=SCALE, progress=False, report=False, goal=(22.0, 78.0),
+                           firmware_resets_s=[4.0, 8.0], max_resets=1)
+    summary = session.run(opts)
+    assert not summary["reached"]
+    assert summary["failure"] and "reset 2 times" in summary["failure"], summary["failure"]
+    assert summary["firmware_resets"] == 2

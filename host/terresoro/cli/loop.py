@@ -36,12 +36,13 @@ def cmd_plan_and_send(args) -> int:
         replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
         search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
-        progress=not args.quiet)
+        progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
+        max_resets=args.max_resets)
     try:
         summary = session.run(opts)
     except session.SessionError as exc:
         raise CommandError(str(exc)) from None
-    keys = ("reached", "failure", "collisions", "replans", "gait_cycles", "duration_s",
+    keys = ("reached", "failure", "collisions", "replans", "firmware_resets", "gait_cycles", "duration_s",
             "duration_wall_s", "realtime_factor", "final_error_cm", "path_length_actual_cm",
             "path_length_planned_cm", "speed")
     print(json.dumps({k: summary.get(k) for k in keys if k in summary}, indent=1))
@@ -120,6 +121,14 @@ def add_commands(sub) -> None:
     p.add_argument("--max-sim-s", type=float, default=1800.0, help="give up after this much (simulated) time")
     p.add_argument("--camera-fault", action="append", default=[], metavar="[dark|cover@]T0:T1",
                    help="sim: the camera goes dark, or all markers are covered, from T0 to T1 s after the start")
+    p.add_argument("--firmware-reset", action="append", type=float, default=[], metavar="T",
+                   help="sim: the board resets at T s of simulated time (the firmware process is"
+                        " killed and a fresh one boots behind the same port); repeatable")
+    p.add_argument("--max-resets", type=int, default=3,
+                   help="firmware resets the loop reconnects after; one more ends the run")
+    p.add_argument("--avr", action="store_true",
+                   help="sim: run the emulated uno image (simavr, real-time clock) instead of the native firmware")
+    p.add_argument("--elf", help="sim --avr: the AVR image (default .pio/build/uno/firmware.elf)")
     p.add_argument("--video", action="store_true", help="also write video.mp4 of the camera frames")
     p.add_argument("--no-report", action="store_true", help="skip report.png")
     p.add_argument("--quiet", action="store_true", help="no progress display")

@@ -15,6 +15,9 @@ Replanning (from the measured pose, the new plan replaces the running one at onc
 Stop: inside the goal radius (measured) the limbs are stopped and the run has reached the goal.
 Lost: after ``lost_stop_s`` without a pose the limbs are stopped; the loop waits for the
 localizer to find the robot again and replans; after ``lost_timeout_s`` it gives up.
+Firmware reset (a BOOT event, or the link's FirmwareReset): the plan is gone with the old
+firmware. The loop handshakes again (the gait library's hash is checked again), waits for the
+limbs' release and a fresh pose, and replans from it; after ``max_resets`` it gives up.
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from terresoro.link.errors import LinkError
+from terresoro.link.errors import FirmwareReset, LinkError
 from terresoro.localize.localizer import Localizer
 from terresoro.plan.planner import Plan, Planner, PlanningError
 
@@ -46,6 +49,7 @@ class LoopConfig:
     lost_timeout_s: float = 20.0         # no pose this long: give up
     acquire_timeout_s: float = 3.0       # the robot must be found this soon at the start
     max_duration_s: float = 1800.0       # of loop time (sim: firmware clock)
+    max_resets: int = 3                  # firmware resets survived; one more ends the run
 
 
 @dataclass
@@ -72,6 +76,7 @@ class LoopState:
     failure: str | None = None
     gait: str = "-"
     step: int = 0
+    resets: int = 0
 
 
 class ClosedLoop:
@@ -102,15 +107,27 @@ class ClosedLoop:
             t_start = frame.t_s
             self._new_plan(frame.t_s, "start")
             while True:
-                frame = self._frame()
-                if frame.t_s - t_start > self.cfg.max_duration_s:
-                    raise LoopFailure(f"goal not reached within {self.cfg.max_duration_s:g} s")
-                for ev in self.rig.events_until(frame.t_s):
-                    self._on_event(ev, frame)
+                try:
+                    frame = self._frame()
+                    if frame.t_s - t_start > self.cfg.max_duration_s:
+                        raise LoopFailure(f"goal not reached within {self.cfg.max_duration_s:g} s")
+                    for ev in self.rig.events_until(frame.t_s):
+                        self._on_event(ev, frame)
+                        if self.s.reached:
+                            break
+                    if self.s.reached or self._check_frame(frame):
+                        break
+                except FirmwareReset as exc:
+                    # wherever it surfaced (an event, a command): the rest of that step is moot
+                    why = str(exc)
+                    while True:
+                        try:
+                            self._recover_reset(why)
+                            break
+                        except FirmwareReset as again:    # it reset again while reconnecting
+                            why = str(again)
                     if self.s.reached:
                         break
-                if self.s.reached or self._check_frame(frame):
-                    break
         except LoopFailure as exc:
             self.s.failure = str(exc)
             self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=str(exc))
@@ -192,6 +209,7 @@ class ClosedLoop:
             for ev in self.rig.events_until(frame.t_s):
                 self.log.write("event", self.rig.event_time_s(ev), kind=ev.kind, plan_id=ev.plan_id,
                                step=ev.step_index, cycle=ev.cycle_index, reason=ev.reason, current=False)
+                self._check_boot(ev)
                 if ev.kind in ("STOPPED", "PLAN_DONE") and ev.plan_id == self.s.plan_id:
                     t_stop = self.rig.event_time_s(ev)
             if t_stop is None and frame.t_s - t0 > 2.0:
@@ -202,7 +220,7 @@ class ClosedLoop:
                 raise LoopFailure(f"the robot could not be seen after stopping it for a replan"
                                   f" ({frame.t_s - t0:.1f} s)")
 
-    def _settle(self, t_from: float) -> None:
+    def _settle(self, t_from: float, recheck_boot: bool = True) -> None:
         """Consume frames until the limbs' release after t_from is over and the robot is seen."""
         settle = (self.library.transition_ms + 60) / 1000.0
         while not (self.s.est.t_s >= t_from + settle and self.s.est.ok):
@@ -210,6 +228,8 @@ class ClosedLoop:
             for ev in self.rig.events_until(frame.t_s):
                 self.log.write("event", self.rig.event_time_s(ev), kind=ev.kind, plan_id=ev.plan_id,
                                step=ev.step_index, cycle=ev.cycle_index, reason=ev.reason, current=False)
+                if recheck_boot:
+                    self._check_boot(ev)
             if frame.t_s - t_from > self.cfg.lost_timeout_s:
                 raise LoopFailure(f"the robot could not be seen after its plan ended"
                                   f" ({frame.t_s - t_from:.1f} s)")
@@ -353,6 +373,7 @@ class ClosedLoop:
         if ev.kind != "STATE_ENTERED":
             self.log.write("event", t, kind=ev.kind, plan_id=ev.plan_id, step=ev.step_index,
                            cycle=ev.cycle_index, reason=ev.reason, current=mine)
+        self._check_boot(ev)
         if not mine or self.s.stopped_for_lost or self.s.reached:
             return
         if ev.kind == "STATE_ENTERED":
@@ -383,6 +404,32 @@ class ClosedLoop:
             self._new_plan(frame.t_s, "plan_ended", settle_from=t)
         elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
             raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
+
+    # ---- firmware resets ------------------------------------------------------------------------
+    def _check_boot(self, ev) -> None:
+        if ev.kind == "BOOT":
+            raise FirmwareReset(f"the firmware restarted (BOOT at {self.rig.event_time_s(ev):.2f} s)"
+                                f" while plan {self.s.plan_id} was the loop's")
+
+    def _recover_reset(self, why: str) -> None:
+        """Reconnect after a firmware reset, relocalize and replan from the measured pose."""
+        s = self.s
+        t = s.est.t_s if s.est else 0.0
+        s.resets += 1
+        self.log.write("firmware_reset", t, reason=why, resets=s.resets, plan_id=s.plan_id)
+        self.progress.say(f"t={t:.1f}s FIRMWARE RESET ({why}): reconnecting")
+        if s.resets > self.cfg.max_resets:
+            raise LoopFailure(f"the firmware reset {s.resets} times (limit {self.cfg.max_resets}"
+                              f" resets per run); the last: {why}")
+        s.plan_id = None                 # that plan died with the old firmware
+        info = self.rig.reconnect()
+        self.log.write("reconnected", t, library_hash=f"0x{info.library_hash:08x}",
+                       max_steps=info.max_steps)
+        # The reset released the limbs; once that is over and the robot is seen, replan from
+        # the measured pose. A stale lost-robot stop no longer applies: the robot stands still.
+        s.stopped_for_lost = False
+        self._settle(t, recheck_boot=False)
+        self._new_plan(s.est.t_s, "firmware_reset")
 
     # ---- per frame: goal and lost robot --------------------------------------------------------
     def _check_frame(self, frame) -> bool:
@@ -442,6 +489,7 @@ class ClosedLoop:
             "reached": s.reached, "failure": s.failure,
             "collisions": s.collisions, "collision_frames": s.collision_frames,
             "replans": s.replans, "replan_reasons": s.replan_reasons, "plans": len(self.plans),
+            "firmware_resets": s.resets,
             "gait_cycles": s.cycles, "lost_episodes": s.lost_episodes,
             "duration_s": t1 - t0, "duration_wall_s": wall_s,
             "realtime_factor": (t1 - t0) / wall_s if wall_s > 0 else None,

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from terresoro.link import RobotLink
+from terresoro.link.errors import FirmwareReset
 
 
 @dataclass
@@ -78,6 +79,16 @@ class HardwareRig:
 
     def event_time_s(self, ev) -> float:
         return ev.host_time - self._t0
+
+    def reconnect(self):
+        """After a firmware reset (the board keeps its port): take the link's pending
+        FirmwareReset, handshake again (gait library hash checked). Returns Info."""
+        try:
+            while (ev := self.link.next_event(timeout=0)) is not None:
+                self._events.append(ev)
+        except FirmwareReset:
+            pass
+        return self.link.handshake(self.library, boot_wait=3.0)
 
     def close(self) -> None:
         self._stop.set()

@@ -54,6 +54,10 @@ class Options:
     margin_cm: float = DEFAULT_MARGIN_CM  # extra clearance the loop plans with (see make_planners)
     start: tuple | None = None          # sim: true start pose (default: the world's)
     goal: tuple | None = None           # override the world's goal (x_cm, y_cm)
+    firmware_resets_s: list = field(default_factory=list)   # sim: the board resets at these times
+    avr: bool = False                   # sim: the emulated uno image instead of the native program
+    elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
+    max_resets: int = 3                 # firmware resets the loop survives
 
 
 def run(opts: Options) -> dict:
@@ -69,6 +73,10 @@ def run(opts: Options) -> dict:
         robot = load_robot(opts.robot)
     except (gaitlib.GaitLibraryError, RobotFileError) as exc:
         raise SessionError(str(exc)) from None
+    if (opts.avr or opts.firmware_resets_s) and not opts.sim:
+        raise SessionError("--avr and --firmware-reset are simulator options (give --sim)")
+    if opts.avr and opts.firmware_resets_s:
+        raise SessionError("--firmware-reset needs the native firmware: it cannot be combined with --avr")
     if opts.speed not in (None, "auto"):
         try:
             opts.speed = int(opts.speed)
@@ -82,7 +90,7 @@ def run(opts: Options) -> dict:
         raise SessionError(str(exc)) from None
     config = LoopConfig(replan_threshold_cm=opts.replan_threshold_cm, replan_every=opts.replan_every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
-                        max_duration_s=opts.max_duration_s)
+                        max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
     rig = _make_rig(opts, world, library, robot)
     log = RunLog(opts.out)
     progress = Progress(enabled=opts.progress)
@@ -144,6 +152,7 @@ def _make_rig(opts: Options, world, library, robot):
             Path(opts.out).mkdir(parents=True, exist_ok=True)
         return SimRig(world, library, robot, seed=opts.seed, speed=opts.speed, fps=opts.fps,
                       camera_scale=opts.camera_scale, primitives=opts.primitives,
-                      faults=opts.faults, trace_path=trace, start_pose=opts.start)
+                      faults=opts.faults, trace_path=trace, start_pose=opts.start,
+                      firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf)
     from .hardware import HardwareRig
     return HardwareRig(opts.port, opts.camera, library, world)

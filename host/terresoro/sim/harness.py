@@ -17,6 +17,7 @@ The loop receives only ``Frame.image``; ``Frame.truth`` is for collision checks 
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 import time
@@ -27,11 +28,13 @@ from pathlib import Path
 import numpy as np
 
 from terresoro.link import NativeFirmware, RobotLink
+from terresoro.link.errors import FirmwareReset
 from terresoro.localize.localizer import Localizer
 
 from .camera import OverheadCamera
 from .collision import CollisionChecker
 from .motion import TruthModel
+from .reboot import RebootableFirmware
 from .robot import SimRobot
 from .trace import TraceTail
 
@@ -74,7 +77,8 @@ class SimRig:
 
     def __init__(self, world, library, robot, *, seed: int = 0, speed="auto", fps: float = 30.0,
                  camera_scale: float = 1.0, primitives=None, motion_noise: float = 1.0,
-                 faults=(), trace_path=None, binary=None, start_pose=None):
+                 faults=(), trace_path=None, binary=None, start_pose=None,
+                 firmware_resets_s=(), avr: bool = False, elf=None):
         self.world = world
         self.library = library
         self.robot_def = robot
@@ -82,6 +86,15 @@ class SimRig:
         self.fps = float(fps)
         self.requested_speed = speed
         self.faults = list(faults)
+        # Simulated times at which the board resets (a rig hook: the firmware process is killed
+        # and a fresh one boots behind the same port), and whether the firmware is the emulated
+        # uno image (terresoro.link.avr) instead of the native program.
+        self.resets_s = sorted(float(t) for t in firmware_resets_s)
+        self.resets_done = 0
+        self.avr = bool(avr)
+        self.elf = elf
+        if self.avr and self.resets_s:
+            raise ValueError("firmware resets are simulated with the native firmware only, not with --avr")
         ss = np.random.SeedSequence(self.seed)
         truth_seed, cam_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
         self.truth_model = TruthModel(primitives, seed=truth_seed, noise=motion_noise)
@@ -101,7 +114,8 @@ class SimRig:
         self._k = 0
         self._pending_trace: deque = deque()
         self._events: list = []
-        self._offset_ms = None
+        self._offset_ms = None          # simulated time (ms) minus speed x wall clock (ms)
+        self._epoch_ms = 0.0            # simulated time at the current boot's firmware time 0
         self.lag_s_max = 0.0
         self.frames_skipped = 0
         self.lag_s_sum = 0.0
@@ -123,13 +137,23 @@ class SimRig:
 
     def start(self) -> None:
         self.frame_cost_s = self.calibrate()
-        if self.requested_speed in (None, "auto"):
+        if self.avr:
+            # The emulated uno paces its cycle counter to real time (Info.clock_speed is 1);
+            # a faster pace is not something the emulation can promise on a loaded machine.
+            self.speed = 1
+        elif self.requested_speed in (None, "auto"):
             # Frames cost fps * cost wall seconds per simulated second; keep 40 % headroom for
             # the loop, planning and the firmware itself.
             self.speed = max(1, int(0.6 / (self.fps * self.frame_cost_s)))
         else:
             self.speed = max(1, int(self.requested_speed))
-        self.fw = NativeFirmware(self.binary, speed=self.speed, trace=self.trace_path)
+        if self.avr:
+            from terresoro.link.avr import AvrEmulator
+            self.fw = AvrEmulator(self.elf, speed=1, trace=self.trace_path)
+        elif self.resets_s:
+            self.fw = RebootableFirmware(self.binary, speed=self.speed, trace=self.trace_path)
+        else:
+            self.fw = NativeFirmware(self.binary, speed=self.speed, trace=self.trace_path)
         self.fw.start()
         self.link = RobotLink.open(self.fw.port, library=self.library)
         self._sync_clock()
@@ -143,16 +167,59 @@ class SimRig:
         st = self.link.status()
         t1 = time.monotonic()
         # The status was stamped somewhere between sending and receiving: take the midpoint.
-        self._offset_ms = st.time_ms - self.speed * 1000.0 * 0.5 * (t0 + t1)
+        self._offset_ms = self._epoch_ms + st.time_ms - self.speed * 1000.0 * 0.5 * (t0 + t1)
 
     def _on_event(self, ev) -> None:
         # Events are stamped on arrival, never early: each one bounds the clock offset from below.
-        off = ev.time_ms - self.speed * 1000.0 * ev.host_time
+        off = self._epoch_ms + ev.time_ms - self.speed * 1000.0 * ev.host_time
         if off > self._offset_ms:
+            self._offset_ms = off
+        elif self.avr and off < self._offset_ms - 50.0:
+            # The emulated AVR's clock is its own: paced emulation runs at 0.5-1.03x wall time,
+            # so its clock falls behind the wall-clock estimate, and the lower bound above never
+            # moves it back. An event that says the clock is 50 ms behind is believed (it was
+            # stamped before it was received, so the true offset is at least this late).
             self._offset_ms = off
 
     def fw_now_ms(self) -> float:
         return self._offset_ms + self.speed * 1000.0 * time.monotonic()
+
+    # ---- the board resets (rig hook) --------------------------------------------------------
+    def reset_firmware(self) -> None:
+        """Reset the board now: kill the firmware process, release the limbs (a resetting MCU's
+        pins let go of the motor drivers), boot a fresh firmware behind the same port.
+
+        Simulated time goes on: the new boot's clock starts at 0, so its events and trace lines
+        are shifted by the simulated time of the reset (the epoch). The loop notices the
+        reset from the BOOT event (or the link's FirmwareReset) and calls reconnect()."""
+        if not isinstance(self.fw, RebootableFirmware):
+            raise RuntimeError("this rig's firmware cannot be reset (no firmware_resets_s given)")
+        self.fw.kill()
+        time.sleep(0.03)                 # what the dead firmware wrote is read and dispatched
+        self._pull_events()
+        self._pending_trace.extend(self._trace_records())
+        now_ms = self.fw_now_ms()
+        self._pending_trace.extend((now_ms, "L", (limb, "C")) for limb in range(4))
+        # The fresh firmware's clock starts about now: its time 0 is the reset's simulated time
+        # (reconnect() re-syncs the rest from its Status, a few ms of startup later).
+        self._epoch_ms = now_ms
+        trace = self.fw.reboot()
+        self._tail = TraceTail(trace)
+        self.resets_done += 1
+
+    def reconnect(self):
+        """After a reset: take the link's pending FirmwareReset, handshake again (Hello, the
+        gait library's hash checked, plan ids from Status) and re-sync the clock. Returns Info."""
+        try:
+            self._pull_events()
+        except FirmwareReset:
+            pass
+        info = self.link.handshake(self.library)
+        # Like the handshake's own queue: what came before it is the dead plan's or the BOOT
+        # (which may be stamped after the current frame, and must not count as a second reset).
+        self._events.clear()
+        self._sync_clock()
+        return info
 
     def close(self) -> None:
         if self.link is not None:
@@ -179,6 +246,8 @@ class SimRig:
     # ---- frames and events ----------------------------------------------------------------
     def next_frame(self) -> Frame:
         t_s = self._k / self.fps
+        if self.resets_done < len(self.resets_s) and t_s >= self.resets_s[self.resets_done]:
+            self.reset_firmware()
         self._k += 1
         t_ms = t_s * 1000.0
         margin_ms = max(5.0, 0.015 * self.speed * 1000.0)   # 15 ms of wall time for pty + trace
@@ -192,7 +261,7 @@ class SimRig:
         lag = max(0.0, (self.fw_now_ms() - margin_ms - t_ms) / 1000.0)
         self.lag_s_max = max(self.lag_s_max, lag)
         self.lag_s_sum += lag
-        self._pending_trace.extend(self._tail.read() if hasattr(self, "_tail") else self._open_tail())
+        self._pending_trace.extend(self._trace_records())
         upto = []
         while self._pending_trace and self._pending_trace[0][0] <= t_ms:
             upto.append(self._pending_trace.popleft())
@@ -204,9 +273,14 @@ class SimRig:
         collided = self.collisions.hits(self.robot.pose_at(t_ms), state)
         return Frame(t_s, image, pose, state, collided, {"lag_s": lag})
 
-    def _open_tail(self):
-        self._tail = TraceTail(self.trace_path)
-        return self._tail.read()
+    def _trace_records(self):
+        """New trace lines of the current boot, on the simulated clock."""
+        if not hasattr(self, "_tail"):
+            self._tail = TraceTail(self.trace_path)
+        recs = self._tail.read()
+        if self._epoch_ms:
+            recs = [(t + self._epoch_ms, kind, args) for t, kind, args in recs]
+        return recs
 
     def _render(self, pose, state, t_ms, t_s):
         fault = next((f for f in self.faults if f.t0_s <= t_s < f.t1_s), None)
@@ -226,13 +300,18 @@ class SimRig:
         self.frames_skipped += skipped
         return skipped
 
-    def events_until(self, t_s: float) -> list:
-        """Link events stamped at or before t_s on the firmware clock, in order."""
+    def _pull_events(self) -> None:
         while True:
             ev = self.link.next_event(timeout=0)
             if ev is None:
                 break
+            if self._epoch_ms:
+                ev = dataclasses.replace(ev, time_ms=ev.time_ms + self._epoch_ms)
             self._events.append(ev)
+
+    def events_until(self, t_s: float) -> list:
+        """Link events stamped at or before t_s on the simulated clock, in order."""
+        self._pull_events()
         out = [e for e in self._events if e.time_ms <= t_s * 1000.0]
         self._events = [e for e in self._events if e.time_ms > t_s * 1000.0]
         return out
