@@ -14,6 +14,9 @@ from terresoro.cli import main
     (["--world", "worlds/world1.yaml", "--sim", "--speed", "fast"], "--speed must be an integer"),
     (["--world", "worlds/world1.yaml", "--sim", "--camera-fault", "dark@5"], "--camera-fault"),
     (["--world", "worlds/world1.yaml", "--sim", "--gaits", "gaits/missing.json"], "missing.json"),
+    (["--world", "worlds/world1.yaml", "--sim", "--avr", "--firmware-reset", "5"], "cannot be combined with --avr"),
+    (["--world", "worlds/world1.yaml", "--port", "/dev/ttyACM0", "--camera", "0", "--avr"], "simulator options"),
+    (["--world", "worlds/world1.yaml", "--sim", "--avr", "--elf", "/nonexistent/uno.elf"], "/nonexistent/uno.elf"),
 ])
 def test_bad_arguments_are_named(capsys, argv, message):
     assert main(["plan-and-send", *argv, "--quiet"]) == 2

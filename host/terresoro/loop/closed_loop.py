@@ -507,7 +507,8 @@ class ClosedLoop:
             ends = [c["truth"][:2] for c in self.log.of("cycle") if c.get("truth")]
             out["path_length_actual_cm"] = length(np.array([truth[0]] + ends + [truth[-1]]))
             out["path_length_true_frames_cm"] = length(truth)
-        for key in ("speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped"):
+        for key in ("speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped", "firmware",
+                    "clock_resyncs", "clock_correction_ms_max"):
             if hasattr(self.rig, key):
                 out[key] = getattr(self.rig, key)
         if hasattr(self.rig, "lag_s_sum") and s.frames:

@@ -39,6 +39,9 @@ from .robot import SimRobot
 from .trace import TraceTail
 
 
+AVR_RESYNC_S = 0.5     # wall seconds between clock re-syncs from Status with the emulated AVR
+
+
 @dataclass
 class Frame:
     t_s: float                       # time of the frame (firmware clock in simulation)
@@ -93,6 +96,7 @@ class SimRig:
         self.resets_done = 0
         self.avr = bool(avr)
         self.elf = elf
+        self.firmware = "avr" if self.avr else "native"
         if self.avr and self.resets_s:
             raise ValueError("firmware resets are simulated with the native firmware only, not with --avr")
         ss = np.random.SeedSequence(self.seed)
@@ -116,6 +120,9 @@ class SimRig:
         self._events: list = []
         self._offset_ms = None          # simulated time (ms) minus speed x wall clock (ms)
         self._epoch_ms = 0.0            # simulated time at the current boot's firmware time 0
+        self._synced_wall = None        # when the clock was last re-synced from a Status (AVR)
+        self.clock_resyncs = 0
+        self.clock_correction_ms_max = 0.0   # largest step a re-sync made (how far it drifted)
         self.lag_s_max = 0.0
         self.frames_skipped = 0
         self.lag_s_sum = 0.0
@@ -168,6 +175,7 @@ class SimRig:
         t1 = time.monotonic()
         # The status was stamped somewhere between sending and receiving: take the midpoint.
         self._offset_ms = self._epoch_ms + st.time_ms - self.speed * 1000.0 * 0.5 * (t0 + t1)
+        self._synced_wall = t1
 
     def _on_event(self, ev) -> None:
         # Events are stamped on arrival, never early: each one bounds the clock offset from below.
@@ -248,6 +256,15 @@ class SimRig:
         t_s = self._k / self.fps
         if self.resets_done < len(self.resets_s) and t_s >= self.resets_s[self.resets_done]:
             self.reset_firmware()
+        if self.avr and time.monotonic() - self._synced_wall > AVR_RESYNC_S:
+            # The emulated AVR keeps its own time (its cycle counter, paced to about wall time
+            # but 0.5-1.03x of it under load), so the wall-clock estimate drifts from it, most
+            # while the robot stands and no events come. A Status puts it right.
+            before = self.fw_now_ms()
+            self._sync_clock()
+            self.clock_resyncs += 1
+            self.clock_correction_ms_max = max(self.clock_correction_ms_max,
+                                               abs(self.fw_now_ms() - before))
         self._k += 1
         t_ms = t_s * 1000.0
         margin_ms = max(5.0, 0.015 * self.speed * 1000.0)   # 15 ms of wall time for pty + trace
