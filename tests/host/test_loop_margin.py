@@ -59,3 +59,19 @@ def test_pose_deep_in_an_obstacle_has_no_start(setup):
     cx = (xs.mean() + 0.5) * world.resolution_cm
     cy = world.size_cm[1] - (ys.mean() + 0.5) * world.resolution_cm
     assert loop._free_start((cx, cy, 0.0)) is None
+
+
+def test_a_pose_in_the_margin_is_planned_from_where_it_is(setup):
+    """The planner's escape handles a start inside its margin: the loop plans from the measured
+    pose, not from a projected point the robot is not at (that offset made World 2's contacts)."""
+    world, (margin, base), loop = setup
+    x, y, th = world.start
+    px = x
+    while not margin.costmap.occupied_at(np.array([px]), np.array([y]))[0]:
+        px += 0.25
+    px += 0.5                                     # inside the margin, body still clear
+    attempts = list(loop._attempts((px, y, th)))
+    assert [(p, s) for p, s in attempts[:2]] == [(margin, (px, y, th)), (base, (px, y, th))]
+    assert len(attempts) == 4 and attempts[2][1] != (px, y, th)   # projected: the last resort
+    plan = margin.plan(start=(px, y, th))
+    assert plan.start[:2] == (px, y) and plan.steps
