@@ -22,8 +22,16 @@ def setup():
     return world, planners, loop
 
 
+def test_margin_planners_step_down_to_the_worlds_own(setup):
+    _, planners, _ = setup
+    d = lambda p: p.params["cost_decay_cm"] * math.log(1 / p.params["occupancy_threshold"])
+    margins = [d(p) - d(planners[-1]) for p in planners]
+    assert margins == pytest.approx([2.0, 1.5, 1.0, 0.5, 0.0])
+
+
 def test_margin_planner_keeps_more_clearance(setup):
-    world, (margin, base), _ = setup
+    world, planners, _ = setup
+    margin, base = planners[0], planners[-1]
     assert margin.params["occupancy_threshold"] < base.params["occupancy_threshold"]
     d = lambda p: p.params["cost_decay_cm"] * math.log(1 / p.params["occupancy_threshold"])
     assert d(margin) == pytest.approx(d(base) + 2.0)
@@ -40,7 +48,8 @@ def test_free_pose_is_kept(setup):
 
 
 def test_pose_in_the_margin_moves_to_the_nearest_free_point(setup):
-    world, (margin, base), loop = setup
+    world, planners, loop = setup
+    margin = planners[0]
     x, y, th = world.start
     # Walk right from the start until the margin planner calls the centre occupied.
     px = x
@@ -61,17 +70,26 @@ def test_pose_deep_in_an_obstacle_has_no_start(setup):
     assert loop._free_start((cx, cy, 0.0)) is None
 
 
-def test_a_pose_in_the_margin_is_planned_from_where_it_is(setup):
-    """The planner's escape handles a start inside its margin: the loop plans from the measured
-    pose, not from a projected point the robot is not at (that offset made World 2's contacts)."""
-    world, (margin, base), loop = setup
+def test_a_pose_in_the_margin_is_planned_from_where_it_is_with_the_margin_it_has(setup):
+    """A pose that strayed into the full margin is planned from where it is, first by the
+    largest margin it is still outside of (its path keeps that clearance); the planners' escape
+    from inside a margin comes next, a projected start (the robot is not there) last."""
+    world, planners, loop = setup
     x, y, th = world.start
     px = x
-    while not margin.costmap.occupied_at(np.array([px]), np.array([y]))[0]:
+    while not planners[0].costmap.occupied_at(np.array([px]), np.array([y]))[0]:
         px += 0.25
-    px += 0.5                                     # inside the margin, body still clear
-    attempts = list(loop._attempts((px, y, th)))
-    assert [(p, s) for p, s in attempts[:2]] == [(margin, (px, y, th)), (base, (px, y, th))]
-    assert len(attempts) == 4 and attempts[2][1] != (px, y, th)   # projected: the last resort
-    plan = margin.plan(start=(px, y, th))
+    px += 0.5                                     # 0.5 cm inside the 2 cm margin
+    pose = (px, y, th)
+    attempts = list(loop._attempts(pose))
+    first_planner, first_start = attempts[0]
+    assert first_start == pose
+    assert first_planner is not planners[0]
+    assert not first_planner.costmap.occupied_at(np.array([px]), np.array([y]))[0]
+    assert planners.index(first_planner) <= 2       # the 1.5 or 1 cm margin, not the world's own
+    n = len(planners)
+    assert all(s == pose for _, s in attempts[:n])  # every planner from the measured pose first
+    assert attempts[n - 1][0] is planners[0]        # the escapes (here: the 2 cm one) after
+    assert attempts[-1][1] != pose                  # projected: the last resort
+    plan = first_planner.plan(start=pose)
     assert plan.start[:2] == (px, y) and plan.steps

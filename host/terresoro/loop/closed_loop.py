@@ -89,8 +89,7 @@ class ClosedLoop:
         self.cfg = config or LoopConfig()
         self.log = log or RunLog(None)
         self.progress = progress or Progress(enabled=False)
-        # Planners to try in order: the first with the loop's safety margin, then (if the
-        # measured pose is inside that margin) the world's own c-space, to get out of it.
+        # Planners with decreasing safety margins, the world's own c-space last (see _attempts).
         self.planners = list(planner) if isinstance(planner, (list, tuple)) else [planner or Planner(world, library)]
         self.planner = self.planners[0]
         self.localizer = localizer or Localizer(robot, rig.px_per_cm)
@@ -289,6 +288,7 @@ class ClosedLoop:
         entry = {"plan_no": self.s.plan_no, "plan_id": self.s.plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": used > 0,
+                 "margin_cm": self._margin_of(plan),
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]}
         self.plans.append(entry)
@@ -301,21 +301,34 @@ class ClosedLoop:
                               f"({plan.n_cycles} cycles, {plan.length_cm:.1f} cm)")
 
     def _attempts(self, pose):
-        """(planner, start) pairs to try in order: every planner from the measured pose first,
-        then from the nearest free point (``_free_start``).
+        """(planner, start) pairs to try in order.
 
-        A measured pose inside a planner's inflation margin is still a valid start for it: the
-        planner lets such a start escape (its first rotate-translate pair is checked against the
-        thinner "body may touch" grid). Starting from a projected point instead is the last
-        resort, because the robot is not there: the plan then runs parallel to its planned path
-        offset by up to the projection distance, towards the obstacle it strayed to. That offset
-        is what made World 2's corner contacts (see docs/closed-loop.md)."""
-        for planner in self.planners:
-            yield planner, tuple(pose)
+        The planners have decreasing safety margins (session.make_planners). First, from the
+        measured pose, each planner the pose is outside the c-space of: the first is the largest
+        margin the robot still has, and its path keeps that clearance. Then the same planners
+        again from the measured pose for the ones whose margin it is inside: the planner lets
+        such a start escape, but its first rotate-translate pair is only checked against the
+        thin "body may touch" grid, so that pair may run along an obstacle (what made World 2's
+        corner contacts). Last, from the nearest free point (``_free_start``): the robot is not
+        there, so the plan runs offset by up to the projection distance towards the obstacle."""
+        xy = (np.array([pose[0]]), np.array([pose[1]]))
+        inside = [bool(p.costmap.occupied_at(*xy)[0]) for p in self.planners]
+        for planner, occ in zip(self.planners, inside):
+            if not occ:
+                yield planner, tuple(pose)
+        for planner, occ in zip(self.planners, inside):
+            if occ:
+                yield planner, tuple(pose)
         free = self._free_start(pose)
         if free is not None and free[:2] != tuple(pose[:2]):
             for planner in self.planners:
                 yield planner, free
+
+    def _margin_of(self, plan) -> float:
+        """The safety margin (cm beyond the world's own inflation) a plan was made with."""
+        def d(params):
+            return params["cost_decay_cm"] * math.log(1.0 / params["occupancy_threshold"])
+        return round(d(plan.params) - d(self.planners[-1].params), 3)
 
     def _free_start(self, pose, reach_cm: float = 4.0, step_cm: float = 0.25):
         """The measured pose, or the nearest point outside the c-space obstacle of the first

@@ -122,26 +122,36 @@ def run(opts: Options) -> dict:
     return summary
 
 
-def make_planners(world, library, margin_cm: float) -> list:
-    """[planner with margin_cm more clearance, the world's own planner] (or just the latter).
+MARGIN_STEP_CM = 0.5
+
+
+def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP_CM) -> list:
+    """Planners with decreasing safety margins: margin_cm, margin_cm - step_cm, ... down to the
+    world's own planner (margin 0), last.
 
     The world's c-space rule (world.py: occupied where exp(-d / cost_decay_cm) exceeds
     occupancy_threshold) leaves the body under a centimetre from an obstacle on the c-space
     border, and the real (or simulated) robot strays by a few centimetres between replans. The
-    loop therefore plans with the inflation distance d grown by margin_cm; if the measured pose is
-    already inside that margin the world's own planner is the fallback that gets it out.
+    loop therefore plans with the inflation distance d grown by a margin. When the measured pose
+    has strayed inside the full margin, the loop plans with the largest margin the pose is still
+    outside of (ClosedLoop._attempts), so the new path keeps the clearance the robot has instead
+    of being allowed to hug the world's c-space border. A margin whose c-space swallows the goal
+    is left out.
     """
     if margin_cm < 0:
         raise SessionError(f"--margin-cm must be >= 0, got {margin_cm}")
     base = Planner(world, library)
-    if margin_cm == 0:
-        return [base]
     decay, thr = base.params["cost_decay_cm"], base.params["occupancy_threshold"]
-    d = decay * math.log(1.0 / thr) + margin_cm
-    try:
-        return [Planner(world, library, occupancy_threshold=math.exp(-d / decay)), base]
-    except PlanningError:
-        return [base]     # e.g. the goal lies inside the margin: the world's c-space only
+    d0 = decay * math.log(1.0 / thr)
+    out = []
+    m = float(margin_cm)
+    while m > 1e-9:
+        try:
+            out.append(Planner(world, library, occupancy_threshold=math.exp(-(d0 + m) / decay)))
+        except PlanningError:
+            pass     # e.g. the goal lies inside this margin
+        m -= step_cm
+    return out + [base]
 
 
 def _make_rig(opts: Options, world, library, robot):
