@@ -88,7 +88,9 @@ class HardwareRig:
                 self._events.append(ev)
         except FirmwareReset:
             pass
-        return self.link.handshake(self.library, boot_wait=3.0)
+        info = self.link.handshake(self.library, boot_wait=3.0)
+        self._events.clear()    # the dead plan's events and the BOOT: not a second reset
+        return info
 
     def close(self) -> None:
         self._stop.set()
