@@ -50,6 +50,11 @@ class LoopConfig:
     acquire_timeout_s: float = 3.0       # the robot must be found this soon at the start
     max_duration_s: float = 1800.0       # of loop time (sim: firmware clock)
     max_resets: int = 3                  # firmware resets survived; one more ends the run
+    # Clearance guard: stop and replan at once when the measured centre comes within
+    # guard_cm of the world's "body may touch" distance (robot radius + 1 cell) and is
+    # guard_drop_cm closer to an obstacle than where its plan started. inf: off.
+    guard_cm: float = 1.0
+    guard_drop_cm: float = 0.5
 
 
 @dataclass
@@ -77,6 +82,7 @@ class LoopState:
     gait: str = "-"
     step: int = 0
     resets: int = 0
+    plan_clearance_cm: float = math.inf  # measured centre's obstacle distance where the plan began
 
 
 class ClosedLoop:
@@ -282,6 +288,7 @@ class ClosedLoop:
             plan.steps = plan.steps[:cap]
             plan.poses = [p for p in plan.poses if p.step < cap]
         self.s.plan_id = self.rig.link.send_plan(steps, mode="now")
+        self.s.plan_clearance_cm = self._clearance(self.s.last_pose)
         self.s.plan, self.s.plan_t0, self.s.plan_no = plan, t_s, self.s.plan_no + 1
         self.s.cycles_since_plan = 0
         self.s.step, self.s.gait = 0, steps[0][0]
@@ -323,6 +330,26 @@ class ClosedLoop:
         if free is not None and free[:2] != tuple(pose[:2]):
             for planner in self.planners:
                 yield planner, free
+
+    def _clearance(self, pose) -> float:
+        """Distance (cm) from the pose's centre to the nearest obstacle or border (world grid)."""
+        if pose is None:
+            return math.inf
+        cm = self.planners[-1].costmap
+        iy, ix = cm.cell_of(pose[0], pose[1])
+        h, w = cm.shape
+        if not (0 <= iy < h and 0 <= ix < w):
+            return 0.0
+        return float(cm.distance_cm[iy, ix])
+
+    def _guard_tripped(self) -> float | None:
+        """The measured clearance if the clearance guard trips (see LoopConfig.guard_cm)."""
+        p = self.planners[-1].params
+        limit = p["robot_radius_cm"] + p["cell_cm"] + self.cfg.guard_cm
+        d = self._clearance(self.s.last_pose)
+        if d < limit and d < self.s.plan_clearance_cm - self.cfg.guard_drop_cm:
+            return d
+        return None
 
     def _margin_of(self, plan) -> float:
         """The safety margin (cm beyond the world's own inflation) a plan was made with."""
@@ -461,6 +488,14 @@ class ClosedLoop:
             dist = math.hypot(est.pose[0] - gx, est.pose[1] - gy)
             if self._at_goal(frame.t_s):
                 return True
+            if s.plan is not None and not s.stopped_for_lost and (d := self._guard_tripped()) is not None:
+                # R turns by 2.6 +- 2.9 deg a cycle on this robot and translates 1.5 cm: a heading
+                # error swings its path towards an obstacle within a few cycles, before a gait
+                # switch or the every-N check would notice (world2 seed 112, docs/closed-loop.md).
+                self.log.write("clearance_guard", frame.t_s, clearance_cm=d,
+                               plan_clearance_cm=s.plan_clearance_cm, pose=list(est.pose))
+                self._new_plan(frame.t_s, "clearance", running=True)
+                return self.s.reached
             self.progress.update(f"t={frame.t_s:6.1f}s  plan {s.plan_no} gait {s.gait:<3} "
                                  f"step {s.step + 1}/{len(s.plan.steps)}  cycle {s.cycles:4d}  "
                                  f"goal {dist:5.1f} cm  err {s.last_err_cm:4.1f} cm  "
