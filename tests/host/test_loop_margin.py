@@ -93,3 +93,25 @@ def test_a_pose_in_the_margin_is_planned_from_where_it_is_with_the_margin_it_has
     assert attempts[-1][1] != pose                  # projected: the last resort
     plan = first_planner.plan(start=pose)
     assert plan.start[:2] == (px, y) and plan.steps
+
+
+def test_clearance_guard_trips_near_an_obstacle_only_when_closer_than_the_plan_began(setup):
+    world, planners, loop = setup
+    x, y, th = world.start
+    p = planners[-1].params
+    limit = p["robot_radius_cm"] + p["cell_cm"] + loop.cfg.guard_cm
+    # Walk right from the start until the centre is just inside the guard's distance.
+    px = x
+    while loop._clearance((px, y)) >= limit - 0.2:
+        px += 0.1
+    near = (px, y, th)
+    d = loop._clearance(near)
+    assert d < limit
+    loop.s.last_pose = near
+    loop.s.plan_clearance_cm = 18.0          # the plan began well clear: the robot strayed in
+    assert loop._guard_tripped() == pytest.approx(d)
+    loop.s.plan_clearance_cm = d + 0.2       # the plan began about as close: no replan loop
+    assert loop._guard_tripped() is None
+    loop.s.last_pose = world.start           # far from everything
+    loop.s.plan_clearance_cm = 18.0
+    assert loop._guard_tripped() is None
