@@ -78,3 +78,14 @@ def native_firmware(start_firmware):
 def firmware_port(native_firmware):
     """The pty path of a fresh native firmware at TEST_SPEED."""
     return native_firmware.port
+
+
+@pytest.fixture(scope="session")
+def avr_files():
+    """(emulator runner, uno firmware.elf) for the emulated-board tests; fails, never skips, with
+    the build command when either is missing (`make firmware-avr` builds both)."""
+    from terresoro.link.avr import find_elf, find_emulator
+    try:
+        return find_emulator(), find_elf()
+    except FirmwareNotFound as exc:
+        pytest.fail(str(exc), pytrace=False)

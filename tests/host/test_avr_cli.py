@@ -5,21 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from terresoro.link import RobotLink
-from terresoro.link.avr import find_elf, find_emulator
-from terresoro.link.errors import FirmwareNotFound
 
 CLI = [str(Path(sys.executable).with_name("terresoro"))]   # the installed console script
-
-
-@pytest.fixture(scope="module")
-def avr_files():
-    try:
-        return find_emulator(), find_elf()
-    except FirmwareNotFound as exc:
-        pytest.fail(str(exc), pytrace=False)
 
 
 def test_firmware_sim_avr_serves_the_uno_image_until_terminated(avr_files, tmp_path):

@@ -26,7 +26,7 @@ import pytest
 
 from terresoro import gaitlib
 from terresoro.link import RobotLink
-from terresoro.link.avr import AVR_HZ, AvrEmulator, find_elf, find_emulator
+from terresoro.link.avr import AVR_HZ, AvrEmulator
 from terresoro.link.errors import FirmwareNotFound, LinkError
 from terresoro.link.native import parse_trace
 from terresoro.link.trace_timing import frame_handling, start_errors, state_starts, unspool_pulses
@@ -42,17 +42,9 @@ FRAME_MAX_US = 5000     # frame end read -> first reply byte written
 
 
 @pytest.fixture(scope="module")
-def emulator_files():
-    try:
-        return find_emulator(), find_elf()
-    except FirmwareNotFound as exc:
-        pytest.fail(str(exc), pytrace=False)
-
-
-@pytest.fixture(scope="module")
-def plan_run(emulator_files, tmp_path_factory):
+def plan_run(avr_files, tmp_path_factory):
     """Run PLAN once on a fresh emulated uno; everything the tests look at."""
-    emulator, elf = emulator_files
+    emulator, elf = avr_files
     d = tmp_path_factory.mktemp("avr")
     fw = AvrEmulator(elf, emulator=emulator, speed="max", trace=d / "trace.txt", uart_log=d / "uart.txt")
     fw.start()
@@ -147,26 +139,26 @@ def test_frames_are_answered_within_a_few_ms(plan_run):
     assert all(0 < x <= FRAME_MAX_US for x in us), us
 
 
-def test_a_missing_image_names_the_file_and_the_build_command(tmp_path, emulator_files):
+def test_a_missing_image_names_the_file_and_the_build_command(tmp_path, avr_files):
     with pytest.raises(FirmwareNotFound, match=r"nothing\.elf.*pio run -e uno"):
-        AvrEmulator(tmp_path / "nothing.elf", emulator=emulator_files[0])
+        AvrEmulator(tmp_path / "nothing.elf", emulator=avr_files[0])
 
 
-def test_a_file_that_is_no_avr_image_is_refused(tmp_path, emulator_files):
+def test_a_file_that_is_no_avr_image_is_refused(tmp_path, avr_files):
     bad = tmp_path / "notes.elf"
     bad.write_text("not an ELF file\n")
-    fw = AvrEmulator(bad, emulator=emulator_files[0])
+    fw = AvrEmulator(bad, emulator=avr_files[0])
     with pytest.raises(LinkError, match=r"notes\.elf' is not a readable AVR ELF file"):
         fw.start()
 
 
-def test_a_bad_speed_is_refused(emulator_files):
+def test_a_bad_speed_is_refused(avr_files):
     with pytest.raises(ValueError, match="speed must be a number > 0 or 'max'"):
-        AvrEmulator(emulator_files[1], emulator=emulator_files[0], speed=0)
+        AvrEmulator(avr_files[1], emulator=avr_files[0], speed=0)
 
 
-def test_paced_to_real_time_the_clock_follows_the_wall(emulator_files):
-    fw = AvrEmulator(emulator_files[1], emulator=emulator_files[0], speed=1)
+def test_paced_to_real_time_the_clock_follows_the_wall(avr_files):
+    fw = AvrEmulator(avr_files[1], emulator=avr_files[0], speed=1)
     fw.start()
     try:
         with RobotLink.open(fw.port, timeout=2.0) as link:

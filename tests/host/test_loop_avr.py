@@ -7,20 +7,8 @@ cycles) because the emulated board runs at real time: it takes about 10-15 s.
 """
 import json
 
-import pytest
-
-from terresoro.link.avr import find_elf, find_emulator
-from terresoro.link.errors import FirmwareNotFound
 from terresoro.link.native import parse_trace
 from terresoro.loop import session
-
-
-@pytest.fixture(scope="module")
-def avr_files():
-    try:
-        return find_emulator(), find_elf()
-    except FirmwareNotFound as exc:
-        pytest.fail(str(exc), pytrace=False)
 
 
 def test_short_task_reaches_the_goal_on_the_emulated_uno(avr_files, tmp_path):
