@@ -19,33 +19,18 @@ import time
 import tty
 
 import pytest
-import serial
 
 from terresoro import gaitlib
 from terresoro.link import FirmwareReset, RobotLink
-from terresoro.link.frame import FrameSplitter, encode_frame
-from terresoro.link.messages import decode_envelope, encode_command, pb
+from terresoro.link.frame import encode_frame
+from terresoro.link.messages import encode_command, pb
 from terresoro.link.runner import run_plan
+
+from link_events import expected_events, shape
 
 LIB = gaitlib.load_library()
 STATES = {g.name: g.states for g in LIB.gaits}
 T_MS = LIB.transition_ms
-
-
-def expected(steps, plan_id):
-    """(kind, plan_id, step, cycle, state) of every event a plan of whole cycles causes."""
-    out = []
-    for i, (gait, cycles) in enumerate(steps):
-        for c in range(cycles):
-            out += [("STATE_ENTERED", plan_id, i, c, s) for s in STATES[gait]]
-            out.append(("CYCLE_DONE", plan_id, i, c, None))
-        out.append(("STEP_DONE", plan_id, i, cycles - 1, None))
-    return out
-
-
-def shape(events):
-    return [(e.kind, e.plan_id, e.step_index, e.cycle_index,
-             e.state if e.kind == "STATE_ENTERED" else None) for e in events]
 
 
 def frames_in(stream: bytes) -> int:
@@ -177,7 +162,7 @@ def test_a_minute_of_random_bytes_while_a_plan_runs(firmware_binary, tmp_path):
             assert run.end.kind in ("PLAN_DONE", "STOPPED"), run.end
             if run.end.kind == "STOPPED":
                 assert run.end.reason in ("HOST", "WATCHDOG"), run.end
-            want = expected(steps, run.plan_id) + [("PLAN_DONE", run.plan_id, len(steps), 0, None)]
+            want = expected_events(steps, run.plan_id) + [("PLAN_DONE", run.plan_id, len(steps), 0, None)]
             got = shape(run.events)
             if run.end.kind == "PLAN_DONE":
                 assert got == want
@@ -195,7 +180,7 @@ def test_a_minute_of_random_bytes_while_a_plan_runs(firmware_binary, tmp_path):
 
             # And it goes on working normally.
             again = run_plan(link, [("T3", 2)])
-            assert again.done and shape(again.events) == expected([("T3", 2)], again.plan_id) + [
+            assert again.done and shape(again.events) == expected_events([("T3", 2)], again.plan_id) + [
                 ("PLAN_DONE", again.plan_id, 1, 0, None)]
     finally:
         line.close()
@@ -280,7 +265,7 @@ def test_firmware_reset_mid_plan_host_reconnects_and_replans(firmware_binary):
             assert run.done, run.end
             # (the fresh firmware numbers plans from 1 again: the handshake reads its Status)
             assert any(e.kind == "BOOT" for e in seen)
-            assert shape(run.events) == expected(rest, run.plan_id) + [
+            assert shape(run.events) == expected_events(rest, run.plan_id) + [
                 ("PLAN_DONE", run.plan_id, len(rest), 0, None)]
             cycles = len(done) + sum(1 for e in run.events if e.kind == "CYCLE_DONE")
             assert cycles == sum(c for _, c in steps)

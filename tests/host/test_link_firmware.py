@@ -28,6 +28,8 @@ from cobs import cobs
 from terresoro.link.frame import FrameSplitter, crc16, encode_frame
 from terresoro.link.messages import decode_envelope, encode_command, pb
 
+from link_events import expected_events, shape
+
 from conftest import TARGET, TEST_SPEED
 
 LIB = gaitlib.load_library()
@@ -44,23 +46,6 @@ def wall_transition(link):
 def watchdog_ms_for(link, wall_s):
     """A watchdog setting (firmware ms) that lasts wall_s seconds of wall time."""
     return max(1, round(wall_s * (link.info.clock_speed or 1) * 1000))
-
-
-def expected_events(steps, plan_id, first_step=0):
-    """The (kind, step, cycle, state) sequence a plan of whole gait cycles produces."""
-    out = []
-    for i, (gait, cycles) in enumerate(steps, start=first_step):
-        for c in range(cycles):
-            for s in STATES[gait]:
-                out.append(("STATE_ENTERED", plan_id, i, c, s))
-            out.append(("CYCLE_DONE", plan_id, i, c, None))
-        out.append(("STEP_DONE", plan_id, i, cycles - 1, None))
-    return out
-
-
-def shape(events):
-    return [(e.kind, e.plan_id, e.step_index, e.cycle_index,
-             e.state if e.kind == "STATE_ENTERED" else None) for e in events]
 
 
 @pytest.fixture
