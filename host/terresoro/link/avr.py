@@ -18,13 +18,12 @@ Differences from the native program, all consequences of emulating the real chip
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from pathlib import Path
 
 from terresoro.link.errors import FirmwareNotFound, LinkError
-from terresoro.link.native import REPO, NativeFirmware
+from terresoro.link.native import REPO, NativeFirmware, find_build_output
 
 DEFAULT_ELF = REPO / ".pio" / "build" / "uno" / "firmware.elf"
 DEFAULT_EMULATOR = REPO / "build" / "avr-emulator" / "avr-emulator"
@@ -35,29 +34,16 @@ EMULATOR_HINT = "make -C tools/avr-emulator   (or make firmware-avr; needs Debia
 AVR_HZ = 16_000_000
 
 
-def _find(path, env_var: str, default: Path, what: str, hint: str, executable: bool) -> Path:
-    if path is not None:
-        candidate, source = Path(path), "the given path"
-    elif os.environ.get(env_var):
-        candidate, source = Path(os.environ[env_var]), f"${env_var}"
-    else:
-        candidate, source = default, "the default build output"
-    ok = candidate.is_file() and (not executable or os.access(candidate, os.X_OK))
-    if not ok:
-        raise FirmwareNotFound(f"{what} {candidate} ({source}) does not exist"
-                               f"{' or is not executable' if executable else ''}; build it with: {hint}")
-    return candidate
-
-
 def find_elf(path: str | Path | None = None) -> Path:
     """The AVR image: `path`, else $TERRESORO_AVR_ELF, else PlatformIO's uno build."""
-    return _find(path, ELF_ENV_VAR, DEFAULT_ELF, "AVR firmware image", ELF_HINT, executable=False)
+    return find_build_output(path, ELF_ENV_VAR, DEFAULT_ELF, "AVR firmware image", ELF_HINT,
+                             executable=False)
 
 
 def find_emulator(path: str | Path | None = None) -> Path:
     """The simavr runner: `path`, else $TERRESORO_AVR_EMULATOR, else build/avr-emulator/."""
-    return _find(path, EMULATOR_ENV_VAR, DEFAULT_EMULATOR, "AVR emulator", EMULATOR_HINT,
-                 executable=True)
+    return find_build_output(path, EMULATOR_ENV_VAR, DEFAULT_EMULATOR, "AVR emulator",
+                             EMULATOR_HINT)
 
 
 def ram_layout(elf: str | Path) -> dict:

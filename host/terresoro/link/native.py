@@ -25,18 +25,25 @@ BUILD_HINT = "make firmware   (from the repo root; it runs scripts/pio run -e na
 _PTY_LINE = re.compile(r"^PTY (\S+)\s*$")
 
 
-def find_binary(path: str | Path | None = None) -> Path:
-    """The native firmware binary: `path`, else $TERRESORO_FIRMWARE, else the PlatformIO build."""
+def find_build_output(path, env_var: str, default: Path, what: str, hint: str,
+                      executable: bool = True) -> Path:
+    """A built file the host runs: `path`, else $`env_var`, else `default`; FirmwareNotFound
+    names the file, where the name came from and the command that builds it."""
     if path is not None:
         candidate, source = Path(path), "the given path"
-    elif os.environ.get(ENV_VAR):
-        candidate, source = Path(os.environ[ENV_VAR]), f"${ENV_VAR}"
+    elif os.environ.get(env_var):
+        candidate, source = Path(os.environ[env_var]), f"${env_var}"
     else:
-        candidate, source = DEFAULT_BINARY, "the default build output"
-    if not candidate.is_file() or not os.access(candidate, os.X_OK):
-        raise FirmwareNotFound(f"native firmware binary {candidate} ({source}) does not exist or is"
-                               f" not executable; build it with: {BUILD_HINT}")
+        candidate, source = default, "the default build output"
+    if not candidate.is_file() or (executable and not os.access(candidate, os.X_OK)):
+        raise FirmwareNotFound(f"{what} {candidate} ({source}) does not exist"
+                               f"{' or is not executable' if executable else ''}; build it with: {hint}")
     return candidate
+
+
+def find_binary(path: str | Path | None = None) -> Path:
+    """The native firmware binary: `path`, else $TERRESORO_FIRMWARE, else the PlatformIO build."""
+    return find_build_output(path, ENV_VAR, DEFAULT_BINARY, "native firmware binary", BUILD_HINT)
 
 
 class NativeFirmware:
