@@ -7,9 +7,9 @@ CC     ?= cc
 CFLAGS ?= -O2 -g -Wall -Wextra -Wno-unused-parameter
 LIBS   := -l:libsimavr.a -l:libelf.so.1 -lutil
 
-$(OUTDIR)/avr-emulator: avr_emulator.c Makefile
+$(OUTDIR)/avr-emulator: avr_emulator.c $(REPO)/firmware/hal/native/pty_port.h Makefile
 	@mkdir -p $(OUTDIR)
-	$(CC) $(CFLAGS) -o $@ avr_emulator.c $(LIBS)
+	$(CC) $(CFLAGS) -I$(REPO)/firmware/hal/native -o $@ avr_emulator.c $(LIBS)
 
 .PHONY: clean
 clean:

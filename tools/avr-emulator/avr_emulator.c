@@ -28,6 +28,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "pty_port.h"   /* firmware/hal/native/: the same port as the native program */
+
 #include <simavr/avr_extint.h>
 #include <simavr/avr_ioport.h>
 #include <simavr/avr_uart.h>
@@ -146,30 +148,6 @@ static uint8_t udr_read(avr_t *a, avr_io_addr_t addr, void *param)
     (void)param;
     fprintf(uart_log, "%llu R %02x\n", (unsigned long long)a->cycle, v);
     return v;
-}
-
-static int open_pty(int *slave_keep)
-{
-    struct termios t;
-    char *name;
-    int m = posix_openpt(O_RDWR | O_NOCTTY);
-    if (m < 0 || grantpt(m) < 0 || unlockpt(m) < 0 || !(name = ptsname(m))) {
-        perror("avr-emulator: pty");
-        return -1;
-    }
-    /* Hold a slave descriptor ourselves so the raw line settings persist and a host closing
-     * its side never hangs up the master (the native program does the same). */
-    *slave_keep = open(name, O_RDWR | O_NOCTTY);
-    if (*slave_keep < 0) { perror("avr-emulator: open pty slave"); return -1; }
-    if (tcgetattr(*slave_keep, &t) == 0) {
-        cfmakeraw(&t);
-        cfsetispeed(&t, B115200);
-        cfsetospeed(&t, B115200);
-        tcsetattr(*slave_keep, TCSANOW, &t);
-    }
-    fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
-    dprintf(announce_fd, "PTY %s\n", name);
-    return m;
 }
 
 static void pump_pty(avr_irq_t *uart_in)
@@ -328,7 +306,7 @@ int main(int argc, char **argv)
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
     signal(SIGPIPE, SIG_IGN);
-    pty_fd = open_pty(&slave_keep);
+    pty_fd = pty_port_open("avr-emulator", &slave_keep, announce_fd);
     if (pty_fd < 0) return 1;
 
     /* Exchange bytes with the pty every 100 us of AVR time: ~1 byte time at 115200 baud. */

@@ -24,6 +24,7 @@
 
 #include "firmware.h"
 #include "native_hal.h"
+#include "pty_port.h"
 
 #ifndef PIO_UNIT_TESTING
 
@@ -74,31 +75,6 @@ static int parse_args(int argc, char **argv, native_opts_t *o)
     return 0;
 }
 
-static int open_pty(int *slave_keep)
-{
-    struct termios t;
-    char *name;
-    int m = posix_openpt(O_RDWR | O_NOCTTY);
-    if (m < 0 || grantpt(m) < 0 || unlockpt(m) < 0 || !(name = ptsname(m))) {
-        perror("program: pty");
-        return -1;
-    }
-    /* Hold one slave descriptor open ourselves: the line settings (raw) then persist, and a
-     * host closing its side never makes the master report a hang-up. */
-    *slave_keep = open(name, O_RDWR | O_NOCTTY);
-    if (*slave_keep < 0) { perror("program: open pty slave"); return -1; }
-    if (tcgetattr(*slave_keep, &t) == 0) {
-        cfmakeraw(&t);
-        cfsetispeed(&t, B115200);
-        cfsetospeed(&t, B115200);
-        tcsetattr(*slave_keep, TCSANOW, &t);
-    }
-    fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
-    printf("PTY %s\n", name);
-    fflush(stdout);
-    return m;
-}
-
 int main(int argc, char **argv)
 {
     native_opts_t opts;
@@ -119,7 +95,7 @@ int main(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN);
 
     if (opts.use_pty) {
-        in_fd = open_pty(&slave_keep);
+        in_fd = pty_port_open("program", &slave_keep, STDOUT_FILENO);
         if (in_fd < 0) return 1;
         native_hal_init(&nh, opts.speed, in_fd);
     } else {
