@@ -37,7 +37,8 @@ def cmd_plan_and_send(args) -> int:
         search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
-        max_resets=args.max_resets)
+        max_resets=args.max_resets, mcap=not args.no_mcap, mcap_camera_hz=args.mcap_camera_hz,
+        live=args.live, live_port=args.live_port, live_hold_s=args.live_hold_s)
     try:
         summary = session.run(opts)
     except session.SessionError as exc:
@@ -47,9 +48,20 @@ def cmd_plan_and_send(args) -> int:
             "path_length_planned_cm", "speed")
     print(json.dumps({k: summary.get(k) for k in keys if k in summary}, indent=1))
     if args.out:
-        print(f"output: {args.out}/ (log.jsonl, summary.json{', report.png' if not args.no_report else ''}"
+        print(f"output: {args.out}/ ({'run.mcap, ' if not args.no_mcap else ''}log.jsonl, summary.json"
+              f"{', report.png' if not args.no_report else ''}"
               f"{', video.mp4' if args.video else ''})")
     return 0 if summary["reached"] and not summary["collisions"] else 1
+
+
+def cmd_report(args) -> int:
+    from terresoro.loop.report import ReportError, report_run_dir
+    try:
+        path = report_run_dir(args.run_dir, args.out, args.world)
+    except ReportError as exc:
+        raise CommandError(str(exc)) from None
+    print(f"wrote {path}")
+    return 0
 
 
 def _repo_relative(sources: str) -> str:
@@ -88,6 +100,11 @@ def cmd_sim_characterize(args) -> int:
               f"   sd {sd[0]:.3f} {sd[1]:.3f} cm {sd[2]:.2f} deg")
     print(f"wrote {args.out} (library hash {lib.hash:#010x}, reference {ref.hash:#010x})")
     return 0
+
+
+def session_camera_hz() -> str:
+    from terresoro.loop.session import SIM_CAMERA_HZ
+    return f"{SIM_CAMERA_HZ:g} Hz"
 
 
 def add_commands(sub) -> None:
@@ -131,8 +148,23 @@ def add_commands(sub) -> None:
     p.add_argument("--elf", help="sim --avr: the AVR image (default .pio/build/uno/firmware.elf)")
     p.add_argument("--video", action="store_true", help="also write video.mp4 of the camera frames")
     p.add_argument("--no-report", action="store_true", help="skip report.png")
+    p.add_argument("--no-mcap", action="store_true", help="skip run.mcap (the Foxglove recording)")
+    p.add_argument("--mcap-camera-hz", type=float, default=None, metavar="HZ",
+                   help="camera frames per second (of run time) in run.mcap and the live view"
+                        f" (default: every frame on hardware, {session_camera_hz()} with --sim; 0: none)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run live to Foxglove (WebSocket on 127.0.0.1, see docs/visualization.md)")
+    p.add_argument("--live-port", type=int, default=8765, help="port of the live view (0: any free port)")
+    p.add_argument("--live-hold-s", type=float, default=0.0, metavar="S",
+                   help="keep the live view up S seconds after the run ends")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=cmd_plan_and_send)
+
+    r = sub.add_parser("report", help="draw a run's report.png again from its folder (log.jsonl, summary.json)")
+    r.add_argument("run_dir", metavar="RUN_DIR", help="the run's output folder (plan-and-send --out)")
+    r.add_argument("--out", help="write the figure here (default RUN_DIR/report.png)")
+    r.add_argument("--world", help="the world file, for runs whose summary names none (older runs)")
+    r.set_defaults(func=cmd_report)
 
     c = sub.add_parser("sim-characterize", help="measure the reference gaits on the simulated robot -> gaits/sim.json")
     c.add_argument("--library", default="gaits/reference.json", help="gaits whose state cycles to run")

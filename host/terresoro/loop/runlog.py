@@ -21,7 +21,11 @@ def _clean(v):
 
 class RunLog:
     """``write(type, t_s, **fields)`` appends one JSON object per line to DIR/log.jsonl and keeps
-    it in memory (``records``) for the summary and the report figure."""
+    it in memory (``records``) for the summary and the report figure.
+
+    ``listeners``: callables given every record as it is written (the MCAP recorder, the live
+    view). A listener that raises is dropped with a ``listener_failed`` record: what watches the
+    run must not stop it, and leave the robot moving."""
 
     def __init__(self, out_dir: str | Path | None):
         self.out_dir = Path(out_dir) if out_dir is not None else None
@@ -31,13 +35,24 @@ class RunLog:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self._f = open(self.out_dir / "log.jsonl", "w")
         self.wall0 = time.monotonic()
+        self.listeners: list = []
 
     def write(self, type_: str, t_s: float, **fields) -> dict:
         rec = _clean({"type": type_, "t": t_s, "wall": time.monotonic() - self.wall0, **fields})
+        self._append(rec)
+        for listener in list(self.listeners):
+            try:
+                listener(rec)
+            except Exception as exc:
+                self.listeners.remove(listener)
+                self._append(_clean({"type": "listener_failed", "t": t_s, "listener": repr(listener),
+                                     "error": f"{type(exc).__name__}: {exc}"}))
+        return rec
+
+    def _append(self, rec: dict) -> None:
         self.records.append(rec)
         if self._f is not None:
             self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
-        return rec
 
     def of(self, *types: str) -> list[dict]:
         return [r for r in self.records if r["type"] in types]

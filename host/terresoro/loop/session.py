@@ -5,6 +5,7 @@ Shared by the CLI, the tests and bench/loop_sim.py, so all three run the same co
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +23,10 @@ SIM_LIBRARY = REPO / "gaits" / "sim.json"
 # The loop's planning margin covers the tracking error it lets pass before replanning: the
 # default replan threshold (3 cm) plus the localizer's noise (about 0.5 cm at 0.4 camera scale).
 DEFAULT_MARGIN_CM = 3.5
+# Camera frames a second written to run.mcap in simulation (of simulated time); hardware runs
+# write every frame. 5 Hz keeps a simulated minute near 10 MB at 0.4 camera scale
+# (docs/visualization.md); the loop itself still sees every frame.
+SIM_CAMERA_HZ = 5.0
 
 
 class SessionError(Exception):
@@ -58,6 +63,11 @@ class Options:
     avr: bool = False                   # sim: the emulated uno image instead of the native program
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
+    mcap: bool = True                   # write OUT/run.mcap (terresoro.record)
+    mcap_camera_hz: float | None = None  # camera frames/s in the MCAP and live view (None: default, 0: none)
+    live: bool = False                  # serve the run on a Foxglove WebSocket server (127.0.0.1)
+    live_port: int = 8765               # 0: any free port (said on the progress line)
+    live_hold_s: float = 0.0            # keep the live server up this long after the run
 
 
 def run(opts: Options) -> dict:
@@ -91,10 +101,15 @@ def run(opts: Options) -> dict:
     config = LoopConfig(replan_threshold_cm=opts.replan_threshold_cm, replan_every=opts.replan_every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
+    recorder = _make_recorder(opts, world, planner)    # before the rig: a bad port moves nothing
     rig = _make_rig(opts, world, library, robot)
     log = RunLog(opts.out)
     progress = Progress(enabled=opts.progress)
     video = None
+    if recorder is not None:
+        log.listeners.append(recorder.on_record)
+        if recorder.sink.live_url:
+            progress.say(f"live view: {recorder.sink.live_url} (Foxglove: open connection, Foxglove WebSocket)")
     try:
         try:
             rig.start()
@@ -104,22 +119,78 @@ def run(opts: Options) -> dict:
             from .video import VideoWriter
             video = VideoWriter(Path(opts.out) / "video.mp4", rig.fps)
         loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
-                          planner=planner, on_frame=video.write if video else None)
+                          planner=planner, on_frame=_on_frame(video, recorder, log))
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{'sim seed ' + str(opts.seed) + ', firmware x' + str(rig.speed) if opts.sim else 'port ' + str(opts.port)}")
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
+        # What `terresoro report RUN_DIR` needs to draw the run again from its folder alone.
+        summary["world_path"] = str(Path(opts.world).resolve())
+        summary["task"] = {"start": list(world.start), "goal": list(world.goal),
+                           "goal_radius_cm": world.goal_radius_cm}
+        summary["margin_cm"] = opts.margin_cm
+        if recorder is not None:
+            summary["mcap_camera_frames"] = recorder.camera_frames
+            summary["mcap_cost_s"] = recorder.cost_s
         summary["plans_detail"] = loop.plans
         log.write_summary({k: v for k, v in summary.items() if k != "plans_detail"})
+        if recorder is not None:
+            recorder.on_summary({k: v for k, v in summary.items() if k != "plans_detail"})
     finally:
         if video is not None:
             video.close()
         rig.close()
         log.close()
+        if recorder is not None:
+            if recorder.sink.live_url and opts.live_hold_s > 0:
+                progress.say(f"live view: holding {opts.live_hold_s:g} s")
+                time.sleep(opts.live_hold_s)
+            recorder.close()
     if opts.out and opts.report:
-        from .report import write_report
-        write_report(Path(opts.out) / "report.png", world, log.records, summary)
+        from .report import report_run_dir
+        report_run_dir(opts.out)       # from the folder, as `terresoro report` does
     return summary
+
+
+def _make_recorder(opts: Options, world, planners):
+    """The run's MCAP file and live server (terresoro.record), or None if neither is asked for."""
+    mcap_path = Path(opts.out) / "run.mcap" if opts.out and opts.mcap else None
+    if mcap_path is None and not opts.live:
+        return None
+    from terresoro.record import RunRecorder, Sink, SinkError
+    from .scene import run_scene
+    hz = opts.mcap_camera_hz
+    if hz is None:
+        hz = min(SIM_CAMERA_HZ, opts.fps) if opts.sim else None
+    elif hz < 0:
+        raise SessionError(f"--mcap-camera-hz must be >= 0, got {hz:g}")
+    if mcap_path is not None:
+        mcap_path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        sink = Sink(mcap_path, live_port=opts.live_port if opts.live else None)
+    except SinkError as exc:
+        raise SessionError(str(exc)) from None
+    return RunRecorder(sink, run_scene(world, planners), camera_hz=hz)
+
+
+def _on_frame(video, recorder, log):
+    """The loop's per-frame hook: the video and the recorder, each if there is one. A recorder
+    that fails is dropped with a record (as RunLog drops a failing listener): the run goes on."""
+    if video is None and recorder is None:
+        return None
+    rec = [recorder]
+
+    def on_frame(frame, est):
+        if video is not None:
+            video.write(frame, est)
+        if rec[0] is not None:
+            try:
+                rec[0].on_frame(frame.t_s, frame.image, est.image_points if est.ok else None)
+            except Exception as exc:
+                rec[0] = None
+                log.write("listener_failed", frame.t_s, listener="camera frames to the MCAP",
+                          error=f"{type(exc).__name__}: {exc}")
+    return on_frame
 
 
 MARGIN_STEP_CM = 0.5
