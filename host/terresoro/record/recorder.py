@@ -146,7 +146,7 @@ class RunRecorder:
         if handler is not None:
             handler(rec, t)
         if kind != "frame":      # frames are /loop/state, /robot/*, /tf
-            self.sink.log_json(f"/log/{kind}", rec, ns(t))
+            self.sink.log_json(f"/log/{kind}", rec, ns(t), record_schema(kind, rec))
         text = self._describe(kind, rec)
         if text is not None:
             self.sink.log("/events", fm.Log(timestamp=_ts(t), level=_LOG_LEVELS.get(kind, fm.LogLevel.Info),
@@ -352,7 +352,7 @@ class RunRecorder:
 
     # ---- the end ----------------------------------------------------------------------------
     def on_summary(self, summary: dict) -> None:
-        self.sink.log_json("/log/summary", summary, ns(self._last_t))
+        self.sink.log_json("/log/summary", summary, ns(self._last_t), record_schema("summary", summary))
 
     def close(self) -> None:
         self.sink.close()
@@ -379,6 +379,21 @@ class RunRecorder:
             return f"goal reached, {_num(g('dist_cm'))} cm from the goal"
         fields = ", ".join(f"{k}={v}" for k, v in rec.items() if k not in ("type", "t", "wall"))
         return f"{kind}: {fields}" if fields else kind
+
+
+_JSON_TYPES = ((bool, "boolean"), (int, "number"), (float, "number"), (str, "string"),
+               (list, "array"), (tuple, "array"), (dict, "object"))
+
+
+def record_schema(kind: str, rec: dict) -> dict:
+    """A JSON schema for the records of a kind, from the first one (fields may be null, and
+    later records may add fields): Foxglove offers the fields by name in its plot paths."""
+    props = {}
+    for k, v in rec.items():
+        t = next((name for cls, name in _JSON_TYPES if isinstance(v, cls)), None)
+        props[k] = {"type": [t, "null"]} if t else {}
+    return {"title": f"terresoro.log.{kind}", "type": "object", "properties": props,
+            "additionalProperties": True}
 
 
 def _first(rec: dict, keys):
