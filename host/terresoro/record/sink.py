@@ -12,6 +12,7 @@ import threading
 from pathlib import Path
 
 import foxglove
+import foxglove.websocket
 
 
 class SinkError(Exception):
@@ -21,6 +22,7 @@ class SinkError(Exception):
 # Loopback only: the live view carries the camera and the robot's state; nothing on the bench
 # network should reach it unless the user tunnels it there.
 LIVE_HOST = "127.0.0.1"
+RESEND_AFTER_S = 0.3
 
 
 class Sink:
@@ -88,6 +90,8 @@ class Sink:
     def _resend(self, channel_id: int) -> None:
         """A live viewer subscribed to a channel: send it the channel's last message again."""
         with self._lock:
+            if self._server is None:
+                return
             topic = self._live_topics.get(channel_id)
             if topic is None or topic not in self._last:
                 return
@@ -104,15 +108,21 @@ class Sink:
                 self._server = None
 
 
-class _Latch:
-    """foxglove.websocket.ServerListener: re-sends a channel's last message to a new subscriber."""
+class _Latch(foxglove.websocket.ServerListener):
+    """Re-sends a channel's last message when a live viewer subscribes to it."""
 
     def __init__(self, sink: Sink):
         self._sink = sink
 
     def on_subscribe(self, client, channel) -> None:
-        # Runs on the server's thread; Sink's lock orders it with the loop's own logging.
+        # Runs on the server's thread; Sink's lock orders it with the loop's own logging. The
+        # SDK may call this before the client is registered as the channel's sink (a message
+        # logged now can be dropped: foxglove-sdk pull request 533), so send it once more a
+        # moment later; a viewer given a message twice shows the same thing.
         self._sink._resend(channel.id)
+        timer = threading.Timer(RESEND_AFTER_S, self._sink._resend, args=(channel.id,))
+        timer.daemon = True
+        timer.start()
 
 
 def _plain(v):
