@@ -9,7 +9,6 @@ The camera going dark or the markers being covered (frames keep coming, no pose)
 "lost" path, tested in test_loop_sim.py.
 """
 import json
-import time
 
 import pytest
 
@@ -75,7 +74,7 @@ def test_camera_stops_delivering_frames_robot_stopped_and_run_reports_it(sim, tm
     # The robot is stopped: the firmware is idle, no limb is curled later than 200 ms of
     # firmware time after the stall (a running gait curls one at least every 900 ms, and the
     # check runs 1.3 s of firmware time later), and every limb ends released.
-    time.sleep(0.1)                               # past the 50 ms unspool pulses
+    rig.elapse(100.0)                             # past the 50 ms unspool pulses
     status = rig.link.status()
     assert status.run == pb.RUN_IDLE and status.queued == 0
     trace = rig.fw.read_trace()

@@ -1,5 +1,6 @@
 #include "native_hal.h"
 #include <errno.h>
+#include <poll.h>
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
@@ -14,7 +15,9 @@ static long long mono_ns(void)
 static uint32_t nh_millis(void *ctx)
 {
     native_hal_t *nh = (native_hal_t *)ctx;
-    double ms = (double)(mono_ns() - nh->start_ns) * nh->speed / 1e6;
+    double ms;
+    if (nh->lockstep) return nh->virt_ms;
+    ms = (double)(mono_ns() - nh->start_ns) * nh->speed / 1e6;
     return (uint32_t)(unsigned long long)ms;
 }
 
@@ -64,6 +67,17 @@ void native_hal_init(native_hal_t *nh, double speed, int out_fd)
     nh->hal.ctx = nh;
 }
 
+void native_hal_use_virtual_clock(native_hal_t *nh)
+{
+    nh->lockstep = 1;
+    nh->virt_ms = 0;
+}
+
+void native_hal_set_time(native_hal_t *nh, uint32_t t_ms)
+{
+    nh->virt_ms = t_ms;
+}
+
 int native_hal_open_trace(native_hal_t *nh, const char *path)
 {
     nh->trace = fopen(path, "w");
@@ -82,8 +96,15 @@ int native_hal_flush(native_hal_t *nh)
     size_t off = 0;
     while (off < nh->out_len) {
         ssize_t n = write(nh->out_fd, nh->out + off, nh->out_len - off);
-        if (n > 0) { off += (size_t)n; continue; }
+        if (n > 0) { off += (size_t)n; nh->tx_bytes += (unsigned long long)n; continue; }
         if (n < 0 && errno == EINTR) continue;
+        if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK) && nh->lockstep) {
+            /* In lockstep the host reads everything before it moves the clock on, so a full
+             * pty buffer only means its reader is behind: wait for it rather than drop bytes
+             * (a dropped event would make the run depend on the machine's load). */
+            struct pollfd p = {nh->out_fd, POLLOUT, 0};
+            if (poll(&p, 1, 1000) > 0) continue;
+        }
         if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EIO)) {
             /* pty with no reader or a full line buffer: a board's UART would drop it too */
             break;

@@ -37,7 +37,8 @@ def cmd_plan_and_send(args) -> int:
         search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
-        max_resets=args.max_resets)
+        max_resets=args.max_resets, realtime=args.realtime,
+        frame_latency_ms=args.frame_latency_ms, plan_latency_ms=args.plan_latency_ms)
     try:
         summary = session.run(opts)
     except session.SessionError as exc:
@@ -103,8 +104,17 @@ def add_commands(sub) -> None:
     p.add_argument("--robot", help="robot file (default: robots/terresoro.yaml)")
     p.add_argument("--seed", type=int, default=0, help="simulation seed (robot motion, camera)")
     p.add_argument("--out", help="output folder (log.jsonl, summary.json, report.png)")
-    p.add_argument("--speed", default="auto", help="firmware clock speed-up in --sim: an integer, "
+    p.add_argument("--realtime", action="store_true",
+                   help="sim: pace the firmware by the wall clock (--speed S times real time) instead of"
+                        " the lockstep clock, e.g. to watch a run or rehearse; results then depend on"
+                        " the machine's load")
+    p.add_argument("--speed", default="auto", help="sim --realtime: firmware clock speed-up, an integer, "
                                                    "or auto (the fastest the renderer sustains)")
+    from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
+    p.add_argument("--frame-latency-ms", type=float, default=FRAME_LATENCY_MS,
+                   help="sim lockstep: simulated ms from a frame's exposure to the loop acting on it")
+    p.add_argument("--plan-latency-ms", type=float, default=PLAN_LATENCY_MS,
+                   help="sim lockstep: simulated ms a replan takes (the robot walks on meanwhile)")
     p.add_argument("--fps", type=float, default=30.0, help="camera frames per second of simulated time")
     p.add_argument("--camera-scale", type=float, default=1.0,
                    help="simulated camera resolution relative to the world image (1 = 1920x1080)")

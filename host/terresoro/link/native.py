@@ -11,12 +11,14 @@ import os
 import re
 import select
 import signal
+import socket
 import subprocess
 import threading
 import time
 from pathlib import Path
 
 from terresoro.link.errors import FirmwareNotFound, LinkError
+from terresoro.link.lockstep import LockstepClock
 
 REPO = Path(__file__).resolve().parents[3]
 DEFAULT_BINARY = REPO / ".pio" / "build" / "native" / "terresoro-firmware"
@@ -51,14 +53,21 @@ class NativeFirmware:
 
         with NativeFirmware(speed=20, trace="/tmp/trace.txt") as fw:
             link = RobotLink.open(fw.port)
+
+    With ``lockstep=True`` the program's clock is the host's: it stands at 0 until
+    ``fw.clock.advance(t_ms)`` moves it (terresoro.link.lockstep); ``speed`` is then unused.
     """
 
     def __init__(self, binary: str | Path | None = None, *, speed: float | None = None,
                  trace: str | Path | None = None, watchdog_ms: int | None = None,
-                 extra_args: list[str] | None = None, start_timeout: float = 5.0):
+                 extra_args: list[str] | None = None, start_timeout: float = 5.0,
+                 lockstep: bool = False):
         self.binary = find_binary(binary)
         self.args = [str(self.binary), "--pty"]
-        if speed is not None:
+        self.lockstep = bool(lockstep)
+        self.clock: LockstepClock | None = None
+        self._child_end: socket.socket | None = None
+        if speed is not None and not self.lockstep:
             self.args += ["--speed", f"{speed:g}"]
         if trace is not None:
             self.args += ["--trace", str(trace)]
@@ -72,8 +81,16 @@ class NativeFirmware:
 
     def start(self) -> str:
         """Start the process and return the pty path it serves."""
-        self.proc = subprocess.Popen(self.args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     stdin=subprocess.DEVNULL)
+        args, fds = self.args, ()
+        if self.lockstep:
+            mine, theirs = socket.socketpair()
+            self.clock, self._child_end = LockstepClock(mine, who=str(self.binary)), theirs
+            args, fds = args + ["--lockstep-fd", str(theirs.fileno())], (theirs.fileno(),)
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     stdin=subprocess.DEVNULL, pass_fds=fds)
+        if self._child_end is not None:
+            self._child_end.close()     # the child holds its own copy; EOF reaches it when we close
+            self._child_end = None
         deadline = time.monotonic() + self.start_timeout
         seen = b""
         while time.monotonic() < deadline:
@@ -138,6 +155,8 @@ class NativeFirmware:
             self.proc.wait(timeout=5)
 
     def _stop_and_collect(self, timeout: float = 3.0) -> bytes:
+        if self.clock is not None:
+            self.clock.close()
         if self.proc.poll() is None:
             self.proc.terminate()
             try:

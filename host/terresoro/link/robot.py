@@ -84,6 +84,7 @@ class RobotLink:
         self._listeners: list = []
         self.stray: collections.deque[pb.Envelope] = collections.deque(maxlen=64)
         self.rx_bad_frames = 0
+        self.rx_bytes = 0                      # bytes read from the port (all dispatched)
         self._lost: PortLost | None = None     # sticky: the port is gone
         self._reset: FirmwareReset | None = None  # raised once, then cleared
         self._active_plan: int | None = None
@@ -192,6 +193,22 @@ class RobotLink:
                     log.warning("%s", exc)
                     continue
                 self._dispatch(env, now)
+            with self._cond:
+                self.rx_bytes += len(data)
+                self._cond.notify_all()
+
+    def wait_rx_bytes(self, n: int, timeout: float) -> None:
+        """Return once ``n`` bytes from the port have been read and every frame in them
+        dispatched (a lockstep board says how many it wrote); LinkTimeout after timeout s."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self.rx_bytes < n:
+                self._check()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise LinkTimeout(f"{self.port_name}: read {self.rx_bytes} of the {n} bytes the"
+                                      f" firmware wrote within {timeout:g} s")
+                self._cond.wait(left)
 
     def _dispatch(self, env: pb.Envelope, now: float) -> None:
         body = env.WhichOneof("body")

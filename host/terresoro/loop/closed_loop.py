@@ -277,8 +277,10 @@ class ClosedLoop:
         if not steps:
             raise LoopFailure(f"the planner returned an empty plan from ({pose[0]:.1f}, {pose[1]:.1f})"
                               " cm outside the goal radius")
+        if hasattr(self.rig, "host_delay"):
+            self.rig.host_delay("plan")   # the simulated robot walks on while the host plans
         if hasattr(self.rig, "catch_up"):
-            self.rig.catch_up()    # planning took wall time: drop the frames that went stale
+            self.rig.catch_up()    # planning took time: drop the frames that went stale
         cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(steps)
         if len(steps) > cap:
             # The firmware holds cap steps; the loop replans when they are done ("plan_ended"),
@@ -555,7 +557,7 @@ class ClosedLoop:
             ends = [c["truth"][:2] for c in self.log.of("cycle") if c.get("truth")]
             out["path_length_actual_cm"] = length(np.array([truth[0]] + ends + [truth[-1]]))
             out["path_length_true_frames_cm"] = length(truth)
-        for key in ("speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped", "firmware",
+        for key in ("clock_mode", "speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped", "firmware",
                     "clock_resyncs", "clock_correction_ms_max"):
             if hasattr(self.rig, key):
                 out[key] = getattr(self.rig, key)

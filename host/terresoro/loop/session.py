@@ -13,6 +13,8 @@ from terresoro.localize.robot import RobotFileError, load_robot
 from terresoro.plan.planner import Planner, PlanningError
 from terresoro.plan.world import WorldError, load_world
 
+from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
+
 from .closed_loop import ClosedLoop, LoopConfig
 from .progress import Progress
 from .runlog import RunLog
@@ -58,6 +60,9 @@ class Options:
     avr: bool = False                   # sim: the emulated uno image instead of the native program
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
+    realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
+    frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
+    plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
 
 
 def run(opts: Options) -> dict:
@@ -77,6 +82,9 @@ def run(opts: Options) -> dict:
         raise SessionError("--avr and --firmware-reset are simulator options (give --sim)")
     if opts.avr and opts.firmware_resets_s:
         raise SessionError("--firmware-reset needs the native firmware: it cannot be combined with --avr")
+    if opts.speed not in (None, "auto") and opts.sim and not (opts.realtime or opts.avr):
+        raise SessionError("--speed is the free-running clock's: give it with --realtime "
+                           "(the default lockstep clock runs as fast as the CPU allows)")
     if opts.speed not in (None, "auto"):
         try:
             opts.speed = int(opts.speed)
@@ -106,7 +114,7 @@ def run(opts: Options) -> dict:
         loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
                           planner=planner, on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
-                     f"{'sim seed ' + str(opts.seed) + ', firmware x' + str(rig.speed) if opts.sim else 'port ' + str(opts.port)}")
+                     f"{_rig_words(opts, rig)}")
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
         summary["plans_detail"] = loop.plans
@@ -120,6 +128,13 @@ def run(opts: Options) -> dict:
         from .report import write_report
         write_report(Path(opts.out) / "report.png", world, log.records, summary)
     return summary
+
+
+def _rig_words(opts, rig) -> str:
+    if not opts.sim:
+        return f"port {opts.port}"
+    clock = f"firmware x{rig.speed} (real time)" if rig.realtime else "lockstep clock"
+    return f"sim seed {opts.seed}, {clock}"
 
 
 MARGIN_STEP_CM = 0.5
@@ -156,13 +171,20 @@ def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP
 
 def _make_rig(opts: Options, world, library, robot):
     if opts.sim:
+        from terresoro.sim.clock import HostLatency
         from terresoro.sim.harness import SimRig
+        for option, v in (("--frame-latency-ms", opts.frame_latency_ms),
+                          ("--plan-latency-ms", opts.plan_latency_ms)):
+            if not (math.isfinite(v) and v >= 0):
+                raise SessionError(f"{option} must be a finite number of ms >= 0, got {v}")
+        latency = HostLatency(frame_ms=opts.frame_latency_ms, plan_ms=opts.plan_latency_ms)
         trace = Path(opts.out) / "trace.txt" if opts.out else None
         if opts.out:
             Path(opts.out).mkdir(parents=True, exist_ok=True)
         return SimRig(world, library, robot, seed=opts.seed, speed=opts.speed, fps=opts.fps,
                       camera_scale=opts.camera_scale, primitives=opts.primitives,
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,
-                      firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf)
+                      firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf,
+                      realtime=opts.realtime, latency=latency)
     from .hardware import HardwareRig
     return HardwareRig(opts.port, opts.camera, library, world)

@@ -1,17 +1,19 @@
-"""The simulator rig: native firmware + simulated robot + overhead camera, on the firmware clock.
+"""The simulator rig: native firmware + simulated robot + overhead camera, on simulated time.
 
-    rig = SimRig(world, library_path, seed=1)
+    rig = SimRig(world, library_path, robot, seed=1)
     rig.start()                       # firmware on a pty, RobotLink handshaken
-    frame = rig.next_frame()          # waits for the firmware clock, renders at 30 Hz sim time
+    frame = rig.next_frame()          # the clock moved to the frame's time, rendered at 30 Hz
     events = rig.events_until(frame.t_s)
 
-Time is the firmware's clock (``--speed S`` times wall time). Frame k shows the robot at
-t = k / fps: the harness waits until the firmware clock has passed t by a margin (so every trace
-line and event up to t has been written), feeds the trace up to t to the SimRobot, and renders
-the true pose there. If rendering is slower than the firmware, frames fall behind the firmware
-clock instead of being dropped (``lag_s`` says by how much): the loop then reacts late, as a
-slow camera pipeline would, but still sees every frame. ``speed='auto'`` measures render +
-localize cost first and picks the fastest integer speed the CPU keeps up with.
+Frame k shows the robot at t = k / fps of simulated time: the harness brings the firmware to t
+(sim/clock.py: in lockstep, the default, it moves the firmware's clock there itself; in real time
+it waits for the free-running clock), feeds the limb trace up to t to the SimRobot, and renders
+the true pose there. In lockstep the loop then gets the frame ``HostLatency.frame_ms`` later
+(the clock is moved on by that much before the frame is handed over, so the loop's commands
+land then), and a replan costs ``HostLatency.plan_ms`` of simulated time (``host_delay``).
+In real time, a loop slower than the firmware sees frames late instead (``lag_s``).
+``speed='auto'`` (real time only) measures render + localize cost first and picks the fastest
+integer speed the CPU keeps up with.
 
 The loop receives only ``Frame.image``; ``Frame.truth`` is for collision checks and logs.
 """
@@ -32,14 +34,12 @@ from terresoro.link.errors import FirmwareReset
 from terresoro.localize.localizer import Localizer
 
 from .camera import OverheadCamera
+from .clock import HostLatency, LockstepTime, WallClockTime
 from .collision import CollisionChecker
 from .motion import TruthModel
 from .reboot import RebootableFirmware
 from .robot import SimRobot
 from .trace import TraceTail
-
-
-AVR_RESYNC_S = 0.5     # wall seconds between clock re-syncs from Status with the emulated AVR
 
 
 @dataclass
@@ -81,7 +81,8 @@ class SimRig:
     def __init__(self, world, library, robot, *, seed: int = 0, speed="auto", fps: float = 30.0,
                  camera_scale: float = 1.0, primitives=None, motion_noise: float = 1.0,
                  faults=(), trace_path=None, binary=None, start_pose=None,
-                 firmware_resets_s=(), avr: bool = False, elf=None):
+                 firmware_resets_s=(), avr: bool = False, elf=None, realtime: bool = False,
+                 latency: HostLatency | None = None):
         self.world = world
         self.library = library
         self.robot_def = robot
@@ -97,6 +98,10 @@ class SimRig:
         self.avr = bool(avr)
         self.elf = elf
         self.firmware = "avr" if self.avr else "native"
+        # The emulated uno runs paced to real time (the runner's lockstep mode is not wired here).
+        self.realtime = bool(realtime) or self.avr
+        self.clock_mode = "realtime" if self.realtime else "lockstep"
+        self.latency = latency or HostLatency()
         if self.avr and self.resets_s:
             raise ValueError("firmware resets are simulated with the native firmware only, not with --avr")
         ss = np.random.SeedSequence(self.seed)
@@ -118,11 +123,7 @@ class SimRig:
         self._k = 0
         self._pending_trace: deque = deque()
         self._events: list = []
-        self._offset_ms = None          # simulated time (ms) minus speed x wall clock (ms)
-        self._epoch_ms = 0.0            # simulated time at the current boot's firmware time 0
-        self._synced_wall = None        # when the clock was last re-synced from a Status (AVR)
-        self.clock_resyncs = 0
-        self.clock_correction_ms_max = 0.0   # largest step a re-sync made (how far it drifted)
+        self.time = None                # sim/clock.py: LockstepTime or WallClockTime
         self.lag_s_max = 0.0
         self.frames_skipped = 0
         self.lag_s_sum = 0.0
@@ -143,6 +144,28 @@ class SimRig:
         return (time.perf_counter() - t0) / frames
 
     def start(self) -> None:
+        if self.realtime:
+            self._start_realtime()
+        else:
+            self._start_lockstep()
+        # The loop's frames start now.
+        self._k = int(math.ceil(self.fw_now_ms() / 1000.0 * self.fps))
+        self.t_wall0 = time.monotonic()
+        self.link.add_listener(self._on_event)
+
+    def _start_lockstep(self) -> None:
+        self.speed = None
+        if self.resets_s:
+            self.fw = RebootableFirmware(self.binary, trace=self.trace_path, lockstep=True)
+        else:
+            self.fw = NativeFirmware(self.binary, trace=self.trace_path, lockstep=True)
+        self.fw.start()
+        # seq from 1, not from the wall clock: the same run sends the same bytes.
+        self.link = RobotLink.open(self.fw.port, library=self.library, first_seq=1)
+        self.time = LockstepTime(self.fw.clock)
+        self.time.attach(self.link)
+
+    def _start_realtime(self) -> None:
         self.frame_cost_s = self.calibrate()
         if self.avr:
             # The emulated uno paces its cycle counter to real time (Info.clock_speed is 1);
@@ -163,34 +186,35 @@ class SimRig:
             self.fw = NativeFirmware(self.binary, speed=self.speed, trace=self.trace_path)
         self.fw.start()
         self.link = RobotLink.open(self.fw.port, library=self.library)
-        self._sync_clock()
-        # The loop's frames start now: frame times are on the firmware clock.
-        self._k = int(math.ceil(self.fw_now_ms() / 1000.0 * self.fps))
-        self.t_wall0 = time.monotonic()
-        self.link.add_listener(self._on_event)
+        self.time = WallClockTime(self.speed, avr=self.avr)
+        self.time.attach(self.link)
 
-    def _sync_clock(self) -> None:
-        t0 = time.monotonic()
-        st = self.link.status()
-        t1 = time.monotonic()
-        # The status was stamped somewhere between sending and receiving: take the midpoint.
-        self._offset_ms = self._epoch_ms + st.time_ms - self.speed * 1000.0 * 0.5 * (t0 + t1)
-        self._synced_wall = t1
+    @property
+    def clock_resyncs(self) -> int:
+        return getattr(self.time, "clock_resyncs", 0)
+
+    @property
+    def clock_correction_ms_max(self) -> float:
+        return getattr(self.time, "clock_correction_ms_max", 0.0)
 
     def _on_event(self, ev) -> None:
-        # Events are stamped on arrival, never early: each one bounds the clock offset from below.
-        off = self._epoch_ms + ev.time_ms - self.speed * 1000.0 * ev.host_time
-        if off > self._offset_ms:
-            self._offset_ms = off
-        elif self.avr and off < self._offset_ms - 50.0:
-            # The emulated AVR's clock is its own: paced emulation runs at 0.5-1.03x wall time,
-            # so its clock falls behind the wall-clock estimate, and the lower bound above never
-            # moves it back. An event that says the clock is 50 ms behind is believed (it was
-            # stamped before it was received, so the true offset is at least this late).
-            self._offset_ms = off
+        self.time.on_event(ev)
 
     def fw_now_ms(self) -> float:
-        return self._offset_ms + self.speed * 1000.0 * time.monotonic()
+        return self.time.now_ms()
+
+    def elapse(self, ms: float) -> None:
+        """Let ``ms`` of simulated time pass (the firmware runs; no frame is taken)."""
+        if self.realtime:
+            time.sleep(ms / 1000.0 / self.speed)
+        else:
+            self.time.elapse(ms)
+
+    def host_delay(self, kind: str) -> None:
+        """The loop spent host time on ``kind`` ('plan'): in lockstep the robot walks on for the
+        modelled latency (HostLatency); in real time the time really passed."""
+        if kind == "plan":
+            self.time.elapse(self.latency.plan_ms)
 
     # ---- the board resets (rig hook) --------------------------------------------------------
     def reset_firmware(self) -> None:
@@ -203,15 +227,15 @@ class SimRig:
         if not isinstance(self.fw, RebootableFirmware):
             raise RuntimeError("this rig's firmware cannot be reset (no firmware_resets_s given)")
         self.fw.kill()
-        time.sleep(0.03)                 # what the dead firmware wrote is read and dispatched
+        if self.realtime:
+            time.sleep(0.03)             # what the dead firmware wrote is read and dispatched
         self._pull_events()
         self._pending_trace.extend(self._trace_records())
         now_ms = self.fw_now_ms()
         self._pending_trace.extend((now_ms, "L", (limb, "C")) for limb in range(4))
-        # The fresh firmware's clock starts about now: its time 0 is the reset's simulated time
-        # (reconnect() re-syncs the rest from its Status, a few ms of startup later).
-        self._epoch_ms = now_ms
         trace = self.fw.reboot()
+        # The fresh firmware's clock starts now: its time 0 is the reset's simulated time.
+        self.time.rebooted(getattr(self.fw, "clock", None))
         self._tail = TraceTail(trace)
         self.resets_done += 1
 
@@ -226,7 +250,7 @@ class SimRig:
         # Like the handshake's own queue: what came before it is the dead plan's or the BOOT
         # (which may be stamped after the current frame, and must not count as a second reset).
         self._events.clear()
-        self._sync_clock()
+        self.time.reconnected()
         return info
 
     def close(self) -> None:
@@ -256,26 +280,13 @@ class SimRig:
         t_s = self._k / self.fps
         if self.resets_done < len(self.resets_s) and t_s >= self.resets_s[self.resets_done]:
             self.reset_firmware()
-        if self.avr and time.monotonic() - self._synced_wall > AVR_RESYNC_S:
-            # The emulated AVR keeps its own time (its cycle counter, paced to about wall time
-            # but 0.5-1.03x of it under load), so the wall-clock estimate drifts from it, most
-            # while the robot stands and no events come. A Status puts it right.
-            before = self.fw_now_ms()
-            self._sync_clock()
-            self.clock_resyncs += 1
-            self.clock_correction_ms_max = max(self.clock_correction_ms_max,
-                                               abs(self.fw_now_ms() - before))
         self._k += 1
         t_ms = t_s * 1000.0
-        margin_ms = max(5.0, 0.015 * self.speed * 1000.0)   # 15 ms of wall time for pty + trace
-        while True:
-            wait_ms = t_ms + margin_ms - self.fw_now_ms()
-            if wait_ms <= 0:
-                break
-            time.sleep(min(wait_ms / self.speed / 1000.0, 0.05))
-            if self.fw is not None and not self.fw.alive():
-                break
-        lag = max(0.0, (self.fw_now_ms() - margin_ms - t_ms) / 1000.0)
+        if self.realtime:
+            alive = lambda: self.fw is None or self.fw.alive()   # noqa: E731
+            lag = self.time.run_to(t_ms, alive)
+        else:
+            lag = self.time.run_to(t_ms)
         self.lag_s_max = max(self.lag_s_max, lag)
         self.lag_s_sum += lag
         self._pending_trace.extend(self._trace_records())
@@ -288,6 +299,8 @@ class SimRig:
         state = self.robot.state
         image = self._render(pose, state, t_ms, t_s)
         collided = self.collisions.hits(self.robot.pose_at(t_ms), state)
+        if not self.realtime:
+            self.time.elapse(self.latency.frame_ms)   # the loop acts on this frame this much later
         return Frame(t_s, image, pose, state, collided, {"lag_s": lag})
 
     def _trace_records(self):
@@ -295,8 +308,8 @@ class SimRig:
         if not hasattr(self, "_tail"):
             self._tail = TraceTail(self.trace_path)
         recs = self._tail.read()
-        if self._epoch_ms:
-            recs = [(t + self._epoch_ms, kind, args) for t, kind, args in recs]
+        if self.time.epoch_ms:
+            recs = [(t + self.time.epoch_ms, kind, args) for t, kind, args in recs]
         return recs
 
     def _render(self, pose, state, t_ms, t_s):
@@ -322,8 +335,8 @@ class SimRig:
             ev = self.link.next_event(timeout=0)
             if ev is None:
                 break
-            if self._epoch_ms:
-                ev = dataclasses.replace(ev, time_ms=ev.time_ms + self._epoch_ms)
+            if self.time.epoch_ms:
+                ev = dataclasses.replace(ev, time_ms=ev.time_ms + self.time.epoch_ms)
             self._events.append(ev)
 
     def events_until(self, t_s: float) -> list:

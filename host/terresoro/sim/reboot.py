@@ -9,23 +9,28 @@ the same pty.
 
 Each boot writes its own limb trace (the program truncates its trace file, and its clock starts
 again at 0): boot 0 writes ``trace``, boot k writes ``<stem>.boot<k><suffix>`` next to it.
+With ``lockstep=True`` every boot gets a clock control channel of its own (``clock``, at 0).
 """
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import tty
 from pathlib import Path
 
+from terresoro.link.lockstep import LockstepClock
 from terresoro.link.native import find_binary
 
 
 class RebootableFirmware:
     """start() -> port; reboot() -> the trace path of the new boot; alive(); stop()."""
 
-    def __init__(self, binary=None, *, speed: float, trace: str | Path):
+    def __init__(self, binary=None, *, speed: float = 1.0, trace: str | Path, lockstep: bool = False):
         self.binary = find_binary(binary)
         self.speed = speed
+        self.lockstep = bool(lockstep)
+        self.clock: LockstepClock | None = None
         self.trace = Path(trace)
         self.boots = 0
         self.proc: subprocess.Popen | None = None
@@ -37,10 +42,21 @@ class RebootableFirmware:
         return self.trace if k == 0 else self.trace.with_name(f"{self.trace.stem}.boot{k}{self.trace.suffix}")
 
     def _boot(self) -> None:
-        self.proc = subprocess.Popen(
-            [str(self.binary), "--stdio", "--speed", f"{self.speed:g}",
-             "--trace", str(self.trace_of_boot(self.boots))],
-            stdin=self._master, stdout=self._master, stderr=subprocess.DEVNULL)
+        args = [str(self.binary), "--stdio", "--trace", str(self.trace_of_boot(self.boots))]
+        fds = ()
+        if self.lockstep:
+            if self.clock is not None:
+                self.clock.close()
+            mine, theirs = socket.socketpair()
+            self.clock = LockstepClock(mine, who=f"{self.binary} (boot {self.boots})")
+            args += ["--lockstep-fd", str(theirs.fileno())]
+            fds = (theirs.fileno(),)
+        else:
+            args += ["--speed", f"{self.speed:g}"]
+        self.proc = subprocess.Popen(args, stdin=self._master, stdout=self._master,
+                                     stderr=subprocess.DEVNULL, pass_fds=fds)
+        if self.lockstep:
+            theirs.close()
 
     def start(self) -> str:
         self._boot()
@@ -62,6 +78,8 @@ class RebootableFirmware:
             self.proc.wait(timeout=5)
 
     def stop(self) -> None:
+        if self.clock is not None:
+            self.clock.close()
         if self.alive():
             self.proc.terminate()
             try:
