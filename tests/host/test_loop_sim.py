@@ -36,7 +36,7 @@ def test_reaches_the_goal_without_collision(tmp_path, world):
     assert summary["collisions"] == 0
     assert summary["final_error_cm"] <= 3.0
     assert summary["gait_cycles"] > 5
-    assert summary["realtime_factor"] > 1.0
+    assert summary["clock_mode"] == "lockstep"
     disk = json.loads((out / "summary.json").read_text())
     assert disk["reached"] and disk["world"] == world
     types = {json.loads(line)["type"] for line in (out / "log.jsonl").read_text().splitlines()}

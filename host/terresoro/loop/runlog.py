@@ -19,6 +19,18 @@ def _clean(v):
     return v
 
 
+# The fields of log.jsonl records and of summary.json that measure wall time (host CPU speed,
+# machine load). Everything else is fixed by the world, the seed and the options under the
+# lockstep clock (docs/simulator.md, "The clock").
+WALL_TIME_FIELDS = frozenset({
+    "wall",                 # every record: wall seconds since the log opened
+    "planning_s",           # plan records: wall seconds the planner took
+    "duration_wall_s",      # summary: wall seconds of the run
+    "realtime_factor",      # summary: simulated seconds per wall second
+    "frame_cost_s",         # summary (--realtime only): measured render + localize cost
+})
+
+
 class RunLog:
     """``write(type, t_s, **fields)`` appends one JSON object per line to DIR/log.jsonl and keeps
     it in memory (``records``) for the summary and the report figure."""

@@ -1,0 +1,56 @@
+"""Simulation speed of the lockstep clock against the free-running (--realtime) clock: the same
+closed-loop task at each camera scale, simulated seconds per wall second in both modes, and their
+ratio (the free-running run is the baseline, measured in the same invocation).
+
+    .venv/bin/python bench/sim_clock.py                 # world1's task, scales 0.4 and 1.0
+    taskset -c 0 .venv/bin/python bench/sim_clock.py    # on one core, as docs/simulator.md reports
+    .venv/bin/python bench/sim_clock.py --max-sim-s 60 --scales 0.4
+
+--realtime uses --speed auto (the fastest integer speed the renderer sustains, chosen from a
+measured frame cost), as `plan-and-send --sim --realtime` does.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "host"))
+
+from terresoro.loop import session  # noqa: E402
+
+
+def one(world, scale, realtime, seed, max_sim_s):
+    with tempfile.TemporaryDirectory() as tmp:
+        s = session.run(session.Options(world=world, sim=True, seed=seed, out=tmp, camera_scale=scale,
+                                        realtime=realtime, progress=False, report=False,
+                                        max_duration_s=max_sim_s))
+    return s
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--world", default="worlds/world1.yaml")
+    ap.add_argument("--scales", type=float, nargs="+", default=[0.4, 1.0])
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--max-sim-s", type=float, default=120.0,
+                    help="simulated seconds per run (the run is cut there if not at the goal)")
+    args = ap.parse_args()
+    print(f"{'scale':>5} {'mode':>9} {'sim s':>7} {'wall s':>7} {'x real time':>11} {'speed':>5} "
+          f"{'lag max s':>9}  ratio lockstep / free-running")
+    for scale in args.scales:
+        rows = {}
+        for realtime in (True, False):
+            s = one(args.world, scale, realtime, args.seed, args.max_sim_s)
+            rows[realtime] = s
+            print(f"{scale:5.2f} {'realtime' if realtime else 'lockstep':>9} {s['duration_s']:7.1f} "
+                  f"{s['duration_wall_s']:7.1f} {s['realtime_factor']:11.2f} {str(s.get('speed')):>5} "
+                  f"{s.get('lag_s_max', 0):9.2f}", flush=True)
+        print(f"{scale:5.2f} {'':>9} {'':>7} {'':>7} {'':>11} {'':>5} {'':>9}  "
+              f"{rows[False]['realtime_factor'] / rows[True]['realtime_factor']:.2f}x", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
