@@ -127,9 +127,10 @@ static int control_line(const char *line, fw_t *fw, native_hal_t *nh, int ctl_fd
     if (!strncmp(line, "ADVANCE ", 8)) {
         target = strtoul(line + 8, &end, 10);
         if (*end || end == line + 8) return -1;
+        /* The host sends nothing while it waits for AT, so what it sent is all here now. */
+        if (take_input(fw, in_fd, use_pty, 0) < 0) return -1;
         while (nh->virt_ms < target) {
             native_hal_set_time(nh, nh->virt_ms + 1);
-            if (take_input(fw, in_fd, use_pty, 0) < 0) return -1;
             fw_poll(fw);
             native_hal_flush(nh);
         }

@@ -270,10 +270,13 @@ class OverheadCamera:
         c, sn = math.cos(th), math.sin(th)
         o = np.array(origin, dtype=float)
 
+        ox, oy = o[0] + 0.5, o[1] - self.h + 0.5      # world_to_px minus the origin, inlined
+
         def px(pt_body):
+            # scalar arithmetic: this runs ~15 times per frame, numpy's per-call cost dominated
             wx = x + c * pt_body[0] - sn * pt_body[1]
             wy = y + sn * pt_body[0] + c * pt_body[1]
-            return self._fix(self.world_to_px((wx, wy))[0] - o)
+            return (int(round((wx * s - ox) * 16)), int(round((-wy * s - oy) * 16)))
 
         def both(draw, colour):
             draw(layer, colour)

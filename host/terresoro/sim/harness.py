@@ -286,7 +286,9 @@ class SimRig:
             alive = lambda: self.fw is None or self.fw.alive()   # noqa: E731
             lag = self.time.run_to(t_ms, alive)
         else:
-            lag = self.time.run_to(t_ms)
+            # One move to where the loop will act on this frame (its latency later): the trace
+            # and events up to t_ms come with it, and what lies beyond waits in the queues.
+            lag = self.time.run_to(t_ms + self.latency.frame_ms)
         self.lag_s_max = max(self.lag_s_max, lag)
         self.lag_s_sum += lag
         self._pending_trace.extend(self._trace_records())
@@ -299,8 +301,6 @@ class SimRig:
         state = self.robot.state
         image = self._render(pose, state, t_ms, t_s)
         collided = self.collisions.hits(self.robot.pose_at(t_ms), state)
-        if not self.realtime:
-            self.time.elapse(self.latency.frame_ms)   # the loop acts on this frame this much later
         return Frame(t_s, image, pose, state, collided, {"lag_s": lag})
 
     def _trace_records(self):
