@@ -1,6 +1,4 @@
 """Framing and message helpers of terresoro.link, on their own (no firmware needed)."""
-import binascii
-
 import pytest
 from hypothesis import given, strategies as st
 
@@ -8,9 +6,29 @@ from terresoro.link.frame import FrameError, FrameSplitter, crc16, decode_frame,
 from terresoro.link.messages import LinkEvent, decode_envelope, encode_command, mode_value, pb
 
 
+def bitwise_crc16_ccitt_false(data: bytes) -> int:
+    """The standard's definition, bit by bit (poly 0x1021, init 0xFFFF, MSB first, no xor out):
+    the judge of crc16(), which uses binascii's table-driven crc_hqx."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+            crc &= 0xFFFF
+    return crc
+
+
 def test_crc16_is_ccitt_false():
-    # The catalogue check value of CRC-16/CCITT-FALSE: crc("123456789") = 0x29B1.
-    assert crc16(b"123456789") == 0x29B1
+    # The catalogue check value of CRC-16/CCITT-FALSE: crc("123456789") = 0x29B1; the bitwise
+    # definition agrees, and with "A" (0xB915) and nothing (the init value).
+    assert bitwise_crc16_ccitt_false(b"123456789") == 0x29B1
+    for data, want in ((b"123456789", 0x29B1), (b"A", 0xB915), (b"", 0xFFFF)):
+        assert crc16(data) == want == bitwise_crc16_ccitt_false(data)
+
+
+@given(st.binary(max_size=64))
+def test_crc16_matches_the_bitwise_definition(data):
+    assert crc16(data) == bitwise_crc16_ccitt_false(data)
 
 
 def test_frame_layout_is_cobs_of_message_and_little_endian_crc():
@@ -20,7 +38,7 @@ def test_frame_layout_is_cobs_of_message_and_little_endian_crc():
     from cobs import cobs
     body = cobs.decode(frame[:-1])
     assert body[:-2] == msg
-    assert int.from_bytes(body[-2:], "little") == binascii.crc_hqx(msg, 0xFFFF)
+    assert int.from_bytes(body[-2:], "little") == bitwise_crc16_ccitt_false(msg)
 
 
 @given(st.binary(max_size=300))

@@ -1,0 +1,253 @@
+"""Planted bugs as the measure of the tests: apply each mutant of the list to a scratch copy of
+the repository, run the tests that should catch it, and print the kill table.
+
+    .venv/bin/python bench/mutants.py                  # every mutant (about 20-40 min on 2 cores)
+    .venv/bin/python bench/mutants.py --list           # the list, with what each one breaks
+    .venv/bin/python bench/mutants.py --only crc_init_zero exec_transition_plus_one
+    .venv/bin/python bench/mutants.py --area planner --keep /tmp/mutants
+
+A mutant is a realistic slip (a sign, an off-by-one, a forgotten case) written as one exact
+text replacement in one file; the list below is the document. A mutant is *killed* when its
+tests fail (or hang past the timeout), *survives* when they pass. Before the mutants, each
+distinct set of tests runs once on the unmutated copy: a set that fails there makes its mutants'
+results meaningless and is reported as such. A mutant whose text no longer occurs in the file
+(the code moved on) is reported as "stale": mend the list. The figure is the kill ratio against
+the baseline "every mutant killed"; every survivor is either a test to add or a line in
+docs/robustness.md, "Mutants that survive", saying why it cannot be caught.
+
+Scratch copies: the tracked files of the work tree as it is (uncommitted edits included) plus
+the generated protobuf module; Python mutants run this venv's pytest with the copy's host
+package first on PYTHONPATH and the already built native program; firmware mutants rebuild the
+native program in the copy (scripts/pio, the project's offline overlay) and run the firmware
+unit tests there, and the host tests named against the mutated program.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PY = REPO / ".venv" / "bin" / "python"
+TIMEOUT_S = 900          # [s] per mutant's tests: a mutant that hangs a test is killed
+FIRMWARE_UNIT = "pio:native"    # the firmware's GoogleTest suites (pio test -e native)
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    area: str            # firmware, link, planner, localizer, loop, sim, synthesis
+    path: str            # file, relative to the repository
+    old: str             # exact text, must occur once
+    new: str
+    tests: tuple         # pytest paths or node ids (tests/host/...), or FIRMWARE_UNIT
+    why: str             # what the slip is
+
+    @property
+    def firmware(self) -> bool:
+        return self.path.startswith("firmware/")
+
+
+MUTANTS = [
+    # ---- firmware core: framing, CRC, executor timing, watchdog -------------------------------
+    Mutant("crc_init_zero", "firmware", "firmware/core/crc16.c",
+           "uint16_t crc = 0xFFFF;", "uint16_t crc = 0x0000;",
+           (FIRMWARE_UNIT,), "CRC-16/CCITT-FALSE with the XMODEM init value"),
+    Mutant("crc_poly_reversed", "firmware", "firmware/core/crc16.c",
+           "^ 0x1021", "^ 0x8408",
+           (FIRMWARE_UNIT,), "the reflected polynomial in an unreflected CRC"),
+    Mutant("cobs_overhead_byte_off_by_one", "firmware", "firmware/core/cobs.c",
+           "code == 0xFF", "code == 0xFE",
+           (FIRMWARE_UNIT,), "COBS block length limit off by one (254-byte runs)"),
+    Mutant("exec_transition_plus_one", "firmware", "firmware/core/executor.c",
+           "uint32_t deadline = e->t_state + e->transition_ms;",
+           "uint32_t deadline = e->t_state + e->transition_ms + 1;",
+           (FIRMWARE_UNIT, "tests/host/test_sim_lockstep.py::test_state_timing_is_exact_to_the_millisecond_against_the_schedule"),
+           "the 450 ms transition one tick long"),
+    Mutant("watchdog_never_fires", "firmware", "firmware/core/firmware.c",
+           "(int32_t)(now - fw->last_host_ms) > (int32_t)fw->watchdog_ms",
+           "(int32_t)(now - fw->last_host_ms) > (int32_t)fw->watchdog_ms && 0",
+           (FIRMWARE_UNIT,), "the host watchdog's condition never true"),
+    # ---- host link ----------------------------------------------------------------------------
+    Mutant("host_crc_init_zero", "link", "host/terresoro/link/frame.py",
+           "binascii.crc_hqx(data, 0xFFFF)", "binascii.crc_hqx(data, 0x0000)",
+           ("tests/host/test_link_frame.py",), "the host's CRC with the wrong init value"),
+    Mutant("host_crc_big_endian", "link", "host/terresoro/link/frame.py",
+           'crc16(message).to_bytes(CRC_LEN, "little")', 'crc16(message).to_bytes(CRC_LEN, "big")',
+           ("tests/host/test_link_frame.py", "tests/host/test_link_vectors.py"),
+           "the CRC appended in the wrong byte order"),
+    # ---- localizer: correspondence, Arun, reflection ------------------------------------------
+    Mutant("arun_reflection_unhandled", "localizer", "host/terresoro/localize/arun.py",
+           "    if np.linalg.det(r) < 0:", "    if False and np.linalg.det(r) < 0:",
+           ("tests/host/test_localize_geometry.py",), "Arun's fit returns a reflection"),
+    Mutant("arun_transpose", "localizer", "host/terresoro/localize/arun.py",
+           "    r = vt.T @ u.T\n    if", "    r = u @ vt\n    if",
+           ("tests/host/test_localize_geometry.py",), "the SVD factors multiplied the wrong way round"),
+    Mutant("match_reuses_blobs", "localizer", "host/terresoro/localize/localizer.py",
+           "        if i in assigned or b in used:", "        if i in assigned:",
+           ("tests/host/test_localize_frames.py",), "one blob assigned to two markers"),
+    Mutant("match_gate_ignored", "localizer", "host/terresoro/localize/localizer.py",
+           "        if d[i, b] > gate:\n            break", "        if d[i, b] > 1e9:\n            break",
+           ("tests/host/test_localize_frames.py",), "spurious far blobs matched to markers"),
+    # ---- simulator ------------------------------------------------------------------------------
+    Mutant("sim_collision_blind", "sim", "host/terresoro/sim/collision.py",
+           "        return bool(self.world.is_obstacle(xy[:, 0], xy[:, 1]).any())", "        return False",
+           ("tests/host/test_loop_close_calls.py",), "the simulator never judges a contact"),
+    Mutant("sim_curl_bit_order", "sim", "host/terresoro/localize/robot.py",
+           "curled = (state >> (3 - limb)) & 1", "curled = (state >> limb) & 1",
+           ("tests/host/test_sim_robot.py", "tests/host/test_loop_close_calls.py"),
+           "limb0 read as the least significant bit"),
+    # ---- SE(2) -------------------------------------------------------------------------------------
+    Mutant("se2_compose_sign", "planner", "host/terresoro/se2.py",
+           "    x = a[..., 0] + c * b[..., 0] - s * b[..., 1]", "    x = a[..., 0] + c * b[..., 0] + s * b[..., 1]",
+           ("tests/host/test_se2.py",), "a rotation's sine with the wrong sign"),
+]
+
+
+def mutants():
+    return list(MUTANTS)
+
+
+# ---- scratch copies --------------------------------------------------------------------------
+def scratch_copy(dest: Path) -> None:
+    files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                           cwd=REPO, check=True, capture_output=True).stdout.split(b"\0")
+    for f in filter(None, files):
+        src = REPO / f.decode()
+        if src.is_file():
+            (dest / f.decode()).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / f.decode())
+    for generated in ("host/terresoro/link/_pb", ".pio-offline"):
+        if (REPO / generated).exists():
+            shutil.copytree(REPO / generated, dest / generated, dirs_exist_ok=True)
+    for shared in (".pio-core", ".deps", ".venv"):
+        if (REPO / shared).exists():
+            os.symlink(REPO / shared, dest / shared)
+
+
+def apply(m: Mutant, root: Path) -> bool:
+    p = root / m.path
+    text = p.read_text()
+    if text.count(m.old) != 1:
+        return False
+    p.write_text(text.replace(m.old, m.new))
+    return True
+
+
+def run_tests(tests, root: Path, firmware_binary: Path, timeout: float) -> tuple[str, str]:
+    """('pass' | 'fail' | 'timeout' | 'error', what failed)."""
+    env = dict(os.environ, PYTHONPATH=str(root / "host"), TERRESORO_FIRMWARE=str(firmware_binary),
+               PYTHONDONTWRITEBYTECODE="1")
+    deadline = time.monotonic() + timeout
+    for t in tests:
+        left = deadline - time.monotonic()
+        if t == FIRMWARE_UNIT:
+            cmd = [str(root / "scripts" / "pio"), "test", "-e", "native"]
+        else:
+            cmd = [str(PY), "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", t]
+        try:
+            r = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=left)
+        except subprocess.TimeoutExpired:
+            return "timeout", t
+        if t != FIRMWARE_UNIT and r.returncode in (4, 5):   # usage error, no tests collected
+            return "error", f"{t}: pytest exit {r.returncode}: {r.stdout[-300:]}"
+        if r.returncode != 0:
+            return "fail", t
+    return "pass", ""
+
+
+def build_native(root: Path) -> Path | None:
+    r = subprocess.run([str(root / "scripts" / "pio"), "run", "-s", "-e", "native"], cwd=root,
+                       capture_output=True, text=True)
+    binary = root / ".pio" / "build" / "native" / "terresoro-firmware"
+    return binary if r.returncode == 0 and binary.exists() else None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--list", action="store_true", help="print the mutants and exit")
+    ap.add_argument("--only", nargs="+", metavar="NAME", help="these mutants only")
+    ap.add_argument("--area", help="the mutants of one area only")
+    ap.add_argument("--keep", help="keep each scratch copy under this folder")
+    ap.add_argument("--timeout-s", type=float, default=TIMEOUT_S, help="per mutant's tests")
+    args = ap.parse_args()
+    todo = mutants()
+    names = {m.name for m in todo}
+    if args.only:
+        bad = [n for n in args.only if n not in names]
+        if bad:
+            print(f"mutants.py: --only: no mutant named {', '.join(bad)} (see --list)", file=sys.stderr)
+            return 2
+        todo = [m for m in todo if m.name in args.only]
+    if args.area:
+        todo = [m for m in todo if m.area == args.area]
+    if args.list:
+        for m in todo:
+            print(f"{m.name:34} {m.area:10} {m.path}: {m.why}\n{'':45}tests: {', '.join(m.tests)}")
+        return 0
+    native = REPO / ".pio" / "build" / "native" / "terresoro-firmware"
+    if not native.exists():
+        print("mutants.py: build the native program first: make firmware", file=sys.stderr)
+        return 2
+    base_dir = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="terresoro-mutants-"))
+    base_dir.mkdir(parents=True, exist_ok=True)
+
+    # 1. The baseline: each distinct test set passes on the unmutated copy.
+    clean = base_dir / "_clean"
+    if not clean.exists():
+        scratch_copy(clean)
+    baseline = {}
+    for tests in dict.fromkeys(m.tests for m in todo):
+        t0 = time.monotonic()
+        verdict, what = run_tests(tests, clean, native, args.timeout_s)
+        baseline[tests] = verdict
+        print(f"baseline {' '.join(tests)}: {verdict} {what} ({time.monotonic() - t0:.0f} s)", flush=True)
+
+    # 2. Each mutant on its own copy.
+    print(f"\n{'mutant':34} {'area':10} {'verdict':9} {'s':>5}  caught by")
+    rows = []
+    for m in todo:
+        t0 = time.monotonic()
+        root = base_dir / m.name
+        if root.exists():
+            shutil.rmtree(root)
+        root.mkdir()
+        scratch_copy(root)
+        if not apply(m, root):
+            verdict, what = "stale", f"text not found once in {m.path}"
+        elif baseline[m.tests] != "pass":
+            verdict, what = "baseline", f"its tests fail unmutated ({baseline[m.tests]})"
+        else:
+            binary = native
+            if m.firmware:
+                binary = build_native(root)
+            if binary is None:
+                verdict, what = "killed", "the firmware no longer builds"
+            else:
+                result, what = run_tests(m.tests, root, binary, args.timeout_s)
+                verdict = {"fail": "killed", "timeout": "killed", "pass": "SURVIVED"}.get(result, result)
+                if result == "timeout":
+                    what += " (timeout)"
+        rows.append((m, verdict))
+        print(f"{m.name:34} {m.area:10} {verdict:9} {time.monotonic() - t0:5.0f}  {what}", flush=True)
+        if not args.keep:
+            shutil.rmtree(root, ignore_errors=True)
+    if not args.keep:
+        shutil.rmtree(base_dir, ignore_errors=True)
+
+    killed = sum(1 for _, v in rows if v == "killed")
+    print(f"\nkilled {killed} of {len(rows)} mutants ({killed / max(1, len(rows)):.0%}; baseline: all killed)")
+    for m, v in rows:
+        if v != "killed":
+            print(f"  {v}: {m.name} ({m.path}: {m.why})")
+    return 0 if killed == len(rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
