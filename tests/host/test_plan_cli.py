@@ -3,6 +3,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from terresoro.cli import main
@@ -76,3 +77,36 @@ def test_plan_file_errors_name_the_field(tmp_path):
     bad.write_text(json.dumps(doc))
     with pytest.raises(PlanFileError, match="'gait_library.hash' must be a hex string"):
         load_plan(bad)
+
+
+def test_a_failed_search_is_drawn_where_it_stopped(tmp_path, capsys):
+    out, png = tmp_path / "plan.json", tmp_path / "plan.png"
+    rc = main(["plan", "--world", str(REPO / "worlds" / "deadend.yaml"), "--search", "greedy",
+               "--out", str(out), "--plot", str(png)])
+    assert rc == 1 and not out.exists()
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
+    assert f"wrote {png} (the failed search)" in capsys.readouterr().out
+
+
+def test_planning_errors_say_where_the_search_stopped():
+    import re
+
+    from terresoro.plan import Planner, PlanningError, load_world
+    world, lib = load_world(REPO / "worlds" / "deadend.yaml"), load_library()
+    with pytest.raises(PlanningError) as err:
+        Planner(world, lib).plan(search="greedy")
+    x, y = (float(v) for v in re.search(r"stuck at \(([-\d.]+), ([-\d.]+)\)", str(err.value)).groups())
+    e = err.value
+    assert e.stopped_at[:2] == pytest.approx((x, y), abs=0.06)
+    assert len(e.expanded) >= 1 and e.expanded[-1][:2] == pytest.approx(e.stopped_at[:2])
+    assert len(e.explored) > 0
+    # the complete search, cut short: it stopped at the expanded pose nearest the goal by cost-to-go
+    planner = Planner(world, lib, max_expansions=40)
+    with pytest.raises(PlanningError, match="max_expansions") as err:
+        planner.plan(search="complete")
+    e = err.value
+    assert len(e.expanded) == 40
+    ctg = planner.cost_to_go(world.goal)
+    iy, ix = planner.costmap.cell_of(e.expanded[:, 0], e.expanded[:, 1])
+    best = e.expanded[int(np.argmin(ctg[iy, ix]))]
+    assert e.stopped_at[:2] == pytest.approx(tuple(best[:2]))

@@ -62,10 +62,19 @@ def cmd_plan(args) -> int:
         check_planner_params({**world.planner, **overrides}, "--set")
     except WorldError as exc:
         raise CommandError(str(exc)) from None
+    plot = _plotter() if args.plot else None
     try:
         planner = Planner(world, library, **overrides)
+    except PlanningError as exc:
+        raise CommandError(f"no plan: {exc}", exit_code=1) from None
+    try:
         plan = planner.plan(start=start, goal=goal, search=args.search, objective=args.objective)
     except PlanningError as exc:
+        if plot is not None:
+            # The figure helps most here: where the search stopped and what it had explored.
+            plot.plot_failure(planner, exc, start or world.start, goal or world.goal,
+                              world.goal_radius_cm, args.plot)
+            print(f"wrote {args.plot} (the failed search)")
         raise CommandError(f"no plan: {exc}", exit_code=1) from None
     save_plan(plan, args.out, world_file=args.world, library=library)
     t = plan.timings_s
@@ -75,17 +84,17 @@ def cmd_plan(args) -> int:
           f" from the goal")
     print(f"times: cost map {t['costmap'] * 1e3:.1f} ms, cost-to-go {t['cost_to_go'] * 1e3:.1f} ms,"
           f" search {t['search'] * 1e3:.1f} ms ({plan.expansions} expansions); wrote {args.out}")
-    if args.plot:
-        plot_plan = _plotter()
-        plot_plan(planner, plan, args.plot)
+    if plot is not None:
+        plot.plot_plan(planner, plan, args.plot)
         print(f"wrote {args.plot}")
     return 0
 
 
 def _plotter():
     try:
-        from terresoro.plan.plot import plot_plan
         import matplotlib  # noqa: F401
+
+        from terresoro.plan import plot
     except ImportError:
         raise CommandError("--plot needs matplotlib (pip install 'terresoro[plot]')") from None
-    return plot_plan
+    return plot

@@ -1,7 +1,9 @@
-"""A picture of a plan in the style of the paper's Fig. 5 (matplotlib, imported lazily)."""
+"""A picture of a plan in the style of the paper's Fig. 5 (matplotlib, imported lazily), and of
+a search that found none: where it stopped and what it had explored."""
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -10,9 +12,8 @@ import numpy as np
 _GAIT_COLOURS = ["#00c8ff", "#ffd700", "#90ee90", "#ff8c00", "#ff69b4", "#9370db"]
 
 
-def plot_plan(planner, plan, out: str | Path, title: str | None = None) -> None:
-    """Cost map (yellow = obstacle cost, dark blue = far), c-space edge, explored successor
-    ends coloured by translation gait, the chosen trajectory (dark red), start and goal."""
+def _figure(planner):
+    """Figure and axes with the cost map, its colour bar and the c-space edge."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -21,17 +22,55 @@ def plot_plan(planner, plan, out: str | Path, title: str | None = None) -> None:
     h, w = cm.shape
     extent = (cm.origin_cm[0], cm.origin_cm[0] + w * cm.cell_cm,
               cm.origin_cm[1], cm.origin_cm[1] + h * cm.cell_cm)
-    fig, ax = plt.subplots(figsize=(10, 10 * h / w + 0.8), dpi=110)
-    ax.imshow(cm.cost, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
+    fig, ax = plt.subplots(figsize=(12, 10 * h / w + 1.2), dpi=110)
+    im = ax.imshow(cm.cost, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
+    bar = fig.colorbar(im, ax=ax, fraction=0.035, pad=0.02)
+    bar.set_label("cost C = exp(-d / cost_decay_cm)  (1 on obstacles)")
     ax.contour(cm.occupied.astype(float), levels=[0.5], colors="white", linewidths=0.6,
                origin="lower", extent=extent)
-    ex = plan.explored
-    if len(ex):
-        for i, gait in enumerate(planner.lattice.trans):
-            sel = ex[:, 2] == i
-            colour = _GAIT_COLOURS[i % len(_GAIT_COLOURS)]
-            ax.scatter(ex[sel, 0], ex[sel, 1], s=1.0, c=colour, alpha=0.5, linewidths=0)
-            ax.plot([], [], "o", color=colour, ms=4, label=f"explored {gait.name}")
+    ax.plot([], [], color="white", lw=0.6, label="c-space edge (robot centre)")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    return plt, fig, ax
+
+
+def _explored(ax, planner, explored) -> None:
+    if explored is None or not len(explored):
+        return
+    for i, gait in enumerate(planner.lattice.trans):
+        sel = explored[:, 2] == i
+        colour = _GAIT_COLOURS[i % len(_GAIT_COLOURS)]
+        ax.scatter(explored[sel, 0], explored[sel, 1], s=1.0, c=colour, alpha=0.5, linewidths=0)
+        ax.plot([], [], "o", color=colour, ms=4, label=f"explored {gait.name}")
+
+
+def _start_goal(ax, plt, start, goal, radius) -> None:
+    sx, sy, st = start
+    ax.plot(sx, sy, "o", color="white", mec="black", ms=8, label="start")
+    ax.arrow(sx, sy, 5 * math.cos(math.radians(st)), 5 * math.sin(math.radians(st)),
+             color="white", head_width=1.5, length_includes_head=True)
+    ax.plot(*goal, "x", color="lime", ms=12, mew=3, label=f"goal (radius {radius:g} cm)")
+    ax.add_patch(plt.Circle(goal, radius, fill=False, color="lime"))
+
+
+def _save(plt, fig, ax, out) -> None:
+    # The legend under the map: inside it would cover the plan.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=4, fontsize=7, facecolor="0.75",
+              framealpha=1.0)   # grey: the white c-space edge shows
+    fig.tight_layout()
+    fig.savefig(str(out))
+    plt.close(fig)
+
+
+def plot_plan(planner, plan, out: str | Path, title: str | None = None) -> None:
+    """Cost map (yellow = obstacle cost, dark blue = far) with its colour bar, c-space edge,
+    explored successor ends coloured by translation gait, the chosen trajectory (dark red),
+    start and goal."""
+    plt, fig, ax = _figure(planner)
+    _explored(ax, planner, plan.explored)
     path = plan.path_xy()
     ax.plot(path[:, 0], path[:, 1], color="#8b0000", lw=2.0, label="plan")
     # heading arrows every 20 cycles
@@ -39,20 +78,24 @@ def plot_plan(planner, plan, out: str | Path, title: str | None = None) -> None:
         t = math.radians(p.theta_deg)
         ax.arrow(p.x_cm, p.y_cm, 3 * math.cos(t), 3 * math.sin(t), color="#8b0000",
                  head_width=1.2, length_includes_head=True)
-    sx, sy, st = plan.start
-    ax.plot(sx, sy, "o", color="white", mec="black", ms=8, label="start")
-    ax.arrow(sx, sy, 5 * math.cos(math.radians(st)), 5 * math.sin(math.radians(st)),
-             color="white", head_width=1.5, length_includes_head=True)
-    ax.plot(*plan.goal, "x", color="lime", ms=12, mew=3, label="goal")
-    ax.add_patch(plt.Circle(plan.goal, plan.goal_radius_cm, fill=False, color="lime"))
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (cm)")
-    ax.set_ylabel("y (cm)")
+    _start_goal(ax, plt, plan.start, plan.goal, plan.goal_radius_cm)
     ax.set_title(title or f"{plan.world}: {plan.search} search, {plan.n_cycles} cycles,"
                           f" {plan.length_cm:.0f} cm, {plan.expansions} expansions")
-    ax.legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
-    fig.savefig(str(out))
-    plt.close(fig)
+    _save(plt, fig, ax, out)
+
+
+def plot_failure(planner, error, start, goal, goal_radius_cm: float, out: str | Path) -> None:
+    """The same map for a PlanningError: what the search explored, its expanded poses, where it
+    stopped (a red cross) and the reason as the title."""
+    plt, fig, ax = _figure(planner)
+    _explored(ax, planner, getattr(error, "explored", None))
+    expanded = getattr(error, "expanded", None)
+    if expanded is not None and len(expanded):
+        ax.plot(expanded[:, 0], expanded[:, 1], ".", color="#8b0000", ms=2, alpha=0.6,
+                label=f"expanded ({len(expanded)})")
+    _start_goal(ax, plt, start, goal, goal_radius_cm)
+    at = getattr(error, "stopped_at", None)
+    if at is not None:
+        ax.plot(at[0], at[1], "X", color="red", mec="black", ms=14, label="search stopped here")
+    ax.set_title("\n".join(textwrap.wrap(f"{planner.world.name}: no plan: {error}", 110)), fontsize=9)
+    _save(plt, fig, ax, out)
