@@ -290,3 +290,30 @@ def test_a_failing_listener_is_dropped_and_the_log_goes_on(tmp_path):
     types = [json.loads(line)["type"] for line in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert types == ["a", "listener_failed", "b"]
     assert [r["type"] for r in seen] == ["a", "b"]
+
+
+def _layout_topics(node, out):
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k.startswith("/"):
+                out.add(k)
+            if k in ("imageTopic", "topicToRender") and isinstance(v, str):
+                out.add(v)
+            if k == "value" and isinstance(v, str) and v.startswith("/"):
+                out.add(v.split(".")[0])
+            _layout_topics(v, out)
+    elif isinstance(node, list):
+        for v in node:
+            _layout_topics(v, out)
+    return out
+
+
+def test_the_shipped_layout_is_current_and_names_the_runs_channels(run):
+    from terresoro.loop.session import REPO
+    from terresoro.record.layout import layout_json
+    shipped = (REPO / "docs" / "foxglove-layout.json").read_text()
+    assert shipped == layout_json(), "regenerate: python -m terresoro.record.layout > docs/foxglove-layout.json"
+    topics = _layout_topics(json.loads(shipped), set())
+    # /robot/spread only comes with covariances (not in this loop's records yet)
+    assert topics - {"/robot/spread"} <= set(run[3]), sorted(topics - set(run[3]))
+    assert {"/camera/image", "/world/scene", "/plan/scene", "/log/cycle"} <= topics
