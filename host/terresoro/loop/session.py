@@ -138,8 +138,11 @@ def run(opts: Options) -> dict:
                            "goal_radius_cm": world.goal_radius_cm}
         summary["margin_cm"] = opts.margin_cm
         if recorder is not None:
-            summary["mcap_camera_frames"] = recorder.camera_frames
-            summary["mcap_cost_s"] = recorder.cost_s
+            recorder.flush()
+            summary.update(mcap_camera_frames=recorder.camera_frames, mcap_camera_dropped=recorder.camera_dropped,
+                           mcap_cost_s=recorder.cost_s, mcap_encode_s=recorder.encode_s)
+            if recorder.camera_error:
+                summary["mcap_camera_error"] = recorder.camera_error
         summary["plans_detail"] = loop.plans
         log.write_summary({k: v for k, v in summary.items() if k != "plans_detail"})
         if recorder is not None:

@@ -9,6 +9,8 @@ ellipses). Times are the records' own (simulated time in simulation), in nanosec
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -23,6 +25,7 @@ WORLD = "world"                  # the world frame: x right, y up, metres, as th
 ROBOT, ROBOT_TRUE = "robot", "robot_true"
 CAMERA = "camera"
 JPEG_QUALITY = 80
+CAMERA_QUEUE = 8                 # frames waiting for the JPEG thread (at 1080p: ~1.5 MB each)
 SPREAD_SIGMA = 2.0               # ellipses drawn at 2 standard deviations
 OBSTACLE_HEIGHT_CM = 3.0
 
@@ -125,7 +128,12 @@ class RunRecorder:
         self._scene_sent = False
         self._next_camera_t = None
         self.camera_frames = 0
-        self.cost_s = 0.0                 # time spent in on_record / on_frame (for the bench)
+        self.camera_dropped = 0           # frames left out: the JPEG thread was behind
+        self.camera_error = None
+        self.cost_s = 0.0                 # the loop's time in on_record / on_frame (for the bench)
+        self.encode_s = 0.0               # the JPEG thread's time
+        self._frames: queue.Queue = queue.Queue(maxsize=CAMERA_QUEUE)
+        self._encoder = None
         # what the records told so far
         self._plans: dict[int, dict] = {}       # plan_no -> plan record
         self._plan_no = None
@@ -327,7 +335,11 @@ class RunRecorder:
 
     # ---- camera ---------------------------------------------------------------------------
     def on_frame(self, t_s: float, image: np.ndarray, points=None) -> None:
-        """A camera frame (BGR) at run time t_s, and the image points of the markers found."""
+        """A camera frame (BGR; not changed by the caller afterwards) at run time t_s, and the
+        image points of the markers found. The JPEG is made on a thread of its own: at full HD
+        it costs about as much as localizing the frame, and the loop must not wait for it.
+        When that thread is CAMERA_QUEUE frames behind, a frame is left out of the recording
+        (counted in camera_dropped) rather than delaying the loop."""
         if self.camera_hz == 0:
             return
         if self.camera_hz is not None:
@@ -339,22 +351,55 @@ class RunRecorder:
             nxt = (self._next_camera_t or t_s) + step
             self._next_camera_t = nxt if nxt > t_s else t_s + step
         t0 = time.perf_counter()
-        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-        if ok:
-            self.sink.log("/camera/image", fm.CompressedImage(timestamp=_ts(t_s), frame_id=CAMERA,
-                                                              data=jpeg.tobytes(), format="jpeg"), ns(t_s))
-            self.camera_frames += 1
-            circles = [fm.CircleAnnotation(timestamp=_ts(t_s), position=fm.Point2(x=float(u), y=float(v)),
-                                           diameter=12.0, thickness=2.0, outline_color=_colour((1.0, 1.0, 0.0, 1.0)))
-                       for u, v in (points if points is not None else [])]
-            self.sink.log("/camera/markers", fm.ImageAnnotations(circles=circles), ns(t_s))
+        if self._encoder is None:
+            self._encoder = threading.Thread(target=self._encode_frames, name="mcap-camera", daemon=True)
+            self._encoder.start()
+        try:
+            self._frames.put_nowait((t_s, image, points))
+        except queue.Full:
+            self.camera_dropped += 1
         self.cost_s += time.perf_counter() - t0
+
+    def _encode_frames(self) -> None:
+        while True:
+            item = self._frames.get()
+            if item is None:
+                return
+            if self.camera_error is not None:
+                continue
+            t0 = time.perf_counter()
+            try:
+                self._log_camera(*item)
+            except Exception as exc:     # reported in the summary; the run goes on
+                self.camera_error = f"{type(exc).__name__}: {exc}"
+            self.encode_s += time.perf_counter() - t0
+
+    def _log_camera(self, t_s, image, points) -> None:
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        if not ok:
+            raise ValueError(f"cannot encode a {image.shape} frame as JPEG")
+        self.sink.log("/camera/image", fm.CompressedImage(timestamp=_ts(t_s), frame_id=CAMERA,
+                                                          data=jpeg.tobytes(), format="jpeg"), ns(t_s))
+        pts = np.asarray(points, dtype=float).reshape(-1, 2) if points is not None else np.zeros((0, 2))
+        circles = [fm.CircleAnnotation(timestamp=_ts(t_s), position=fm.Point2(x=float(u), y=float(v)),
+                                       diameter=12.0, thickness=2.0, outline_color=_colour((1.0, 1.0, 0.0, 1.0)))
+                   for u, v in pts if math.isfinite(u) and math.isfinite(v)]
+        self.sink.log("/camera/markers", fm.ImageAnnotations(circles=circles), ns(t_s))
+        self.camera_frames += 1
 
     # ---- the end ----------------------------------------------------------------------------
     def on_summary(self, summary: dict) -> None:
         self.sink.log_json("/log/summary", summary, ns(self._last_t), record_schema("summary", summary))
 
+    def flush(self) -> None:
+        """Wait until every camera frame handed over is written."""
+        if self._encoder is not None:
+            self._frames.put(None)
+            self._encoder.join()
+            self._encoder = None
+
     def close(self) -> None:
+        self.flush()
         self.sink.close()
 
     # ---- text for /events -------------------------------------------------------------------
