@@ -1,5 +1,6 @@
 """`terresoro gaits ...` end to end on the measured data and on the primitives model (offline)."""
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -61,3 +62,26 @@ def test_user_errors_are_one_clear_line(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert message in err and err.startswith("terresoro gaits:")
     assert not (tmp_path / "x.json").exists()
+
+
+def test_characterize_records_the_pose_at_each_state(tmp_path, capsys):
+    from mcap_read import read_mcap
+    from terresoro.gaitlib import load_library
+    lib = load_library(REPO / "gaits" / "reference.json")
+    rec = tmp_path / "char.mcap"
+    assert main(["gaits", "characterize", "--library", str(REPO / "gaits" / "reference.json"), "--cycles", "3",
+                 "--model", NS, "--out", str(tmp_path / "c.json"), "--no-progress", "--mcap", str(rec)]) == 0
+    assert f"wrote {rec}" in capsys.readouterr().out
+    msgs = read_mcap(rec)
+    # one sequence per gait: its states 3 times and the first again
+    n = sum(len(g.states) * 3 + 1 for g in lib.gaits)
+    assert len(msgs["/log/state"]) == len(msgs["/robot/pose_state"]) == n
+    seq = [m.decoded for m in msgs["/log/state"]]
+    assert [s["sequence"] for s in seq] == [k + 1 for k, g in enumerate(lib.gaits) for _ in range(len(g.states) * 3 + 1)]
+    first = lib.gaits[0]
+    assert [s["state"] for s in seq[:len(first.states) * 3 + 1]] == list(first.states) * 3 + [first.states[0]]
+    t = [m.log_time for m in msgs["/log/state"]]
+    assert t == sorted(t) and len(set(t)) == len(t)
+    for s, m in zip(seq[::7], msgs["/robot/pose_state"][::7]):
+        q = m.decoded.pose.orientation
+        assert math.degrees(2 * math.atan2(q.z, q.w)) == pytest.approx((s["pose"][2] + 180) % 360 - 180, abs=1e-6)

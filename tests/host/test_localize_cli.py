@@ -158,3 +158,23 @@ def test_user_errors_are_one_line_messages(tmp_path, capsys):
     assert main(["calibrate", "plane", "--out", str(cal), "--image-points", "1,2", "3,4", "5,6",
                  "--world-points", "0,0", "1,0", "0,1"]) == 2
     assert "at least 4" in capsys.readouterr().err
+
+
+def test_localize_records_mcap(frames, tmp_path, capsys):
+    from mcap_read import read_mcap
+    out, rec = tmp_path / "poses.csv", tmp_path / "run.mcap"
+    assert main(["localize", "--frames", str(frames), "--px-per-cm", str(S), "--fps", "10",
+                 "--out", str(out), "--mcap", str(rec)]) == 0
+    rows = read_rows(out)
+    msgs = read_mcap(rec)
+    assert len(msgs["/camera/image"]) == len(rows) == 12
+    posed = [r for r in rows if r["x_cm"]]
+    assert len(msgs["/robot/pose"]) == len(posed) == 10
+    for r, m in zip(posed, msgs["/robot/pose"]):
+        assert m.decoded.pose.position.x * 100 == pytest.approx(float(r["x_cm"]), abs=1e-3)
+        assert m.decoded.pose.position.y * 100 == pytest.approx(float(r["y_cm"]), abs=1e-3)
+        assert m.log_time == round(float(r["t_s"]) * 1e9)
+    img = cv2.imdecode(np.frombuffer(msgs["/camera/image"][0].decoded.data, np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape == (H, W, 3)
+    lost = [m.decoded for m in msgs["/loop/state"] if m.decoded["status"] == "lost"]
+    assert len(lost) == 2 and all("x_cm" not in s for s in lost)

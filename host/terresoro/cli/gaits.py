@@ -108,9 +108,42 @@ def _add_runner_args(p, what: str) -> None:
                    help="with --sim: firmware speed-up (default 25; with --camera-track 'auto'). Faster "
                         "runs on a loaded machine have ended early: the link could not keep the "
                         "firmware's state buffer fed")
+    p.add_argument("--mcap", metavar="FILE.mcap",
+                   help=f"also record {what} for Foxglove: the pose at each state, and with a camera its "
+                        "frames, markers and poses (docs/visualization.md)")
 
 
 def _runner(args, seed: int):
+    """(runner, what it runs on, close) for --model, --sim or --port, recorded to --mcap if given."""
+    runner, what, close = _make_runner(args, seed)
+    if not getattr(args, "mcap", None):
+        return runner, what, close
+    from terresoro.record import RunRecorder, Sink, SinkError
+    from terresoro.record.taps import RecordingLocalizer, RecordingRunner
+    try:
+        sink = Sink(args.mcap)
+    except SinkError as exc:
+        close()
+        raise CommandError(str(exc)) from None
+    if args.sim:
+        from terresoro.loop.session import SIM_CAMERA_HZ
+        hz = SIM_CAMERA_HZ
+    else:
+        hz = None             # the robot's camera: every frame, as plan-and-send records it
+    recorder = RunRecorder(sink, camera_hz=hz)
+    if hasattr(runner, "localizer"):      # a tracked runner: its camera frames and poses too
+        runner.localizer = RecordingLocalizer(runner.localizer, recorder)
+
+    def close_both():
+        try:
+            close()
+        finally:
+            recorder.close()
+            print(f"wrote {args.mcap}")
+    return RecordingRunner(runner, recorder), what, close_both
+
+
+def _make_runner(args, seed: int):
     """(runner, what it runs on, close) for --model, --sim or --port; CommandError if none is given."""
     if args.truth and not args.sim:
         raise CommandError("--truth goes with --sim")

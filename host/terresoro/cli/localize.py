@@ -30,6 +30,8 @@ def add_commands(sub):
                         "(default: the file's), or the rate asked of a camera")
     p.add_argument("--out", required=True, metavar="poses.csv", help="CSV of poses, one row per frame")
     p.add_argument("--preview", metavar="out.mp4", help="video of the frames with markers and pose drawn")
+    p.add_argument("--mcap", metavar="out.mcap",
+                   help="the frames, markers and poses for Foxglove (every frame; docs/visualization.md)")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.set_defaults(func=cmd_localize)
 
@@ -108,11 +110,26 @@ def cmd_localize(args):
         if not args.px_per_cm > 0:
             raise CommandError(f"--px-per-cm must be positive, got {args.px_per_cm}")
         to_world = args.px_per_cm
+    recorder = None
+    if args.mcap:
+        from terresoro.record import RunRecorder, Sink, SinkError
+        from terresoro.record.taps import RecordingLocalizer
+        if Path(args.mcap).resolve() in {Path(p).resolve() for p in (args.video, args.frames) if p}:
+            raise CommandError(f"--mcap {args.mcap}: that is the input")
+        try:
+            recorder = RunRecorder(Sink(args.mcap))
+        except SinkError as exc:
+            raise CommandError(str(exc)) from None
     try:
         source = open_source(camera=args.camera, video=args.video, frames=args.frames, fps=args.fps)
     except SourceError as exc:
+        if recorder is not None:
+            recorder.close()
+            Path(args.mcap).unlink(missing_ok=True)     # an empty recording of nothing
         raise CommandError(str(exc)) from None
     localizer = Localizer(robot, to_world, camera)
+    if recorder is not None:
+        localizer = RecordingLocalizer(localizer, recorder)
     grabber = LatestFrameGrabber(source) if source.live else None
     out = Path(args.out)
     writer = None
@@ -160,6 +177,8 @@ def cmd_localize(args):
             source.close()
         if writer is not None:
             writer.release()
+        if recorder is not None:
+            recorder.close()
     if n == 0:
         raise CommandError("the source gave no frames")
     dropped = f", {grabber.dropped} dropped by the capture thread" if grabber else ""

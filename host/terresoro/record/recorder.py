@@ -275,6 +275,13 @@ class RunRecorder:
                 timestamp=_ts(t), frame_id=WORLD, id="predicted/spread",
                 lines=[_line(pts, _ORANGE, 0.3, loop=True)])]), ns(t))
 
+    def _on_state(self, rec: dict, t: float) -> None:
+        """A gait run's pose at rest in a state (record.taps.RecordingRunner)."""
+        pose = _pose3(rec.get("pose"))
+        if pose is not None:
+            self.sink.log("/robot/pose_state", fm.PoseInFrame(timestamp=_ts(t), frame_id=WORLD,
+                                                              pose=_pose(*pose)), ns(t))
+
     def _on_event(self, rec: dict, t: float) -> None:
         if not rec.get("current", True):
             return
@@ -406,7 +413,7 @@ class RunRecorder:
     @staticmethod
     def _describe(kind: str, rec: dict) -> str | None:
         g = rec.get
-        if kind in ("frame", "cycle"):
+        if kind in ("frame", "cycle", "state"):
             return None
         if kind == "event":
             return (f"{g('kind')} plan {g('plan_id')} step {g('step')} cycle {g('cycle')}"
