@@ -73,8 +73,8 @@ def test_a_live_client_gets_every_advertised_channel(tmp_path):
                     m = (re.search(r"unknown channel(?: id)?:? (\d+)", doc.get("message", ""), re.I)
                          if doc.get("op") == "status" else None)
                     if m and int(m.group(1)) in advertised:
-                        # The server advertises a channel a moment before it takes subscriptions
-                        # to it; a client (as the Foxglove app) asks again.
+                        # foxglove-sdk 0.30 now and then refuses a subscription sent the instant
+                        # a channel is advertised ("Unknown channel ID"): ask again.
                         time.sleep(0.2)
                         subs[len(subs) + 1] = int(m.group(1))
                         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
