@@ -102,3 +102,18 @@ def test_a_live_client_gets_every_advertised_channel(tmp_path):
     state = json.loads(got["/loop/state"][1])
     assert {"t_s", "x_cm", "y_cm", "theta_deg"} <= set(state)
     assert got["/loop/state"][0] == round(state["t_s"] * 1e9)
+
+
+def test_a_live_port_in_use_is_one_line_and_leaves_no_file(tmp_path):
+    import socket
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        run = subprocess.run(CLI + ["plan-and-send", "--sim", "--world", "worlds/world1.yaml", "--quiet",
+                                    "--out", str(tmp_path / "run"), "--live", "--live-port", str(port)],
+                             cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"--live-port {port}" in lines[0] and "Traceback" not in run.stderr
+    assert not (tmp_path / "run" / "run.mcap").exists() and not (tmp_path / "run" / "log.jsonl").exists()

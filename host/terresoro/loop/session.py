@@ -175,6 +175,8 @@ def _make_recorder(opts: Options, world, planners):
         hz = min(SIM_CAMERA_HZ, opts.fps) if opts.sim else None
     elif hz < 0:
         raise SessionError(f"--mcap-camera-hz must be >= 0, got {hz:g}")
+    if opts.live and not 0 <= opts.live_port <= 65535:
+        raise SessionError(f"--live-port must be 0..65535 (0: any free port), got {opts.live_port}")
     if mcap_path is not None:
         mcap_path.parent.mkdir(parents=True, exist_ok=True)
     try:

@@ -29,19 +29,13 @@ class Sink:
     def __init__(self, mcap_path: str | Path | None = None, live_port: int | None = None,
                  name: str = "terresoro"):
         self.mcap_path = Path(mcap_path) if mcap_path is not None else None
-        self._targets = []           # (context, channels by topic), file first
+        self._targets = []           # (context, channels by topic)
         self._writer = self._server = None
         self._lock = threading.Lock()
         self._last: dict[str, tuple[bytes, int]] = {}   # topic -> last (payload, log_time_ns)
         self._live_topics: dict[int, str] = {}          # live channel id -> topic
         self.messages = 0
-        if self.mcap_path is not None:
-            ctx = foxglove.Context()
-            try:
-                self._writer = foxglove.open_mcap(str(self.mcap_path), allow_overwrite=True, context=ctx)
-            except Exception as exc:     # the SDK raises its own FoxgloveError
-                raise SinkError(f"{self.mcap_path}: cannot write the MCAP file ({exc})") from None
-            self._targets.append((ctx, {}))
+        # The server first: a port in use must leave no file behind.
         if live_port is not None:
             ctx = foxglove.Context()
             try:
@@ -51,6 +45,14 @@ class Sink:
                 raise SinkError(f"--live-port {live_port}: cannot start the live server ({exc})") from None
             self._targets.append((ctx, {}))
             self._live = self._targets[-1]
+        if self.mcap_path is not None:
+            ctx = foxglove.Context()
+            try:
+                self._writer = foxglove.open_mcap(str(self.mcap_path), allow_overwrite=True, context=ctx)
+            except Exception as exc:     # the SDK raises its own FoxgloveError
+                self.close()           # the live server, if it was started
+                raise SinkError(f"{self.mcap_path}: cannot write the MCAP file ({exc})") from None
+            self._targets.insert(0, (ctx, {}))
 
     @property
     def live_port(self) -> int | None:
