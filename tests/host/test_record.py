@@ -317,3 +317,14 @@ def test_the_shipped_layout_is_current_and_names_the_runs_channels(run):
     # /robot/spread only comes with covariances (not in this loop's records yet)
     assert topics - {"/robot/spread"} <= set(run[3]), sorted(topics - set(run[3]))
     assert {"/camera/image", "/world/scene", "/plan/scene", "/log/cycle"} <= topics
+
+
+def test_a_plans_covariances_with_one_for_the_start_are_drawn_per_pose(tmp_path):
+    cov = [[1.0, 0.0], [0.0, 1.0]]
+    msgs = _record(tmp_path, [{"type": "plan", "t": 0.5, "plan_no": 1, "path": [[0, 0], [1, 0]],
+                               "poses": [[0, 1, 1.0, 0.0, 0.0]], "pose_cov": [cov, [[4.0, 0], [0, 4.0]]]},
+                              {"type": "cycle", "t": 1.0, "expected": [1.0, 0.0, 0.0], "pred_cov": cov}])
+    spread = {e.id: e for e in msgs["/plan/scene"][0].decoded.entities}["plan/spread"]
+    pts = [(p.x * 100, p.y * 100) for p in spread.lines[0].points]
+    assert np.allclose(_mahalanobis2(pts, (1.0, 0.0), [[4.0, 0], [0, 4.0]]), 4.0)   # the pose's, not the start's
+    assert len(msgs["/robot/spread"]) == 1

@@ -80,15 +80,15 @@ def report_run_dir(run_dir, out=None, world_path=None) -> Path:
     return out
 
 
-def _margin_outlines(ax, world, records, summary):
+def _margin_outlines(ax, world, records):
     """The c-space borders (robot centre) of the world's planner and of the largest margin the
-    loop planned with; legend handles."""
+    loop's plans were made with (their records' margin_cm); legend handles."""
     try:
         base = check_planner_params(world.planner, "world")
     except WorldError:
         return []
     margins = [p.get("margin_cm") for p in records if p["type"] == "plan"]
-    margins = [m for m in margins if isinstance(m, (int, float))] or [summary.get("margin_cm") or 0.0]
+    margins = [m for m in margins if isinstance(m, (int, float))] or [0.0]   # plans say theirs
     handles = []
     d0, decay, m = inflation_cm(base), base["cost_decay_cm"], max(margins)
     levels = [(0.0, "0.45", "-", "world c-space border (robot centre)")]
@@ -126,7 +126,7 @@ def write_report(path, world, records, summary) -> None:
     ox, oy = world.origin_cm
     ax.imshow(np.where(world.obstacle_mask, 0.25, 1.0), cmap="gray", vmin=0, vmax=1,
               extent=(ox, ox + w_cm, oy, oy + h_cm), origin="upper")
-    handles = [Patch(color="0.25", label="obstacle")] + _margin_outlines(ax, world, records, summary)
+    handles = [Patch(color="0.25", label="obstacle")] + _margin_outlines(ax, world, records)
     plans = [r for r in records if r["type"] == "plan"]
     for i, p in enumerate(plans):
         xy = np.asarray(p.get("path") or [], dtype=float).reshape(-1, 2)

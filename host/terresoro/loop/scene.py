@@ -16,8 +16,9 @@ def margin_name(m: float) -> str:
 
 
 def run_scene(world, planners) -> Scene:
-    """planners: the loop's, largest margin first and the world's own last (session.make_planners).
-    Outlines: the c-space border of the largest margin and of the world's own."""
+    """planners: the loop's, largest margin first and the world's own last (session.make_planners),
+    or one planner. Outlines: the c-space border of the largest margin and of the world's own."""
+    planners = list(planners) if isinstance(planners, (list, tuple)) else [planners]
     base = planners[-1]
     outlines = {}
     for planner in ([planners[0], base] if len(planners) > 1 else [base]):

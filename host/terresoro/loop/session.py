@@ -136,7 +136,6 @@ def run(opts: Options) -> dict:
         summary["world_path"] = str(Path(opts.world).resolve())
         summary["task"] = {"start": list(world.start), "goal": list(world.goal),
                            "goal_radius_cm": world.goal_radius_cm}
-        summary["margin_cm"] = opts.margin_cm
         if recorder is not None:
             recorder.flush()
             summary.update(mcap_camera_frames=recorder.camera_frames, mcap_camera_dropped=recorder.camera_dropped,

@@ -32,7 +32,7 @@ OBSTACLE_HEIGHT_CM = 3.0
 # Covariance fields a record may carry (3x3 over x_cm, y_cm, theta_deg, or 2x2 over x, y):
 # per pose of a plan (a list parallel to "poses"), or of the one predicted pose of a cycle/frame.
 PLAN_COV_KEYS = ("cov", "covariances", "pose_cov", "poses_cov")
-POSE_COV_KEYS = ("expected_cov", "predicted_cov", "cov")
+POSE_COV_KEYS = ("expected_cov", "predicted_cov", "pred_cov", "cov")
 
 _BLUE, _FADED, _ORANGE = (0.12, 0.47, 0.71, 1.0), (0.12, 0.47, 0.71, 0.35), (1.0, 0.5, 0.05, 0.6)
 _GREEN, _GREY, _RED = (0.17, 0.63, 0.17, 1.0), (0.3, 0.3, 0.3, 1.0), (0.84, 0.15, 0.16, 1.0)
@@ -243,7 +243,11 @@ class RunRecorder:
 
     def _plan_spread(self, t, rec):
         covs, poses = _first(rec, PLAN_COV_KEYS), rec.get("poses") or []
-        if not isinstance(covs, (list, tuple)) or len(covs) != len(poses):
+        if not isinstance(covs, (list, tuple)):
+            return None
+        if len(covs) == len(poses) + 1:
+            covs = covs[1:]          # one for the start too
+        if len(covs) != len(poses):
             return None
         lines = []
         for p, c in zip(poses, covs):
