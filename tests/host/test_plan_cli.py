@@ -88,25 +88,26 @@ def test_a_failed_search_is_drawn_where_it_stopped(tmp_path, capsys):
     assert f"wrote {png} (the failed search)" in capsys.readouterr().out
 
 
-def test_planning_errors_say_where_the_search_stopped():
+def test_a_failed_search_says_where_it_stopped():
     import re
 
     from terresoro.plan import Planner, PlanningError, load_world
+    from terresoro.plan.plot import where_it_stopped
     world, lib = load_world(REPO / "worlds" / "deadend.yaml"), load_library()
+    planner = Planner(world, lib)
     with pytest.raises(PlanningError) as err:
-        Planner(world, lib).plan(search="greedy")
+        planner.plan(search="greedy")
+    # the judge: the position the greedy search's own message names
     x, y = (float(v) for v in re.search(r"stuck at \(([-\d.]+), ([-\d.]+)\)", str(err.value)).groups())
-    e = err.value
-    assert e.stopped_at[:2] == pytest.approx((x, y), abs=0.06)
-    assert len(e.expanded) >= 1 and e.expanded[-1][:2] == pytest.approx(e.stopped_at[:2])
-    assert len(e.explored) > 0
-    # the complete search, cut short: it stopped at the expanded pose nearest the goal by cost-to-go
+    expanded, explored, at = where_it_stopped(planner, "greedy", world.goal)
+    assert at[:2] == pytest.approx((x, y), abs=0.06)
+    assert len(expanded) >= 1 and len(explored) > 0
+    # the complete search, cut short: shown at the expanded pose nearest the goal by cost-to-go
     planner = Planner(world, lib, max_expansions=40)
-    with pytest.raises(PlanningError, match="max_expansions") as err:
+    with pytest.raises(PlanningError, match="max_expansions"):
         planner.plan(search="complete")
-    e = err.value
-    assert len(e.expanded) == 40
+    expanded, _, at = where_it_stopped(planner, "complete", world.goal)
+    assert len(expanded) == 40
     ctg = planner.cost_to_go(world.goal)
-    iy, ix = planner.costmap.cell_of(e.expanded[:, 0], e.expanded[:, 1])
-    best = e.expanded[int(np.argmin(ctg[iy, ix]))]
-    assert e.stopped_at[:2] == pytest.approx(tuple(best[:2]))
+    costs = [ctg[planner.costmap.cell_of(e[0], e[1])] for e in expanded]
+    assert at[:2] == pytest.approx(tuple(expanded[int(np.argmin(costs))][:2]))

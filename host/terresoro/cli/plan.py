@@ -72,8 +72,8 @@ def cmd_plan(args) -> int:
     except PlanningError as exc:
         if plot is not None:
             # The figure helps most here: where the search stopped and what it had explored.
-            plot.plot_failure(planner, exc, start or world.start, goal or world.goal,
-                              world.goal_radius_cm, args.plot)
+            plot.plot_failure(planner, exc, args.search or planner.params["search"], start or world.start,
+                              goal or world.goal, world.goal_radius_cm, args.plot)
             print(f"wrote {args.plot} (the failed search)")
         raise CommandError(f"no plan: {exc}", exit_code=1) from None
     save_plan(plan, args.out, world_file=args.world, library=library)

@@ -22,17 +22,7 @@ from .world import World, WorldError, check_planner_params
 
 
 class PlanningError(Exception):
-    """No plan: the message says why (start or goal blocked, unreachable, greedy stuck...).
-
-    A search that ran and failed also says where it stopped (``stopped_at``: x_cm, y_cm,
-    theta_deg; for the complete search the expanded pose of least cost-to-go) and what it had
-    explored (``expanded``, ``explored``: as on Plan), so the failure can be drawn."""
-
-    def __init__(self, message: str, stopped_at=None, expanded=None, explored=None):
-        super().__init__(message)
-        self.stopped_at = stopped_at
-        self.expanded = expanded
-        self.explored = explored
+    """No plan: the message says why (start or goal blocked, unreachable, greedy stuck...)."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +217,7 @@ class Planner:
     def _greedy(self, pose, goal, radius, ctg):
         """The paper's search: always take the free successor of least cost-to-go."""
         chain, expanded, explored = [], [], []
+        self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         current = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
         if self._escape:
             current = math.inf       # any step into free c-space is progress
@@ -235,34 +226,19 @@ class Planner:
             expanded.append(pose)
             explored.append(self._explored_rows(end, ok))
             if not ok.any():
-                raise self._failed(self._stuck(pose, "no rotate-translate pair is collision-free"),
-                                   pose, expanded, explored)
+                raise PlanningError(self._stuck(pose, "no rotate-translate pair is collision-free"))
             c = np.where(ok, c, np.inf)
             best = np.unravel_index(np.argmin(c), c.shape)
             # Strict progress on the cost-to-go: the search can never revisit a value, so it
             # can never loop; when no successor improves it is stuck in a dead end.
             if not c[best] < current - 1e-9:
-                raise self._failed(self._stuck(
+                raise PlanningError(self._stuck(
                     pose, f"no collision-free successor lowers the cost-to-go below"
-                          f" {current:.1f} (greedy descent is trapped; try --search complete)"),
-                    pose, expanded, explored)
+                          f" {current:.1f} (greedy descent is trapped; try --search complete)"))
             current = float(c[best])
             chain.append(tuple(int(v) for v in best))
             pose = end[best]
         return chain, expanded, explored
-
-    @staticmethod
-    def _failed(message: str, pose, expanded, explored) -> PlanningError:
-        """The PlanningError of a search that stopped at pose (x_cm, y_cm, theta_rad)."""
-        at = None if pose is None else (float(pose[0]), float(pose[1]), math.degrees(pose[2]))
-        return PlanningError(message, stopped_at=at,
-                             expanded=np.asarray(expanded).reshape(-1, 3),
-                             explored=np.concatenate(explored) if explored else np.zeros((0, 3)))
-
-    def _closest_expanded(self, expanded, ctg):
-        """The expanded pose of least cost-to-go: how far the complete search got."""
-        e = np.asarray(expanded).reshape(-1, 3)
-        return e[int(np.argmin(self._ctg_at(ctg, e[:, 0], e[:, 1])))] if len(e) else None
 
     def _stuck(self, pose, why: str) -> str:
         return (f"greedy search stuck at ({pose[0]:.1f}, {pose[1]:.1f}) cm,"
@@ -307,6 +283,7 @@ class Planner:
         best_g[bins[0]] = 0.0
         heap = [(hw * c0, 0.0, 0)]
         expanded, explored = [], []
+        self.last_search = (expanded, explored)
         while heap:
             _, g, n = heapq.heappop(heap)
             if closed[bins[n]]:
@@ -320,10 +297,9 @@ class Planner:
                     n = parents[n]
                 return chain[::-1], expanded, explored
             if len(expanded) >= p["max_expansions"]:
-                raise self._failed(
+                raise PlanningError(
                     f"complete search gave up after {len(expanded)} expansions"
-                    f" (max_expansions) without reaching the goal",
-                    self._closest_expanded(expanded, ctg), expanded, explored)
+                    f" (max_expansions) without reaching the goal")
             end, ok, c = self._expand(q, ctg, root=not expanded)
             expanded.append(q)
             explored.append(self._explored_rows(end, ok))
@@ -352,9 +328,8 @@ class Planner:
             f = g2[sel] + hw * c[ks, is_, ms]
             for item in zip(f.tolist(), g2[sel].tolist(), ids.tolist()):
                 heapq.heappush(heap, item)
-        raise self._failed(f"complete search exhausted the gait lattice ({len(expanded)}"
-                           " expansions): no sequence of gaits reaches the goal",
-                           self._closest_expanded(expanded, ctg), expanded, explored)
+        raise PlanningError(f"complete search exhausted the gait lattice ({len(expanded)}"
+                            " expansions): no sequence of gaits reaches the goal")
 
     def _unroll(self, pose0, chain):
         """Steps [(gait, cycles)] and the predicted pose after every cycle (exact SE(2))."""

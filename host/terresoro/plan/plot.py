@@ -84,17 +84,39 @@ def plot_plan(planner, plan, out: str | Path, title: str | None = None) -> None:
     _save(plt, fig, ax, out)
 
 
-def plot_failure(planner, error, start, goal, goal_radius_cm: float, out: str | Path) -> None:
+def where_it_stopped(planner, search: str, goal):
+    """(expanded (E, 3) x_cm, y_cm, theta_rad; explored rows; the pose it stopped at (x_cm, y_cm,
+    theta_deg) or None) of the planner's last search, after it raised PlanningError: the greedy
+    search stops at its last expansion (the dead end), the complete search is shown by its
+    expanded pose of least cost-to-go (how far it got towards the goal)."""
+    expanded, explored = getattr(planner, "last_search", ([], []))
+    expanded = np.asarray(expanded, dtype=float).reshape(-1, 3)
+    explored = np.concatenate(explored) if len(explored) else np.zeros((0, 3))
+    if not len(expanded):
+        return expanded, explored, None
+    if search == "greedy":
+        k = len(expanded) - 1
+    else:
+        ctg = planner.cost_to_go(goal)
+        iy, ix = planner.costmap.cell_of(expanded[:, 0], expanded[:, 1])
+        h, w = ctg.shape
+        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+        c = np.where(inside, ctg[np.clip(iy, 0, h - 1), np.clip(ix, 0, w - 1)], np.inf)
+        k = int(np.argmin(c))
+    x, y, th = expanded[k]
+    return expanded, explored, (float(x), float(y), math.degrees(th))
+
+
+def plot_failure(planner, error, search: str, start, goal, goal_radius_cm: float, out: str | Path) -> None:
     """The same map for a PlanningError: what the search explored, its expanded poses, where it
     stopped (a red cross) and the reason as the title."""
     plt, fig, ax = _figure(planner)
-    _explored(ax, planner, getattr(error, "explored", None))
-    expanded = getattr(error, "expanded", None)
-    if expanded is not None and len(expanded):
+    expanded, explored, at = where_it_stopped(planner, search, goal)
+    _explored(ax, planner, explored)
+    if len(expanded):
         ax.plot(expanded[:, 0], expanded[:, 1], ".", color="#8b0000", ms=2, alpha=0.6,
                 label=f"expanded ({len(expanded)})")
     _start_goal(ax, plt, start, goal, goal_radius_cm)
-    at = getattr(error, "stopped_at", None)
     if at is not None:
         ax.plot(at[0], at[1], "X", color="red", mec="black", ms=14, label="search stopped here")
     ax.set_title("\n".join(textwrap.wrap(f"{planner.world.name}: no plan: {error}", 110)), fontsize=9)
