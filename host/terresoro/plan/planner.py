@@ -217,10 +217,10 @@ class Planner:
     def _greedy(self, pose, goal, radius, ctg):
         """The paper's search: always take the free successor of least cost-to-go."""
         chain, expanded, explored = [], [], []
-        self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         current = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
         if self._escape:
             current = math.inf       # any step into free c-space is progress
+        self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
             end, ok, c = self._expand(pose, ctg, root=not expanded)
             expanded.append(pose)
