@@ -38,9 +38,10 @@ def cmd_plan_and_send(args) -> int:
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
         max_resets=args.max_resets, realtime=args.realtime,
-        frame_latency_ms=args.frame_latency_ms, plan_latency_ms=args.plan_latency_ms,
-        mcap=not args.no_mcap, mcap_camera_hz=args.mcap_camera_hz,
-        live=args.live, live_port=args.live_port, live_hold_s=args.live_hold_s)
+        frame_latency_ms=args.frame_latency_ms, plan_latency_ms=args.plan_latency_ms)
+    # the recording and the live view (docs/visualization.md)
+    opts.mcap, opts.mcap_camera_hz = not args.no_mcap, args.mcap_camera_hz
+    opts.live, opts.live_port, opts.live_hold_s = args.live, args.live_port, args.live_hold_s
     try:
         summary = session.run(opts)
     except session.SessionError as exc:

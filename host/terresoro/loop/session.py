@@ -65,14 +65,14 @@ class Options:
     avr: bool = False                   # sim: the emulated uno image instead of the native program
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
+    realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
+    frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
+    plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
     mcap: bool = True                   # write OUT/run.mcap (terresoro.record)
     mcap_camera_hz: float | None = None  # camera frames/s in the MCAP and live view (None: default, 0: none)
     live: bool = False                  # serve the run on a Foxglove WebSocket server (127.0.0.1)
     live_port: int = 8765               # 0: any free port (said on the progress line)
     live_hold_s: float = 0.0            # keep the live server up this long after the run
-    realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
-    frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
-    plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
 
 
 def run(opts: Options) -> dict:
@@ -127,11 +127,13 @@ def run(opts: Options) -> dict:
             from .video import VideoWriter
             video = VideoWriter(Path(opts.out) / "video.mp4", rig.fps)
         loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
-                          planner=planner, on_frame=_on_frame(video, recorder, log))
+                          planner=planner, on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{_rig_words(opts, rig)}")
+        loop.on_frame = _on_frame(video, recorder, log)     # the video and the recording
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
+        summary["plans_detail"] = loop.plans
         # What `terresoro report RUN_DIR` needs to draw the run again from its folder alone.
         summary["world_path"] = str(Path(opts.world).resolve())
         summary["task"] = {"start": list(world.start), "goal": list(world.goal),
@@ -142,7 +144,6 @@ def run(opts: Options) -> dict:
                            mcap_cost_s=recorder.cost_s, mcap_encode_s=recorder.encode_s)
             if recorder.camera_error:
                 summary["mcap_camera_error"] = recorder.camera_error
-        summary["plans_detail"] = loop.plans
         log.write_summary({k: v for k, v in summary.items() if k != "plans_detail"})
         if recorder is not None:
             recorder.on_summary({k: v for k, v in summary.items() if k != "plans_detail"})
