@@ -33,17 +33,16 @@ def test_hardware_port_that_does_not_exist_fails_clearly(capsys):
     assert "/dev/does-not-exist" in capsys.readouterr().err
 
 
-def test_reference_library_on_the_simulated_robot_survives_or_fails_clearly(tmp_path, capsys):
-    # The real robot's gait library on the simulated robot: predictions are off, so the loop
-    # must replan its way there or say why it could not.
+def test_reference_library_on_the_simulated_robot_replans_its_way_to_the_goal(tmp_path, capsys):
+    # The real robot's gait library on the simulated robot: R turns 9.5 deg a cycle in the
+    # library and 2.6 on this robot, so predictions are off; the loop must replan its way there.
+    # Lockstep makes the run one outcome for this seed: it reaches, without contact, exit 0.
     out = tmp_path / "ref"
     code = main(["plan-and-send", "--world", "worlds/world1.yaml", "--sim", "--seed", "5",
                  "--gaits", "gaits/reference.json", "--camera-scale", "0.4", "--out", str(out),
                  "--no-report", "--quiet", "--max-sim-s", "150", "--goal", "22", "80"])
     s = json.loads((out / "summary.json").read_text())
     assert s["library"] == "reference"
-    if s["reached"]:
-        assert code == (0 if s["collisions"] == 0 else 1)
-        assert s["replans"] >= 1
-    else:
-        assert code == 1 and s["failure"]
+    assert s["reached"], s["failure"]
+    assert s["collisions"] == 0 and code == 0
+    assert s["replans"] >= 1

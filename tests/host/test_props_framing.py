@@ -12,8 +12,9 @@ promise to be stable). max_examples stays modest to keep the suite fast.
 """
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from cobs import cobs
 
-from terresoro.link.frame import FrameError, FrameSplitter, decode_frame, encode_frame
+from terresoro.link.frame import FrameError, FrameSplitter, crc16, decode_frame, encode_frame
 from terresoro.link.messages import decode_envelope, encode_command, pb
 
 PROPS = settings(max_examples=100, derandomize=True, deadline=None,
@@ -81,13 +82,21 @@ def test_any_single_byte_corruption_is_rejected(msg, data):
 @PROPS
 @given(st.binary(min_size=0, max_size=200))
 def test_garbage_never_decodes_to_an_envelope_silently(noise):
-    # Random bytes on the line: every piece is either a FrameError or a message that
-    # decode_envelope accepts or rejects with ValueError, never another exception.
-    for item in FrameSplitter().feed(noise + b"\x00"):
+    # Random bytes on the line: every delimited piece is one item, either a FrameError with a
+    # known reason or a message whose CRC matched (then decode_envelope accepts it or raises
+    # ValueError, never another exception).
+    items = FrameSplitter().feed(noise + b"\x00")
+    pieces = [p for p in (noise + b"\x00").split(b"\x00")[:-1] if p]
+    assert len(items) == len(pieces)
+    for item, piece in zip(items, pieces):
         if isinstance(item, FrameError):
+            assert item.reason in ("cobs", "crc", "short", "too_long")
             continue
+        assert isinstance(item, bytes)
+        body = cobs.decode(piece)                      # it was valid COBS, and its CRC matched
+        assert crc16(body[:-2]) == int.from_bytes(body[-2:], "little") and item == body[:-2]
         try:
-            decode_envelope(item)
+            assert decode_envelope(item) is not None
         except ValueError:
             pass
 
