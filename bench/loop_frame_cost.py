@@ -33,12 +33,12 @@ def main() -> int:
         loc = Localizer(robot, ppc)
         tr = tl = 0.0
         for k in range(args.frames):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             img = cam.render((x + 0.02 * k, y, th + 0.1 * k), state=(k // 14) % 16,
                              motion=(0.6, 0.0, 2.0), t_s=k / 30)
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             loc.update(img, k / 30)
-            t2 = time.perf_counter()
+            t2 = time.process_time()
             tr, tl = tr + t1 - t0, tl + t2 - t1
         per = (tr + tl) / args.frames
         print(f"{scale:5.2f} {img.shape[1]:>5}x{img.shape[0]:<4} {1e3 * tr / args.frames:9.2f} "

@@ -8,10 +8,17 @@ ratio (the free-running run is the baseline, measured in the same invocation).
 
 --realtime uses --speed auto (the fastest integer speed the renderer sustains, chosen from a
 measured frame cost), as `plan-and-send --sim --realtime` does.
+
+Two figures per run: simulated seconds per wall second (what a user waits), and simulated
+seconds per CPU second of this process and the firmware program together ("x one core"): on a
+machine shared with other jobs the second is what the run would reach alone on one core, for
+lockstep. (A free-running run cannot go faster than its --speed whatever the CPU, so its CPU
+figure only says how much of a core it used.)
 """
 from __future__ import annotations
 
 import argparse
+import resource
 import sys
 import tempfile
 from pathlib import Path
@@ -21,11 +28,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "host"))
 from terresoro.loop import session  # noqa: E402
 
 
+def cpu_s() -> float:
+    """CPU seconds of this process and its finished children (the firmware program)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def one(world, scale, realtime, seed, max_sim_s):
+    c0 = cpu_s()
     with tempfile.TemporaryDirectory() as tmp:
         s = session.run(session.Options(world=world, sim=True, seed=seed, out=tmp, camera_scale=scale,
                                         realtime=realtime, progress=False, report=False,
                                         max_duration_s=max_sim_s))
+    s["cpu_s"] = cpu_s() - c0
     return s
 
 
@@ -37,17 +52,18 @@ def main() -> int:
     ap.add_argument("--max-sim-s", type=float, default=120.0,
                     help="simulated seconds per run (the run is cut there if not at the goal)")
     args = ap.parse_args()
-    print(f"{'scale':>5} {'mode':>9} {'sim s':>7} {'wall s':>7} {'x real time':>11} {'speed':>5} "
-          f"{'lag max s':>9}  ratio lockstep / free-running")
+    print(f"{'scale':>5} {'mode':>9} {'sim s':>7} {'wall s':>7} {'x real time':>11} {'cpu s':>6} "
+          f"{'x one core':>10} {'speed':>5} {'lag max s':>9}  ratio lockstep / free-running (wall)")
     for scale in args.scales:
         rows = {}
         for realtime in (True, False):
             s = one(args.world, scale, realtime, args.seed, args.max_sim_s)
             rows[realtime] = s
             print(f"{scale:5.2f} {'realtime' if realtime else 'lockstep':>9} {s['duration_s']:7.1f} "
-                  f"{s['duration_wall_s']:7.1f} {s['realtime_factor']:11.2f} {str(s.get('speed')):>5} "
+                  f"{s['duration_wall_s']:7.1f} {s['realtime_factor']:11.2f} {s['cpu_s']:6.1f} "
+                  f"{s['duration_s'] / s['cpu_s']:10.1f} {str(s.get('speed')):>5} "
                   f"{s.get('lag_s_max', 0):9.2f}", flush=True)
-        print(f"{scale:5.2f} {'':>9} {'':>7} {'':>7} {'':>11} {'':>5} {'':>9}  "
+        print(f"{scale:5.2f} {'':>9} {'':>7} {'':>7} {'':>11} {'':>6} {'':>10} {'':>5} {'':>9}  "
               f"{rows[False]['realtime_factor'] / rows[True]['realtime_factor']:.2f}x", flush=True)
     return 0
 
