@@ -6,10 +6,12 @@ a curled limb drawn shorter, limb0 = most significant bit of the state), the fou
 markers, a dark tether from the hub to the edge of the frame that wanders and sometimes crosses
 the markers, sensor noise and, optionally, motion blur over the exposure.
 
-Speed: everything static (substrate, light, obstacles, target) is computed once. A frame is one
-saturating add of the background and a pre-generated noise tile at a random offset (the only
-full-frame pass), the tether's long run drawn as a polyline, and the robot drawn in a region of
-interest around it, lit and noised there and pasted in.
+Speed: everything static (substrate, light, obstacles, target) is computed once, and so are
+NOISY_FRAMES noisy copies of that background (the background plus the noise tile at a random
+offset each). A frame is a copy of one of them picked at random (the only full-frame pass), the
+tether's long run drawn as a polyline, and the robot drawn in a region of interest around it, lit
+and noised afresh there and pasted in. Away from the robot the sensor noise thus repeats among
+NOISY_FRAMES patterns; near it, where the localizer looks, every frame's noise is new.
 
 World frame: x right, y up, origin at the bottom-left corner of the image, cm; pixel centre
 (u, v) <-> x = (u + 0.5) / s, y = (H - v - 0.5) / s for ``s`` px per cm.
@@ -30,6 +32,7 @@ TETHER_BGR = (28, 28, 32)
 SUBSTRATE_BGR = (150, 165, 172)
 _SHIFT = 4                      # sub-pixel drawing: coordinates in 1/16 px
 _NOISE_PAD = 64
+NOISY_FRAMES = 8                # noisy backgrounds precomputed: a copy per frame, not an add
 
 
 @dataclass(frozen=True)
@@ -150,8 +153,14 @@ class OverheadCamera:
         self._background = lit.astype(np.uint8)
         if self._noise_tile is not None:
             self._background_low = cv2.subtract(self._background, self._noise_offset)
+            self._noisy = []
+            for _ in range(NOISY_FRAMES):
+                oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
+                self._noisy.append(cv2.add(self._background_low,
+                                           self._noise_tile[oy:oy + self.h, ox:ox + self.w]))
         else:
             self._background_low = self._background
+            self._noisy = [self._background]
 
     # ---- per frame -------------------------------------------------------------------------
     def render(self, pose, state: int = 0, tether: bool = True, motion=None, occlude=(),
@@ -169,11 +178,7 @@ class OverheadCamera:
             raise ValueError(f"state must be 0..15, got {state}")
         t = self._frame_no / 30.0 if t_s is None else float(t_s)
         self._frame_no += 1
-        if self._noise_tile is not None:
-            oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
-            frame = cv2.add(self._background_low, self._noise_tile[oy:oy + self.h, ox:ox + self.w])
-        else:
-            frame = self._background.copy()
+        frame = self._noisy[int(self.rng.integers(len(self._noisy)))].copy()
 
         x, y, th_deg = (float(v) for v in pose)
         centre = self.world_to_px((x, y))[0]
