@@ -2,9 +2,11 @@
 the recorder's time per camera frame against the frame's own render + localize time, measured
 in the same run (the baseline), and against the frame budget (1 / fps).
 
-Two runs of the closed loop on the simulator (world1, a goal 16 cm away by default):
-  sim default    camera at 0.4 of full HD, camera frames to the MCAP at 5 Hz (session.SIM_CAMERA_HZ)
-  hardware-like  camera at full HD, every frame to the MCAP (the hardware default)
+Three runs of the closed loop on the simulator (world1, a goal 16 cm away by default):
+  sim default    camera at full HD (the simulator's default), written at 5 Hz (session.SIM_CAMERA_HZ)
+                 and 960 px wide (session.SIM_CAMERA_MAX_WIDTH)
+  sim 0.4 scale  camera at 0.4 of full HD (the tests' camera), 5 Hz, as it is
+  hardware-like  camera at full HD, every frame at full size (the hardware default)
 
     .venv/bin/python bench/record_cost.py [--world worlds/world1.yaml --goal 22 78]
 """
@@ -43,8 +45,11 @@ class Timed:
         setattr(self.cls, self.name, self.orig)
 
 
-def one_run(args, scale: float, camera_hz, label: str) -> dict:
+def one_run(args, scale: float, camera_hz, label: str, max_width="sim") -> dict:
     render, localize = Timed(SimRig, "next_frame"), Timed(Localizer, "update")
+    sim_width = session.SIM_CAMERA_MAX_WIDTH
+    if max_width != "sim":
+        session.SIM_CAMERA_MAX_WIDTH = max_width     # the hardware default: full size
     try:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
@@ -56,6 +61,7 @@ def one_run(args, scale: float, camera_hz, label: str) -> dict:
     finally:
         render.restore()
         localize.restore()
+        session.SIM_CAMERA_MAX_WIDTH = sim_width
     frames = summary["frames"]
     minutes = summary["duration_s"] / 60.0
     return {"label": label, "scale": scale, "camera_hz": camera_hz, "frames": frames,
@@ -76,7 +82,8 @@ def main() -> int:
     ap.add_argument("--fps", type=float, default=30.0)
     ap.add_argument("--json", action="store_true", help="also print the figures as JSON")
     args = ap.parse_args()
-    rows = [one_run(args, 0.4, None, "sim default"), one_run(args, 1.0, args.fps, "hardware-like")]
+    rows = [one_run(args, 1.0, None, "sim default"), one_run(args, 0.4, None, "sim 0.4 scale"),
+            one_run(args, 1.0, args.fps, "hardware-like", max_width=None)]
     print(f"{'run':14} {'scale':>5} {'cam Hz':>6} {'frames':>6} {'run s':>6} {'MB':>6} {'MB/min':>7}"
           f" {'render ms':>9} {'localize ms':>11} {'record ms':>9} {'rec/(r+l)':>9} {'rec/budget':>10}"
           f" {'jpeg ms':>7} {'jpeg/(r+l)':>10} {'jpeg/budget':>11} {'cam dropped':>11}")

@@ -328,3 +328,22 @@ def test_a_plans_covariances_with_one_for_the_start_are_drawn_per_pose(tmp_path)
     pts = [(p.x * 100, p.y * 100) for p in spread.lines[0].points]
     assert np.allclose(_mahalanobis2(pts, (1.0, 0.0), [[4.0, 0], [0, 4.0]]), 4.0)   # the pose's, not the start's
     assert len(msgs["/robot/spread"]) == 1
+
+
+def test_wide_frames_are_written_scaled_with_their_markers(tmp_path):
+    sink = Sink(tmp_path / "r.mcap")
+    rec = RunRecorder(sink, camera_max_width=200)
+    img = np.zeros((300, 400, 3), np.uint8)
+    cv2.circle(img, (100, 60), 10, (255, 255, 255), -1)
+    rec.on_frame(1.0, img, np.array([[100.0, 60.0], [np.nan, np.nan]]))
+    rec.on_frame(2.0, img[:, :150], None)          # narrow enough: as it is
+    rec.close()
+    msgs = read_mcap(tmp_path / "r.mcap")
+    small = cv2.imdecode(np.frombuffer(msgs["/camera/image"][0].decoded.data, np.uint8), cv2.IMREAD_COLOR)
+    assert small.shape == (150, 200, 3)
+    v, u = np.nonzero(small[..., 0] > 128)
+    assert abs(u.mean() - 50) <= 1 and abs(v.mean() - 30) <= 1      # the disc's centre, halved
+    circles = msgs["/camera/markers"][0].decoded.circles
+    assert len(circles) == 1 and (circles[0].position.x, circles[0].position.y) == (50.0, 30.0)
+    same = cv2.imdecode(np.frombuffer(msgs["/camera/image"][1].decoded.data, np.uint8), cv2.IMREAD_COLOR)
+    assert same.shape == (300, 150, 3)

@@ -126,11 +126,11 @@ def _runner(args, seed: int):
         close()
         raise CommandError(str(exc)) from None
     if args.sim:
-        from terresoro.loop.session import SIM_CAMERA_HZ
-        hz = SIM_CAMERA_HZ
+        from terresoro.loop.session import SIM_CAMERA_HZ, SIM_CAMERA_MAX_WIDTH
+        hz, width = SIM_CAMERA_HZ, SIM_CAMERA_MAX_WIDTH
     else:
-        hz = None             # the robot's camera: every frame, as plan-and-send records it
-    recorder = RunRecorder(sink, camera_hz=hz)
+        hz, width = None, None    # the robot's camera: every frame, as plan-and-send records it
+    recorder = RunRecorder(sink, camera_hz=hz, camera_max_width=width)
     if hasattr(runner, "localizer"):      # a tracked runner: its camera frames and poses too
         runner.localizer = RecordingLocalizer(runner.localizer, recorder)
 

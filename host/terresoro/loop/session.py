@@ -26,9 +26,12 @@ SIM_LIBRARY = REPO / "gaits" / "sim.json"
 # default replan threshold (3 cm) plus the localizer's noise (about 0.5 cm at 0.4 camera scale).
 DEFAULT_MARGIN_CM = 3.5
 # Camera frames a second written to run.mcap in simulation (of simulated time); hardware runs
-# write every frame. 5 Hz keeps a simulated minute near 10 MB at 0.4 camera scale
-# (docs/visualization.md); the loop itself still sees every frame.
+# write every frame at full size (docs/visualization.md: sizes per minute). The loop itself
+# still sees every frame.
 SIM_CAMERA_HZ = 5.0
+# ... and at most this wide: a 1080p simulated frame is written at 960x540 (a rendered frame's
+# noise makes a full-HD JPEG about 200 kB; `make run` is about 7 simulated minutes).
+SIM_CAMERA_MAX_WIDTH = 960
 
 
 class SessionError(Exception):
@@ -183,7 +186,8 @@ def _make_recorder(opts: Options, world, planners):
         sink = Sink(mcap_path, live_port=opts.live_port if opts.live else None)
     except SinkError as exc:
         raise SessionError(str(exc)) from None
-    return RunRecorder(sink, run_scene(world, planners), camera_hz=hz)
+    return RunRecorder(sink, run_scene(world, planners), camera_hz=hz,
+                       camera_max_width=SIM_CAMERA_MAX_WIDTH if opts.sim else None)
 
 
 def _on_frame(video, recorder, log):

@@ -119,11 +119,14 @@ def _pose3(v):
 
 class RunRecorder:
     def __init__(self, sink: Sink, scene: Scene | None = None, camera_hz: float | None = None,
-                 jpeg_quality: int = JPEG_QUALITY):
-        """camera_hz: camera frames per second of run time written (None: every frame, 0: none)."""
+                 jpeg_quality: int = JPEG_QUALITY, camera_max_width: int | None = None):
+        """camera_hz: camera frames per second of run time written (None: every frame, 0: none);
+        camera_max_width: frames wider than this are written scaled down to it (None: as they are),
+        the marker circles with them."""
         self.sink = sink
         self.scene = scene
         self.camera_hz = camera_hz
+        self.camera_max_width = camera_max_width
         self.jpeg_quality = int(jpeg_quality)
         self._scene_sent = False
         self._next_camera_t = None
@@ -386,12 +389,16 @@ class RunRecorder:
             self.encode_s += time.perf_counter() - t0
 
     def _log_camera(self, t_s, image, points) -> None:
+        scale = 1.0
+        if self.camera_max_width and image.shape[1] > self.camera_max_width:
+            scale = self.camera_max_width / image.shape[1]
+            image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
         if not ok:
             raise ValueError(f"cannot encode a {image.shape} frame as JPEG")
         self.sink.log("/camera/image", fm.CompressedImage(timestamp=_ts(t_s), frame_id=CAMERA,
                                                           data=jpeg.tobytes(), format="jpeg"), ns(t_s))
-        pts = np.asarray(points, dtype=float).reshape(-1, 2) if points is not None else np.zeros((0, 2))
+        pts = scale * (np.asarray(points, dtype=float).reshape(-1, 2) if points is not None else np.zeros((0, 2)))
         circles = [fm.CircleAnnotation(timestamp=_ts(t_s), position=fm.Point2(x=float(u), y=float(v)),
                                        diameter=12.0, thickness=2.0, outline_color=_colour((1.0, 1.0, 0.0, 1.0)))
                    for u, v in pts if math.isfinite(u) and math.isfinite(v)]
