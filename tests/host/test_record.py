@@ -347,3 +347,16 @@ def test_wide_frames_are_written_scaled_with_their_markers(tmp_path):
     assert len(circles) == 1 and (circles[0].position.x, circles[0].position.y) == (50.0, 30.0)
     same = cv2.imdecode(np.frombuffer(msgs["/camera/image"][1].decoded.data, np.uint8), cv2.IMREAD_COLOR)
     assert same.shape == (300, 150, 3)
+
+
+def test_fields_of_an_unknown_shape_skip_that_record_only(tmp_path):
+    msgs = _record(tmp_path, [
+        {"type": "plan", "t": 1.0, "plan_no": 1, "steps": [{"gait": "T1"}], "path": ["a", "b"],
+         "poses": [{"x": 1}]},
+        {"type": "frame", "t": 1.1, "pose": {"x_cm": 1.0}},          # a dict: no pose drawn
+        {"type": "frame", "t": 1.2, "pose": [1.0, 2.0, 30.0]},
+    ])
+    warnings = [m.decoded.message for m in msgs["/events"] if m.decoded.name == "recorder"]
+    assert len(warnings) == 1 and warnings[0].startswith("plan record not drawn")
+    assert msgs["/log/plan"][0].decoded["steps"] == [{"gait": "T1"}]       # still mirrored
+    assert len(msgs["/robot/pose"]) == 1 and len(msgs["/loop/state"]) == 2

@@ -112,7 +112,7 @@ def _pose3(v):
     """(x, y, theta) from a record's pose field, or None."""
     try:
         x, y, th = (float(v[i]) for i in range(3))
-    except (TypeError, ValueError, IndexError):
+    except (TypeError, ValueError, IndexError, KeyError):
         return None
     return (x, y, th) if all(map(math.isfinite, (x, y, th))) else None
 
@@ -154,11 +154,23 @@ class RunRecorder:
         if not self._scene_sent:
             self._send_scene(t)
         handler = getattr(self, f"_on_{kind}", None)
-        if handler is not None:
-            handler(rec, t)
+        # A field of a shape this recorder does not know: that record is not drawn (or not
+        # mirrored), the recording goes on, and says so where the user looks.
+        steps = [("drawn", handler)] if handler is not None else []
         if kind != "frame":      # frames are /loop/state, /robot/*, /tf
-            self.sink.log_json(f"/log/{kind}", rec, ns(t), record_schema(kind, rec))
-        text = self._describe(kind, rec)
+            steps.append(("mirrored", lambda r, tt: self.sink.log_json(f"/log/{kind}", r, ns(tt),
+                                                                       record_schema(kind, r))))
+        for what, step in steps:
+            try:
+                step(rec, t)
+            except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
+                self.sink.log("/events", fm.Log(
+                    timestamp=_ts(t), level=fm.LogLevel.Warning, name="recorder",
+                    message=f"{kind} record not {what}: {type(exc).__name__}: {exc}"), ns(t))
+        try:
+            text = self._describe(kind, rec)
+        except (TypeError, ValueError, KeyError, IndexError, AttributeError):
+            text = f"{kind}: {rec}"
         if text is not None:
             self.sink.log("/events", fm.Log(timestamp=_ts(t), level=_LOG_LEVELS.get(kind, fm.LogLevel.Info),
                                             message=text, name="firmware" if kind == "event" else "loop"),
