@@ -117,3 +117,33 @@ def test_a_live_port_in_use_is_one_line_and_leaves_no_file(tmp_path):
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and f"--live-port {port}" in lines[0] and "Traceback" not in run.stderr
     assert not (tmp_path / "run" / "run.mcap").exists() and not (tmp_path / "run" / "log.jsonl").exists()
+
+
+def test_a_late_subscriber_gets_the_last_message_of_each_channel():
+    from terresoro.record import Sink
+    sink = Sink(None, live_port=0)
+    try:
+        sink.log_json("/once", {"n": 1}, 5)
+        sink.log_json("/once", {"n": 2}, 7)          # the last one is what a late viewer needs
+        got = {}
+        with connect(sink.live_url, subprotocols=SUBPROTOCOLS, open_timeout=30) as ws:
+            deadline = time.monotonic() + 30
+            advertised = {}
+            while "/once" not in got and time.monotonic() < deadline:
+                try:
+                    msg = ws.recv(timeout=2)
+                except TimeoutError:
+                    continue
+                if isinstance(msg, str):
+                    doc = json.loads(msg)
+                    if doc.get("op") == "advertise":
+                        for ch in doc["channels"]:
+                            advertised[ch["id"]] = ch["topic"]
+                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": ch["id"], "channelId": ch["id"]}]}))
+                elif msg[0] == 1:
+                    sub_id, log_time = struct.unpack_from("<IQ", msg, 1)
+                    got[advertised[sub_id]] = (log_time, json.loads(msg[13:]))
+    finally:
+        sink.close()
+    assert got["/once"] == (7, {"n": 2})
