@@ -4,16 +4,17 @@ how it reads `AT T TX`, and that EOF and garbage give one clear LockstepError. T
 ends are tested with the boards (tests/host/test_avr_lockstep.py)."""
 from __future__ import annotations
 
+import socket
 import threading
 
 import pytest
 
-from terresoro.link.lockstep import LockstepClock, LockstepError, lockstep_socketpair
+from terresoro.link.lockstep import LockstepClock, LockstepError
 
 
 @pytest.fixture
 def pair():
-    host, board = lockstep_socketpair()
+    host, board = socket.socketpair()
     yield LockstepClock(host, timeout=5.0), board
     host.close()
     board.close()
@@ -53,7 +54,7 @@ def test_an_advance_below_now_gets_the_boards_time(pair):
 
 
 @pytest.mark.parametrize("reply, match", [
-    (b"OK\n", r"answered 'ADVANCE 5' with 'OK'"),
+    (b"OK\n", r"answered b'OK' to 'ADVANCE 5'"),
     (b"AT 5\n", r"not 'AT <ms> <tx bytes>'"),
     (b"AT -5 0\n", r"not 'AT <ms> <tx bytes>'"),
     (b"AT 4 0\n", r"time 4 < 5"),
@@ -83,7 +84,7 @@ def test_eof_while_waiting_names_the_request(pair):
 
     peer = threading.Thread(target=die_half_way)
     peer.start()
-    with pytest.raises(LockstepError, match=r"closed its channel.*'NOW'; partial b'AT 1'"):
+    with pytest.raises(LockstepError, match=r"channel closed \(after 'NOW'\); partial b'AT 1'"):
         clock.now()
     peer.join()
 
@@ -91,7 +92,7 @@ def test_eof_while_waiting_names_the_request(pair):
 def test_a_board_already_gone_is_one_clear_error(pair):
     clock, board = pair
     board.close()
-    with pytest.raises(LockstepError, match=r"lockstep board (gone|closed its channel)"):
+    with pytest.raises(LockstepError, match=r"lockstep clock(: \[Errno 32\] Broken pipe| channel closed)"):
         clock.advance(1)
 
 
@@ -99,6 +100,18 @@ def test_close_gives_the_board_eof(pair):
     clock, board = pair
     clock.close()
     assert board.recv(16) == b""
+
+
+def test_numpy_style_integers_are_times(pair):
+    clock, board = pair
+    board.sendall(b"AT 3 0\n")
+
+    class Ms:   # anything with __index__, as numpy's integers
+        def __index__(self):
+            return 3
+
+    assert clock.advance(Ms()) == (3, 0)
+    assert board.recv(64) == b"ADVANCE 3\n"
 
 
 @pytest.mark.parametrize("bad", [-1, 1.5, "10", True])
