@@ -14,7 +14,11 @@ Differences from the native program, all consequences of emulating the real chip
   derived from the pins (a line whenever the set of curled limbs changes);
 - the image boots with the boards' watchdog (3000 ms, as a flashed board does); a `watchdog_ms`
   given here is sent as a Configure command after start, and an emulation paced faster than real
-  time turns it off unless one is given (the host feeds it on wall time).
+  time (or in lockstep) turns it off unless one is given (the host feeds it on wall time).
+
+lockstep=True: the runner's clock is the host's (`--lockstep-fd`, LOCKSTEP.md): the AVR stands
+still until `advance(t_ms)` runs its cycle counter to t_ms (docs/avr-emulation.md "Lockstep").
+start() runs it through its boot (LOCKSTEP_BOOT_MS), so on return it takes serial commands.
 """
 from __future__ import annotations
 
@@ -32,6 +36,19 @@ EMULATOR_ENV_VAR = "TERRESORO_AVR_EMULATOR"
 ELF_HINT = "scripts/pio run -e uno   (or make firmware-avr, from the repo root)"
 EMULATOR_HINT = "make -C tools/avr-emulator   (or make firmware-avr; needs Debian's libsimavr-dev)"
 AVR_HZ = 16_000_000
+# [ms of AVR time] lockstep start() runs the image this far: reset to Serial.begin() and the BOOT
+# event's first byte take 1.3 ms (measured, uart log); before that the UART drops what it gets.
+LOCKSTEP_BOOT_MS = 5
+# The seq numbers of start()'s own Configure link: fixed (lockstep: the same bytes every run, so
+# the same AVR time) and far from a host link's first seq (1), which the firmware would take
+# for a resend of start()'s last command if they were equal.
+SETUP_FIRST_SEQ = 1_000_000
+# [ms of AVR time] lockstep: how long the UART transmitter must stay idle after a frame that came
+# while the clock stood before the AVR stands still again. LOCKSTEP.md says 2 ms (the runner's
+# default), but the firmware computes for 6.6 ms on a 32-step Plan (the queue's depth) before
+# its Ack's first byte (measured, uart log): with 2 ms the board would stand still before
+# answering, and RobotLink would wait on the wall for an Ack only an ADVANCE can bring.
+LOCKSTEP_IDLE_MS = 10
 
 
 def find_elf(path: str | Path | None = None) -> Path:
@@ -72,14 +89,27 @@ class AvrEmulator(NativeFirmware):
 
         with AvrEmulator(speed="max", trace="/tmp/trace.txt") as fw:
             link = RobotLink.open(fw.port)
+
+        with AvrEmulator(lockstep=True, trace="/tmp/trace.txt") as fw:   # the host's clock
+            link = RobotLink.open(fw.port, first_seq=1)
+            plan_id = link.send_plan([("T1", 2)])    # Ack comes while the clock stands
+            t_ms, tx = fw.advance(fw.now()[0] + 2000)
+            link.wait_rx_bytes(...)                  # see terresoro.sim.clock.LockstepTime
     """
 
     def __init__(self, elf: str | Path | None = None, *, speed: float | str | None = None,
                  trace: str | Path | None = None, watchdog_ms: int | None = None,
                  uart_log: str | Path | None = None, emulator: str | Path | None = None,
-                 extra_args: list[str] | None = None, start_timeout: float = 10.0):
+                 extra_args: list[str] | None = None, start_timeout: float = 10.0,
+                 lockstep: bool = False):
         self.elf = find_elf(elf)
         self.binary = find_emulator(emulator)
+        self.lockstep = bool(lockstep)
+        self.clock = None            # lockstep: NativeFirmware.start() makes the channel
+        self._child_end = None
+        if self.lockstep and speed is not None:
+            raise ValueError("AvrEmulator: speed is for the paced mode; lockstep=True runs the AVR"
+                             " only as far as the host advances it")
         if speed is not None and speed != "max":
             if not isinstance(speed, (int, float)) or not speed > 0:
                 raise ValueError(f"AvrEmulator speed must be a number > 0 or 'max', got {speed!r}")
@@ -91,6 +121,8 @@ class AvrEmulator(NativeFirmware):
             self.args += ["--trace", str(trace)]
         if uart_log is not None:
             self.args += ["--uart-log", str(uart_log)]
+        if self.lockstep:
+            self.args += ["--lockstep-idle-ms", str(LOCKSTEP_IDLE_MS)]
         self.args += list(extra_args or [])
         self.trace = Path(trace) if trace is not None else None
         self.uart_log = Path(uart_log) if uart_log is not None else None
@@ -104,8 +136,14 @@ class AvrEmulator(NativeFirmware):
             port = super().start()
         except LinkError as exc:
             raise LinkError(f"AVR emulator ({' '.join(self.args)}) did not start: {exc}") from None
+        if self.lockstep:
+            _, tx = self.advance(LOCKSTEP_BOOT_MS)
+            if tx == 0:
+                self.stop()
+                raise LinkError(f"AVR emulator ({' '.join(self.args)}): the image wrote nothing in"
+                                f" its first {LOCKSTEP_BOOT_MS} ms (no BOOT event): did it start?")
         watchdog_ms = self.watchdog_ms
-        if watchdog_ms is None and self.speed is not None and self.speed != 1:
+        if watchdog_ms is None and (self.lockstep or (self.speed is not None and self.speed != 1)):
             # The image reports clock_speed 1, so a host feeds the board's watchdog on wall time;
             # an emulation running faster than real time would starve it. Off unless asked for.
             watchdog_ms = 0
@@ -116,7 +154,8 @@ class AvrEmulator(NativeFirmware):
     def _configure_watchdog(self, watchdog_ms: int) -> None:
         from terresoro.link.robot import RobotLink   # robot imports native; keep avr light
         try:
-            with RobotLink.open(self.port, library=None, boot_wait=2.0) as link:
+            with RobotLink.open(self.port, library=None, boot_wait=2.0,
+                                first_seq=SETUP_FIRST_SEQ) as link:
                 link.configure(watchdog_ms)
         except LinkError as exc:
             self.stop()

@@ -134,6 +134,21 @@ class NativeFirmware:
     def stderr_tail(self) -> str:
         return bytes(getattr(self, "_stderr_tail", b"")).decode(errors="replace")
 
+    def advance(self, t_ms: int) -> tuple[int, int]:
+        """Lockstep: run the board to t_ms of its clock; (t_ms reached, serial bytes written)."""
+        return self._lockstep_clock().advance(t_ms)
+
+    def now(self) -> tuple[int, int]:
+        """Lockstep: the board's time and serial bytes written, without advancing."""
+        return self._lockstep_clock().now()
+
+    def _lockstep_clock(self) -> LockstepClock:
+        if not self.lockstep:
+            raise LinkError(f"{self.binary} was started without lockstep: its clock runs on its own")
+        if self.clock is None:
+            raise LinkError(f"{self.binary} is not started")
+        return self.clock
+
     @property
     def pid(self) -> int | None:
         return self.proc.pid if self.proc else None
