@@ -137,7 +137,8 @@ def add_commands(sub) -> None:
     p.add_argument("--max-resets", type=int, default=3,
                    help="firmware resets the loop reconnects after; one more ends the run")
     p.add_argument("--avr", action="store_true",
-                   help="sim: run the emulated uno image (simavr, real-time clock) instead of the native firmware")
+                   help="sim: run the emulated uno image (simavr, cycle-exact; on the lockstep clock, or"
+                        " paced to real time with --realtime) instead of the native firmware")
     p.add_argument("--elf", help="sim --avr: the AVR image (default .pio/build/uno/firmware.elf)")
     p.add_argument("--video", action="store_true", help="also write video.mp4 of the camera frames")
     p.add_argument("--no-report", action="store_true", help="skip report.png")

@@ -98,8 +98,9 @@ class SimRig:
         self.avr = bool(avr)
         self.elf = elf
         self.firmware = "avr" if self.avr else "native"
-        # The emulated uno runs paced to real time (the runner's lockstep mode is not wired here).
-        self.realtime = bool(realtime) or self.avr
+        # The emulated uno is in lockstep too (the runner steps its cycle counter to the
+        # harness's times, docs/avr-emulation.md "Lockstep"); --realtime paces it to the wall.
+        self.realtime = bool(realtime)
         self.clock_mode = "realtime" if self.realtime else "lockstep"
         self.latency = latency or HostLatency()
         if self.avr and self.resets_s:
@@ -155,7 +156,10 @@ class SimRig:
 
     def _start_lockstep(self) -> None:
         self.speed = None
-        if self.resets_s:
+        if self.avr:
+            from terresoro.link.avr import AvrEmulator
+            self.fw = AvrEmulator(self.elf, trace=self.trace_path, lockstep=True)
+        elif self.resets_s:
             self.fw = RebootableFirmware(self.binary, trace=self.trace_path, lockstep=True)
         else:
             self.fw = NativeFirmware(self.binary, trace=self.trace_path, lockstep=True)
