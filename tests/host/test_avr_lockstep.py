@@ -20,6 +20,8 @@ Tolerances (why they are not zero on the trace; the events are exact):
 """
 from __future__ import annotations
 
+import socket
+import subprocess
 import time
 
 import pytest
@@ -31,7 +33,7 @@ from terresoro.link import RobotLink
 from terresoro.link.avr import AVR_HZ, LOCKSTEP_BOOT_MS, AvrEmulator
 from terresoro.link.errors import LinkError
 from terresoro.link.frame import FrameSplitter, encode_frame
-from terresoro.link.lockstep import LockstepError
+from terresoro.link.lockstep import LockstepClock, LockstepError
 from terresoro.link.messages import decode_envelope, encode_command
 from terresoro.link.trace_timing import state_starts
 
@@ -259,3 +261,23 @@ def test_a_paced_emulator_has_no_host_clock(avr_files):
     with pytest.raises(LinkError, match="started without lockstep"):
         fw.advance(100)
 
+
+
+def test_at_a_clock_1000_does_not_divide_the_time_reached_is_never_short(avr_files):
+    """14.7456 MHz: T ms is 14745.6 cycles; the runner stops at the first whole cycle at or
+    after T x F / 1000, so its floor(cycle ms) is T, never T - 1."""
+    emulator, elf = avr_files
+    mine, theirs = socket.socketpair()
+    proc = subprocess.Popen([str(emulator), str(elf), "--freq", "14745600", "--lockstep-fd",
+                             str(theirs.fileno())], pass_fds=[theirs.fileno()],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    theirs.close()
+    clock = LockstepClock(mine, who="avr-emulator")
+    try:
+        assert proc.stdout.readline().startswith(b"PTY ")
+        for t in (1, 2, 3, 7, 13, 999, 1001):
+            assert clock.advance(t)[0] == t
+    finally:
+        clock.close()
+        assert proc.wait(timeout=10) == 0
+        proc.stdout.close()

@@ -244,9 +244,11 @@ static int step(avr_irq_t *uart_in)
 }
 
 /* ---- lockstep ------------------------------------------------------------------------------ */
+/* The first cycle at or after `ms` ms (rounded up, so the AT reply's floor(cycle ms) is never
+ * below the time asked for at a --freq that 1000 does not divide). */
 static avr_cycle_count_t ms_cycles(unsigned long long ms)
 {
-    return (avr_cycle_count_t)(ms * (unsigned long long)avr->frequency / 1000ULL);
+    return (avr_cycle_count_t)((ms * (unsigned long long)avr->frequency + 999ULL) / 1000ULL);
 }
 
 /* The length of the first complete frame in the queue (through its 0x00 delimiter: the link's
