@@ -13,6 +13,7 @@ from terresoro.cli import main
     (["--world", "worlds/nope.yaml", "--sim"], "nope.yaml"),
     (["--world", "worlds/world1.yaml", "--sim", "--realtime", "--speed", "fast"], "--speed must be an integer"),
     (["--world", "worlds/world1.yaml", "--sim", "--speed", "4"], "give it with --realtime"),
+    (["--world", "worlds/world1.yaml", "--sim", "--avr", "--speed", "4"], "give it with --realtime"),
     (["--world", "worlds/world1.yaml", "--sim", "--frame-latency-ms", "-1"], "--frame-latency-ms must be a finite number"),
     (["--world", "worlds/world1.yaml", "--sim", "--plan-latency-ms", "nan"], "--plan-latency-ms must be a finite number"),
     (["--world", "worlds/world1.yaml", "--sim", "--camera-fault", "dark@5"], "--camera-fault"),

@@ -82,7 +82,7 @@ def run(opts: Options) -> dict:
         raise SessionError("--avr and --firmware-reset are simulator options (give --sim)")
     if opts.avr and opts.firmware_resets_s:
         raise SessionError("--firmware-reset needs the native firmware: it cannot be combined with --avr")
-    if opts.speed not in (None, "auto") and opts.sim and not (opts.realtime or opts.avr):
+    if opts.speed not in (None, "auto") and opts.sim and not opts.realtime:
         raise SessionError("--speed is the free-running clock's: give it with --realtime "
                            "(the default lockstep clock runs as fast as the CPU allows)")
     if opts.speed not in (None, "auto"):
