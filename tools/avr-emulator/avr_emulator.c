@@ -343,6 +343,8 @@ static void lockstep_serve(avr_irq_t *uart_in)
         struct pollfd p[2] = {{lockstep_fd, POLLIN, 0}, {pty_fd, POLLIN, 0}};
         char *nl;
         ssize_t n;
+        /* Frames still queued (an ADVANCE ended while the UART's FIFO was full) settle now. */
+        lockstep_settle(uart_in);
         if (poll(p, 2, -1) < 0) {
             if (errno == EINTR) continue;
             perror("avr-emulator: lockstep: poll");
