@@ -77,13 +77,13 @@ class LockstepTime:
     def elapse(self, ms: float) -> None:
         self.run_to(self.now_ms() + ms)
 
-    def rebooted(self, clock) -> None:
-        """A fresh boot's clock (at 0) replaces the dead one's, now."""
+    def rebooted(self, clock, rx_dead: int | None = None) -> None:
+        """A fresh boot's clock (at 0) replaces the dead one's, now. ``rx_dead``: the link's
+        bytes read when the dead boot died, taken before the fresh one started (its BOOT may
+        already be read by now); the new boot's bytes follow them."""
         self.epoch_ms = self.now_ms()
         self.clock = clock
-        # Every byte of the dead boot was read before it died (run_to waits for them); the new
-        # boot's bytes follow them.
-        self.rx_base = self.link.rx_bytes
+        self.rx_base = self.link.rx_bytes if rx_dead is None else rx_dead
 
     def on_event(self, ev) -> None:
         pass
@@ -158,7 +158,7 @@ class WallClockTime:
     def elapse(self, ms: float) -> None:
         pass     # wall time passes by itself
 
-    def rebooted(self, clock=None) -> None:
+    def rebooted(self, clock=None, rx_dead: int | None = None) -> None:
         # The fresh firmware's clock starts about now; reconnected() re-syncs the rest from its
         # Status, a few ms of startup later.
         self.epoch_ms = self.now_ms()

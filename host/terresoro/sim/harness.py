@@ -237,9 +237,13 @@ class SimRig:
         self._pending_trace.extend(self._trace_records())
         now_ms = self.fw_now_ms()
         self._pending_trace.extend((now_ms, "L", (limb, "C")) for limb in range(4))
+        # Every byte of the dead boot has been read (run_to waits for them, commands for their
+        # replies): count from here, before the fresh boot writes its BOOT, which the reader may
+        # take before or after rebooted() runs.
+        rx_dead = self.link.rx_bytes
         trace = self.fw.reboot()
         # The fresh firmware's clock starts now: its time 0 is the reset's simulated time.
-        self.time.rebooted(getattr(self.fw, "clock", None))
+        self.time.rebooted(getattr(self.fw, "clock", None), rx_dead)
         self._tail = TraceTail(trace)
         self.resets_done += 1
 
