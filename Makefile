@@ -12,7 +12,7 @@ PYTEST := .venv/bin/pytest
 WORLD  ?= worlds/world1.yaml
 OUT    ?= out/run
 
-.PHONY: setup firmware firmware-avr firmware-test host-test test test-avr run clean
+.PHONY: setup firmware firmware-avr firmware-test host-test test test-avr test-realtime run clean
 
 setup:
 	@scripts/setup.sh
@@ -31,14 +31,20 @@ firmware-test: setup
 	@$(PIO) test -e native
 	@$(PIO) test -e native_sanitize
 
+# Tests marked realtime (paced by the wall clock, so machine load bends their figures) run in
+# test-realtime; the summary line of host-test counts them as deselected.
 host-test: firmware
-	@$(PYTEST) -q tests/host
+	@$(PYTEST) -q -m "not realtime" tests/host
 
 test: firmware-test firmware-avr host-test
 
 # The host-link tests on the emulated uno, paced to real time (about 2.5 min; not part of `make test`).
 test-avr: firmware-avr
 	@TERRESORO_TARGET=avr $(PYTEST) -q -rs tests/host/test_link_firmware.py tests/host/test_link_cli.py
+
+# The tests paced by the wall clock (the emulated uno at real time in the closed loop).
+test-realtime: firmware-avr
+	@$(PYTEST) -q -rs -m realtime tests/host
 
 run: firmware
 	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT)

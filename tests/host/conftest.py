@@ -34,6 +34,12 @@ AVR_SPEED = os.environ.get("TERRESORO_AVR_SPEED", "1")
 AVR_SPEED = AVR_SPEED if AVR_SPEED == "max" else float(AVR_SPEED)
 
 
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "realtime: paced by the wall clock, so load can bend it; `make test-realtime`"
+                   " runs these, `make test` deselects them (its summary line counts them)")
+
+
 @pytest.fixture(scope="session")
 def firmware_binary():
     try:

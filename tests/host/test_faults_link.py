@@ -21,7 +21,7 @@ import tty
 import pytest
 
 from terresoro import gaitlib
-from terresoro.link import FirmwareReset, RobotLink
+from terresoro.link import FirmwareReset, NativeFirmware, RobotLink
 from terresoro.link.frame import encode_frame
 from terresoro.link.messages import encode_command, pb
 from terresoro.link.runner import run_plan
@@ -189,41 +189,43 @@ def test_a_minute_of_random_bytes_while_a_plan_runs(firmware_binary, tmp_path):
     assert starts[:len(entered)] == entered   # the limb trace agrees with the events
 
 
-# 2000 ms of firmware time is 100 ms of wall time at --speed 20. (The host's keeper looks at
-# the watchdog setting only every 50 ms of wall time while no plan runs, so a watchdog shorter
-# than about 60 ms of wall time can fire before its first Ping: docs/robustness.md.)
+# On the lockstep clock (docs/simulator.md, "The clock") the firmware's time moves only when the
+# test moves it, so the watchdog's moment is asserted to the millisecond, whatever the machine's
+# load: docs/protocol.md, "Watchdog": STOPPED at t_last + watchdog_ms + 1.
 @pytest.mark.parametrize("watchdog_ms", [2000, 5000])
-def test_host_vanishes_mid_plan_watchdog_stops_within_its_setting(start_firmware, watchdog_ms):
-    speed = 20
-    fw = start_firmware(speed=speed)
-    with RobotLink.open(fw.port) as link:
-        link.configure(watchdog_ms=watchdog_ms)
-        plan_id = link.send_plan([("R", 200)])          # 1000 transitions: 450 s of firmware time
-        link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)
-        # The host goes silent: its watchdog keeper sees no watchdog to feed any more (a host
-        # that hangs; test_link_firmware kills one outright). One last command fixes the
-        # firmware time of the last frame the host sent; the link still listens.
-        link.info.watchdog_ms = 0
-        last = link.status()
-        assert last.run == pb.RUN_GAITS
-        stop, _ = link.wait_for(lambda e: e.kind == "STOPPED", timeout=watchdog_ms / speed / 1000 + 2)
-    assert stop.reason == "WATCHDOG" and stop.plan_id == plan_id
-    late = stop.time_ms - last.time_ms - watchdog_ms
-    print(f"watchdog {watchdog_ms} ms: STOPPED {late} ms after it ran out (firmware clock)")
-    # The firmware checks the watchdog on every loop pass (1 ms of wall time = `speed` ms of
-    # its clock here): the stop comes after the setting and at most a few passes later.
-    assert 0 < late <= 3 * speed, f"stopped {late} ms after the {watchdog_ms} ms watchdog ran out"
-    # The limbs were released at that moment: no limb is driven forward from the stop on, and
-    # each ends in coast (after its unspool pulse).
-    last = {}
-    for t, kind, args in fw.read_trace():
-        if kind == "L":
-            assert not (t >= stop.time_ms and args[1] == "F"), (t, args)
-            last[args[0]] = (t, args[1])
-    assert all(drive == "C" for _, drive in last.values()), last
-    assert max(t for t, _ in last.values()) <= stop.time_ms + 60   # unspool 50 ms, then coast
-    with RobotLink.open(fw.port) as link:
-        assert link.status().run == pb.RUN_IDLE
+def test_host_vanishes_mid_plan_watchdog_stops_at_its_moment(firmware_binary, tmp_path, watchdog_ms):
+    fw = NativeFirmware(firmware_binary, trace=tmp_path / "trace.txt", lockstep=True)
+    fw.start()
+    try:
+        with RobotLink.open(fw.port, first_seq=1) as link:
+            link.configure(watchdog_ms=watchdog_ms)
+            plan_id = link.send_plan([("R", 200)])          # 1000 transitions: 450 s of firmware time
+            fw.clock.advance(1000)
+            # The host goes silent: its watchdog keeper sees no watchdog to feed any more (a
+            # host that hangs; test_link_firmware kills one outright). One last command fixes the
+            # firmware time of the last frame the host sent; the link still listens.
+            link.info.watchdog_ms = 0
+            last = link.status()
+            assert last.run == pb.RUN_GAITS
+            fw.clock.advance(last.time_ms + watchdog_ms)          # the last moment it may run
+            assert link.status().run == pb.RUN_GAITS            # (a Status feeds it again, so:)
+            last = link.status()
+            fw.clock.advance(last.time_ms + watchdog_ms + 200)
+            stop, _ = link.wait_for(lambda e: e.kind == "STOPPED", timeout=5)
+            assert stop.reason == "WATCHDOG" and stop.plan_id == plan_id
+            assert stop.time_ms == last.time_ms + watchdog_ms + 1
+            assert link.status().run == pb.RUN_IDLE
+        # The limbs were released at that moment: no limb is driven forward from the stop on,
+        # and each ends in coast after its 50 ms unspool pulse.
+        ends = {}
+        for t, kind, args in fw.read_trace():
+            if kind == "L":
+                assert not (t >= stop.time_ms and args[1] == "F"), (t, args)
+                ends[args[0]] = (t, args[1])
+        assert all(drive == "C" for _, drive in ends.values()), ends
+        assert max(t for t, _ in ends.values()) <= stop.time_ms + 50
+    finally:
+        fw.stop()
 
 
 def test_firmware_reset_mid_plan_host_reconnects_and_replans(firmware_binary):

@@ -207,9 +207,11 @@ def test_a_resent_command_runs_once(link):
 
 
 def test_watchdog_is_fed_while_a_plan_runs(link):
-    link.configure(watchdog_ms=watchdog_ms_for(link, 0.1))   # 2000 ms at --speed 20
-    # T1 x 12 (36 transitions, 0.8 s) at --speed 20; at least 2 cycles (2.7 s) in real time.
-    cycles = max(2, round(0.8 / (len(STATES["T1"]) * wall_transition(link))))
+    # The keeper feeds on wall time (what it is for), so the watchdog is set in wall time, with
+    # room for a loaded machine's scheduling: 0.5 s (10 s of firmware time at --speed 20).
+    link.configure(watchdog_ms=watchdog_ms_for(link, 0.5))
+    # T1 for about 3 s of wall time (six watchdog periods); at least 2 cycles in real time.
+    cycles = max(2, round(3.0 / (len(STATES["T1"]) * wall_transition(link))))
     steps = [("T1", cycles)]
     plan_id = link.send_plan(steps)
     end, _ = link.wait_plan_end(plan_id, timeout=5 + 2 * link.plan_wall_time(steps))
@@ -231,7 +233,9 @@ HOST_SCRIPT = textwrap.dedent("""
 def test_host_killed_mid_plan_watchdog_stops_the_limbs(native_firmware, tmp_path):
     script = tmp_path / "host.py"
     script.write_text(HOST_SCRIPT)
-    wd_wall = 0.1                            # the watchdog in wall seconds: 2000 ms at --speed 20
+    # The watchdog in wall seconds (the host's keeper feeds on wall time), with room for a loaded
+    # machine: 0.5 s = 10 s of firmware time at --speed 20.
+    wd_wall = 0.5
     host = subprocess.Popen([sys.executable, str(script), native_firmware.port, str(wd_wall)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -248,7 +252,7 @@ def test_host_killed_mid_plan_watchdog_stops_the_limbs(native_firmware, tmp_path
     with RobotLink.open(native_firmware.port, timeout=1.0) as lk:
         status = lk.status()
     # R x 200 is 1000 transitions, 22 s of wall time at --speed 20, 450 s in real time: only the
-    # watchdog can have ended it.
+    # watchdog can have ended it (about 4 s after the start).
     assert status.run == pb.RUN_IDLE, "the plan of 200 cycles still runs after the host died"
     assert time.monotonic() - t_kill < 5
     assert last_limb_drives(native_firmware) == ["C"] * 4

@@ -63,10 +63,14 @@ def test_grabber_keeps_only_the_newest_frame(tmp_path):
     # A "camera" at 100 fps and a consumer that needs 50 ms per frame: it must skip, not lag.
     with LatestFrameGrabber(FolderSource(folder, fps=100.0, realtime=True)) as grab:
         got = []
-        while (item := grab.get(timeout=2.0)) is not None:
+        while True:
+            # Frames grabbed before asking: the one handed over is at least as new as the newest
+            # of them (a lower bound, so no race with the grabbing thread).
+            newest_before = grab.grabbed - 1
+            if (item := grab.get(timeout=2.0)) is None:
+                break
             got.append(item)
-            lag = grab.grabbed - 1 - item[0]
-            assert lag <= 1, "the consumer was handed an old frame"
+            assert item[0] >= newest_before, "the consumer was handed an old frame"
             time.sleep(0.05)
     idx = [i for i, _, _ in got]
     assert idx == sorted(idx) and len(set(idx)) == len(idx)       # newer each time, no repeats

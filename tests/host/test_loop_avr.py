@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from terresoro.link.native import parse_trace
 from terresoro.loop import session
 from terresoro.loop.runlog import WALL_TIME_FIELDS
@@ -22,6 +24,7 @@ TASK = ["--world", "worlds/world1.yaml", "--sim", "--avr", "--seed", "3", "--cam
         "--goal", "20", "68", "--quiet", "--no-report"]
 
 
+@pytest.mark.realtime   # its figures are the wall clock's: make test-realtime
 def test_short_task_reaches_the_goal_on_the_emulated_uno_paced_to_real_time(avr_files, tmp_path):
     out = tmp_path / "avr"
     opts = session.Options(world="worlds/world1.yaml", sim=True, seed=3, out=str(out),
