@@ -94,9 +94,13 @@ def _add_runner_args(p, what: str) -> None:
     g.add_argument("--sim", action="store_true",
                    help=f"run {what} on the simulated robot: the native firmware's limb trace replayed "
                         "into the simulator's truth model (true poses at rest; see --camera-track)")
-    g.add_argument("--port", help=f"run {what} on the real robot on this serial port (with --camera N): "
+    g.add_argument("--port", help=f"run {what} on the real robot on this serial port (with --camera SRC): "
                                   "tracked by the overhead camera")
-    p.add_argument("--camera", type=int, help="with --port: the overhead camera's index")
+    p.add_argument("--camera", metavar="SRC",
+                   help="with --port: the overhead camera: an index, a device path, a URL or a video file")
+    p.add_argument("--calibration", metavar="C.yaml",
+                   help="with --port: calibration file (`terresoro calibrate plane`); default: the "
+                        "camera is square over the arena at the world image's scale")
     p.add_argument("--camera-track", action="store_true",
                    help="with --sim: measure through the simulated overhead camera and the localizer, "
                         "cutting the pose track at the firmware's transition times (as on the robot)")
@@ -114,6 +118,8 @@ def _runner(args, seed: int):
     """(runner, what it runs on, close) for --model, --sim or --port; CommandError if none is given."""
     if args.truth and not args.sim:
         raise CommandError("--truth goes with --sim")
+    if (args.camera is not None or args.calibration) and not args.port:
+        raise CommandError("--camera and --calibration go with --port (the robot's overhead camera)")
     if args.camera_track and not args.sim:
         raise CommandError("--camera-track goes with --sim (a real robot is always camera-tracked)")
     if args.model:
@@ -122,7 +128,7 @@ def _runner(args, seed: int):
         return runner, f"{runner.describes} learned from {', '.join(args.model)} (seed {seed})", lambda: None
     if not (args.sim or args.port):
         raise CommandError("needs a runner: --model PRIMITIVES_CSV (the learned model), --sim (the simulated "
-                           "robot) or --port P --camera N (the robot)")
+                           "robot) or --port P --camera SRC (the robot)")
     if args.sim or args.port:
         try:
             from terresoro.gaitlib import DEFAULT_LIBRARY, load_library
@@ -159,20 +165,35 @@ def _runner(args, seed: int):
                 f"firmware's transition times")
     else:
         if args.camera is None:
-            raise CommandError("--port needs --camera N (the overhead camera's index)")
+            raise CommandError("--port needs --camera SRC (the overhead camera: index, device, URL or video file)")
         try:
             from terresoro.loop.hardware import HardwareRig
         except ImportError as exc:
             raise CommandError(f"the hardware rig is not available ({exc})") from None
-        rig = HardwareRig(args.port, args.camera, DEFAULT_LIBRARY, world)
-        what = (f"the robot on {args.port}, tracked by camera {args.camera} (world {world.name}); pose track "
+        rig = HardwareRig(args.port, args.camera, DEFAULT_LIBRARY, world,
+                          calibration=_calibration_of(args), calibration_name=args.calibration or "")
+        what = (f"the robot on {args.port}, tracked by {rig.camera_name} (world {world.name}); pose track "
                 f"cut at the firmware's transition times")
     try:
         rig.start()
     except (LinkError, RuntimeError, OSError) as exc:
         raise CommandError(f"cannot start the {'simulator' if args.sim else 'robot'}: {exc}") from None
-    runner = TrackedRunner(rig, Localizer(robot, rig.px_per_cm), describes=what)
+    localizer = (Localizer(robot, rig.to_world, rig.camera_model) if args.port
+                 else Localizer(robot, rig.px_per_cm))
+    runner = TrackedRunner(rig, localizer, describes=what)
     return runner, what, rig.close
+
+
+def _calibration_of(args):
+    if not args.calibration:
+        return None
+    from terresoro.localize.plane import CalibrationError, load_calibration
+    try:
+        cal = load_calibration(args.calibration)
+        cal.require_plane(args.calibration)
+    except CalibrationError as exc:
+        raise CommandError(str(exc)) from None
+    return cal
 
 
 def _world_and_robot(args):

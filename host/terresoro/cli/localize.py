@@ -17,7 +17,9 @@ def add_commands(sub):
     p = sub.add_parser("localize", help="robot poses from an overhead camera, a video or frames",
                        description="Track the robot's markers and write one pose per frame.")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--camera", type=int, metavar="N", help="camera index (live)")
+    src.add_argument("--camera", metavar="SRC",
+                     help="live camera: an index (0), a device (/dev/video0) or a URL (http://... MJPEG, "
+                          "rtsp://...); a video file is read frame by frame")
     src.add_argument("--video", metavar="F", help="video file")
     src.add_argument("--frames", metavar="DIR", help="folder of frames, read in file-name order")
     p.add_argument("--robot", metavar="R.yaml", help="robot file (default: robots/terresoro.yaml)")
@@ -127,6 +129,11 @@ def cmd_localize(args):
                 if item is None:
                     break
                 index, t_s, frame = item
+                if n == 0 and args.calibration and cal.image_size is not None \
+                        and tuple(cal.image_size) != (frame.shape[1], frame.shape[0]):
+                    raise CommandError(f"{args.calibration}: made for {cal.image_size[0]}x"
+                                       f"{cal.image_size[1]} frames, but the source gives "
+                                       f"{frame.shape[1]}x{frame.shape[0]}")
                 t0 = time.perf_counter()
                 try:
                     est = localizer.update(frame, t_s)

@@ -26,11 +26,14 @@ def _fault(text: str):
 def cmd_plan_and_send(args) -> int:
     from terresoro.loop import session
     if args.sim == (args.port is not None):
-        raise CommandError("give either --sim or --port P (with --camera N)")
+        raise CommandError("give either --sim or --port P (with --camera SRC)")
     if args.port is not None and args.camera is None:
-        raise CommandError("--port needs --camera N (the overhead camera's index)")
+        raise CommandError("--port needs --camera SRC (the overhead camera: index, device, URL or video file)")
+    if args.sim and (args.camera is not None or args.calibration is not None):
+        raise CommandError("--camera and --calibration are for the robot (--port); --sim renders its own camera")
     opts = session.Options(
-        world=args.world, sim=args.sim, port=args.port, camera=args.camera, gaits=args.gaits,
+        world=args.world, sim=args.sim, port=args.port, camera=args.camera,
+        calibration=args.calibration, gaits=args.gaits,
         robot=args.robot, seed=args.seed, goal=tuple(args.goal) if args.goal else None, out=args.out, speed=args.speed, fps=args.fps,
         camera_scale=args.camera_scale, primitives=args.primitives,
         replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
@@ -95,7 +98,13 @@ def add_commands(sub) -> None:
     p.add_argument("--world", required=True, help="world file (worlds/*.yaml)")
     p.add_argument("--sim", action="store_true", help="run against the simulator (native firmware + simulated robot + camera)")
     p.add_argument("--port", help="hardware: the robot's serial port, e.g. /dev/ttyACM0")
-    p.add_argument("--camera", type=int, help="hardware: the overhead camera's index (OpenCV)")
+    p.add_argument("--camera", metavar="SRC",
+                   help="hardware: the overhead camera: an index (0), a device (/dev/video0), a URL "
+                        "(http://... MJPEG, rtsp://...) or a video file")
+    p.add_argument("--calibration", metavar="C.yaml",
+                   help="hardware: calibration file (`terresoro calibrate plane`, optionally with the "
+                        "camera's intrinsics); default: the camera is square over the arena at the "
+                        "world image's scale")
     p.add_argument("--gaits", help="gait library to plan with (default: gaits/sim.json with --sim, "
                                    "gaits/reference.json on hardware)")
     p.add_argument("--goal", nargs=2, type=float, metavar=("X_CM", "Y_CM"),

@@ -1,4 +1,4 @@
-"""Frame sources (camera index, video file, folder of frames) and a capture thread that keeps only
+"""Frame sources (a camera: index, device, URL; a video file; a folder of frames) and a capture thread that keeps only
 the newest frame, so a slow consumer never falls behind a live camera.
 
 Every source yields ``(index, t_s, frame)``: the frame's number in the source, its time in seconds
@@ -7,11 +7,17 @@ given; folder: index / fps) and the BGR frame.
 """
 from __future__ import annotations
 
+import os
 import threading
 import time
 from pathlib import Path
 
-import cv2
+# OpenCV and FFmpeg print their own warnings when a source cannot be opened; the SourceError
+# says it in one line, naming the source.
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
+import cv2  # noqa: E402
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -80,38 +86,83 @@ class FolderSource(FrameSource):
         return i, i / self.fps, frame
 
 
-class VideoSource(FrameSource):
-    """A camera index (live) or a video file, through cv2.VideoCapture."""
+URL_SCHEMES = ("http://", "https://", "rtsp://", "rtsps://", "rtmp://", "udp://", "tcp://")
+OPEN_TIMEOUT_MS = 5000          # a network camera that does not answer within this is an error
+READ_TIMEOUT_MS = 5000
 
-    def __init__(self, camera: int | None = None, video=None, fps: float | None = None,
+
+def camera_kind(src) -> str:
+    """What a ``--camera SRC`` names: 'index' (0, 1 ...), 'device' (/dev/video0), 'url'
+    (MJPEG over HTTP, RTSP ...) or 'file' (a video file, read frame by frame)."""
+    text = str(src).strip()
+    if text.isdigit():
+        return "index"
+    if text.lower().startswith(URL_SCHEMES):
+        return "url"
+    if text.startswith("/dev/"):
+        return "device"
+    return "file"
+
+
+def describe_camera(src) -> str:
+    kind = camera_kind(src)
+    return {"index": f"camera {src}", "device": f"camera device {src}", "url": f"camera {src}",
+            "file": f"video file {src}"}[kind]
+
+
+class VideoSource(FrameSource):
+    """A camera (index, device path, URL: live) or a video file, through cv2.VideoCapture.
+
+    Live frames are stamped with the host's monotonic clock when grabbed, before decoding: the
+    frame time is the capture time, not the time a consumer got round to it."""
+
+    def __init__(self, camera=None, video=None, fps: float | None = None,
                  size: tuple[int, int] | None = None):
         if (camera is None) == (video is None):
-            raise SourceError("give exactly one of a camera index or a video file")
-        self.live = camera is not None
-        self.name = f"camera {camera}" if self.live else str(video)
-        if not self.live and not Path(video).is_file():
-            raise SourceError(f"{video}: no such video file")
-        self.cap = cv2.VideoCapture(int(camera) if self.live else str(video))
+            raise SourceError("give exactly one of a camera or a video file")
+        src = str(camera if camera is not None else video).strip()
+        kind = camera_kind(src) if camera is not None else "file"
+        self.kind = kind
+        self.live = kind != "file"
+        self.name = describe_camera(src) if camera is not None else f"video file {src}"
+        if kind == "file" and not Path(src).is_file():
+            what = "no such camera index, device, URL or video file" if camera is not None \
+                else "no such video file"
+            raise SourceError(f"{src}: {what}")
+        if kind == "device" and not Path(src).exists():
+            raise SourceError(f"{self.name}: no such device")
+        target = int(src) if kind == "index" else src
+        if kind == "url":
+            self.cap = cv2.VideoCapture(target, cv2.CAP_FFMPEG,
+                                        [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, OPEN_TIMEOUT_MS,
+                                         cv2.CAP_PROP_READ_TIMEOUT_MSEC, READ_TIMEOUT_MS])
+        else:
+            self.cap = cv2.VideoCapture(target)
         if not self.cap.isOpened():
+            self.cap.release()
             raise SourceError(f"{self.name}: cannot open")
-        if self.live:
+        if self.live and kind != "url":
             if size:
                 self.cap.set(cv2.CAP_PROP_FRAME_WIDTH, size[0])
                 self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, size[1])
             if fps:
                 self.cap.set(cv2.CAP_PROP_FPS, fps)
+            self.cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)   # where the backend allows: no backlog
         self.fps = fps
         self._i = 0
-        self._t0 = time.monotonic()
+        self.t0 = time.monotonic()     # frame times of a live source count from here
 
     def read(self):
-        ok, frame = self.cap.read()
-        if not ok:
+        if not self.cap.grab():
+            return None
+        t_grab = time.monotonic()
+        ok, frame = self.cap.retrieve()
+        if not ok or frame is None:
             return None
         i = self._i
         self._i += 1
         if self.live:
-            t = time.monotonic() - self._t0
+            t = t_grab - self.t0
         elif self.fps:
             t = i / self.fps
         else:
@@ -122,14 +173,27 @@ class VideoSource(FrameSource):
         self.cap.release()
 
 
-def open_source(camera: int | None = None, video=None, frames=None, fps: float | None = None,
+def open_camera(src, fps: float | None = None) -> FrameSource:
+    """The source a ``--camera SRC`` names (see camera_kind); SourceError names it."""
+    if src is None or not str(src).strip():
+        raise SourceError("--camera: empty source")
+    try:
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    except AttributeError:      # an OpenCV build without the logging module
+        pass
+    return VideoSource(camera=str(src), fps=fps)
+
+
+def open_source(camera=None, video=None, frames=None, fps: float | None = None,
                 realtime: bool = False) -> FrameSource:
     given = [v is not None for v in (camera, video, frames)]
     if sum(given) != 1:
-        raise SourceError("give exactly one of a camera index, a video file or a frames folder")
+        raise SourceError("give exactly one of a camera, a video file or a frames folder")
     if frames is not None:
         return FolderSource(frames, fps or 30.0, realtime=realtime)
-    return VideoSource(camera=camera, video=video, fps=fps)
+    if camera is not None:
+        return open_camera(camera, fps=fps)
+    return VideoSource(video=video, fps=fps)
 
 
 class LatestFrameGrabber:

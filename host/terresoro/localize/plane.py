@@ -114,6 +114,13 @@ class CameraModel:
 class Calibration:
     camera: CameraModel | None = None
     plane: PlaneMapping | None = None
+    image_size: tuple[int, int] | None = None   # (W, H) of the frames it was made for
+
+    def require_plane(self, path) -> PlaneMapping:
+        if self.plane is None:
+            raise CalibrationError(f"{path}: no 'plane' section (run `terresoro calibrate plane`):"
+                                   f" world centimetres need the floor plane's mapping")
+        return self.plane
 
 
 def _matrix(path, raw, key, shape):
@@ -166,10 +173,26 @@ def load_calibration(path) -> Calibration:
             cal.plane = ScaleMapping(float(p["px_per_cm"]), int(size[1]))
         else:
             raise CalibrationError(f"{path}: 'plane' needs 'homography_px_to_cm' or 'px_per_cm'")
+    sizes = {}
+    for section in ("camera", "plane"):
+        raw = (data.get(section) or {}).get("image_size") if isinstance(data.get(section), dict) else None
+        if raw is not None:
+            try:
+                w, h = (int(v) for v in raw)
+            except (TypeError, ValueError):
+                raise CalibrationError(f"{path}: '{section}.image_size' must be [W, H] in pixels") from None
+            if w <= 0 or h <= 0:
+                raise CalibrationError(f"{path}: '{section}.image_size' must be positive, got {raw}")
+            sizes[section] = (w, h)
+    if len(set(sizes.values())) > 1:
+        raise CalibrationError(f"{path}: camera.image_size {sizes['camera']} and plane.image_size "
+                               f"{sizes['plane']} differ")
+    cal.image_size = next(iter(sizes.values()), None)
     return cal
 
 
-def save_calibration(path, camera: CameraModel | None = None, homography=None, extra=None):
+def save_calibration(path, camera: CameraModel | None = None, homography=None, extra=None,
+                     image_size=None):
     data = {}
     if camera is not None:
         data["camera"] = {"matrix": np.asarray(camera.matrix).tolist(),
@@ -180,6 +203,9 @@ def save_calibration(path, camera: CameraModel | None = None, homography=None, e
             data["camera"]["rms_px"] = float(camera.rms_px)
     if homography is not None:
         data["plane"] = {"homography_px_to_cm": np.asarray(homography, dtype=float).tolist()}
+        size = image_size or (camera.image_size if camera is not None else None)
+        if size:
+            data["plane"]["image_size"] = [int(v) for v in size]
     if extra:
         data.update(extra)
     Path(path).write_text(yaml.safe_dump(data, sort_keys=False))

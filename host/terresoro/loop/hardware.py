@@ -1,13 +1,16 @@
-"""The real robot as a rig for the closed loop: a RobotLink on a serial port and a camera thread.
+"""The real robot as a rig for the closed loop: a RobotLink on a serial port and a camera.
 
-Frames and events share the host's monotonic clock (seconds since start). The capture thread
-keeps only the newest frame, so a slow loop skips frames rather than falling behind the robot.
-Not testable here beyond construction; it runs the same ClosedLoop as the simulator.
+The camera is any source ``--camera SRC`` names (an index, a device path, a URL, a video file;
+``terresoro.localize.capture``), read on its own thread that keeps only the newest frame, so a
+slow loop skips frames rather than falling behind the robot. Frames are stamped when grabbed,
+events when received, both on the host's monotonic clock (seconds since the camera opened).
+
+Where world centimetres come from: a calibration file (``calibrate plane`` homography, and the
+``calibrate camera`` intrinsics to undistort marker centroids), or with none the world image's
+own scale -- the camera is then taken to be square over the arena at the world image's size,
+and a camera whose frames have another size is refused.
 """
 from __future__ import annotations
-
-import threading
-import time
 
 from dataclasses import dataclass, field
 
@@ -15,6 +18,15 @@ import numpy as np
 
 from terresoro.link import RobotLink
 from terresoro.link.errors import FirmwareReset
+from terresoro.localize.capture import LatestFrameGrabber, SourceError, describe_camera, open_camera
+from terresoro.localize.plane import Calibration, ScaleMapping
+
+FIRST_FRAME_TIMEOUT_S = 5.0
+FRAME_TIMEOUT_S = 5.0
+
+
+class RigError(RuntimeError):
+    """The rig cannot start or go on (camera, calibration); the message says which and why."""
 
 
 @dataclass
@@ -28,46 +40,83 @@ class Frame:
     info: dict = field(default_factory=dict)
 
 
+def check_frame_size(frame_wh, calibration: Calibration | None, world, calibration_name="") -> None:
+    """Refuse a calibration (or, without one, a world image) made for other frames."""
+    w, h = frame_wh
+    if calibration is not None:
+        size = calibration.image_size
+        if size is not None and tuple(size) != (w, h):
+            raise RigError(f"{calibration_name or 'the calibration'}: made for {size[0]}x{size[1]} "
+                           f"frames, but the camera gives {w}x{h}")
+    elif (world.width_px, world.height_px) != (w, h):
+        raise RigError(f"the camera gives {w}x{h} frames but the world image is "
+                       f"{world.width_px}x{world.height_px} px: without --calibration the camera "
+                       f"must be square over the arena at the world image's scale (run `terresoro "
+                       f"calibrate plane` and give --calibration C.yaml)")
+
+
 class HardwareRig:
     kind = "hardware"
 
-    def __init__(self, port: str, camera: int, library, world, fps: float = 30.0):
-        self.port, self.camera_index, self.library, self.world = port, camera, library, world
+    def __init__(self, port: str, camera, library, world, calibration: Calibration | None = None,
+                 calibration_name: str = "", fps: float = 30.0):
+        self.port, self.camera_src, self.library, self.world = port, str(camera), library, world
+        self.camera_name = describe_camera(self.camera_src)
+        self.calibration = calibration
+        self.calibration_name = calibration_name
         self.fps = fps
-        self.px_per_cm = 1.0 / world.resolution_cm   # the camera is calibrated to the world image
+        self.px_per_cm = 1.0 / world.resolution_cm
+        if calibration is not None:
+            self.to_world = calibration.plane
+            self.camera_model = calibration.camera
+            self.px_per_cm = calibration.plane.px_per_cm
+        else:
+            self.to_world = ScaleMapping(self.px_per_cm, world.height_px)
+            self.camera_model = None
         self.speed = 1
         self.link = None
-        self._cap = None
-        self._latest = None
-        self._cond = threading.Condition()
-        self._stop = threading.Event()
+        self._grabber = None
+        self._first = None
         self._t0 = None
         self._events = []
 
     def start(self) -> None:
-        import cv2
         self.link = RobotLink.open(self.port, library=self.library)
-        self._cap = cv2.VideoCapture(self.camera_index)
-        if not self._cap.isOpened():
-            self.link.close()
-            raise RuntimeError(f"cannot open camera {self.camera_index}")
-        self._t0 = time.monotonic()
-        threading.Thread(target=self._capture, name="terresoro-capture", daemon=True).start()
+        try:
+            self._open_camera()
+        except BaseException:
+            self.close()          # the robot is stopped and the link closed, once
+            raise
 
-    def _capture(self) -> None:
-        while not self._stop.is_set():
-            ok, img = self._cap.read()
-            t = time.monotonic() - self._t0
-            with self._cond:
-                self._latest = (t, img) if ok else (t, None)
-                self._cond.notify_all()
+    def _open_camera(self) -> None:
+        try:
+            source = open_camera(self.camera_src, fps=self.fps)
+        except SourceError as exc:
+            raise RigError(str(exc)) from None
+        self._t0 = source.t0
+        self._grabber = LatestFrameGrabber(source)
+        first = self._get(FIRST_FRAME_TIMEOUT_S)
+        h, w = first[2].shape[:2]
+        check_frame_size((w, h), self.calibration, self.world, self.calibration_name)
+        self._first = first
+
+    def _get(self, timeout: float):
+        try:
+            item = self._grabber.get(timeout=timeout)
+        except SourceError as exc:
+            raise RigError(f"{self.camera_name}: {exc}") from None
+        if item is None:
+            raise RigError(f"{self.camera_name} delivers no frames (waited {timeout:g} s)")
+        if item[2] is None or item[2].ndim != 3:
+            raise RigError(f"{self.camera_name} delivers frames that are not colour images")
+        return item
 
     def next_frame(self) -> Frame:
-        with self._cond:
-            self._cond.wait_for(lambda: self._latest is not None, timeout=5.0)
-            if self._latest is None or self._latest[1] is None:
-                raise RuntimeError(f"camera {self.camera_index} delivers no frames")
-            (t, img), self._latest = self._latest, None
+        if self._first is not None:
+            item, self._first = self._first, None
+        else:
+            item = self._get(FRAME_TIMEOUT_S)
+        _, t, img = item
         return Frame(t, img)
 
     def events_until(self, t_s: float) -> list:
@@ -93,11 +142,15 @@ class HardwareRig:
         return info
 
     def close(self) -> None:
-        self._stop.set()
-        if self.link is not None:
+        """Stop the limbs and close the link and the camera; safe to call more than once."""
+        link, self.link = self.link, None
+        if link is not None:
             try:
-                self.link.stop()
+                link.stop()
+            except Exception:     # the link may be what failed; closing it is all that is left
+                pass
             finally:
-                self.link.close()
-        if self._cap is not None:
-            self._cap.release()
+                link.close()
+        grabber, self._grabber = self._grabber, None
+        if grabber is not None:
+            grabber.close()

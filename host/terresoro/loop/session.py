@@ -33,7 +33,8 @@ class Options:
     world: str
     sim: bool = True
     port: str | None = None
-    camera: int | None = None
+    camera: str | None = None           # hardware: --camera SRC (index, device, URL, video file)
+    calibration: str | None = None      # hardware: calibration file (plane homography, intrinsics)
     gaits: str | None = None
     robot: str | None = None
     seed: int = 0
@@ -92,6 +93,10 @@ def run(opts: Options) -> dict:
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
     rig = _make_rig(opts, world, library, robot)
+    localizer = None
+    if not opts.sim:
+        from terresoro.localize.localizer import Localizer
+        localizer = Localizer(robot, rig.to_world, rig.camera_model)
     log = RunLog(opts.out)
     progress = Progress(enabled=opts.progress)
     video = None
@@ -99,12 +104,13 @@ def run(opts: Options) -> dict:
         try:
             rig.start()
         except Exception as exc:   # firmware binary missing, port busy, handshake refused
-            raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot link'}: {exc}") from None
+            raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot'}: {exc}") from None
         if opts.video and opts.out:
             from .video import VideoWriter
             video = VideoWriter(Path(opts.out) / "video.mp4", rig.fps)
         loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
-                          planner=planner, on_frame=video.write if video else None)
+                          planner=planner, localizer=localizer,
+                          on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{'sim seed ' + str(opts.seed) + ', firmware x' + str(rig.speed) if opts.sim else 'port ' + str(opts.port)}")
         summary = loop.run()
@@ -164,5 +170,14 @@ def _make_rig(opts: Options, world, library, robot):
                       camera_scale=opts.camera_scale, primitives=opts.primitives,
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,
                       firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf)
+    from terresoro.localize.plane import CalibrationError, load_calibration
     from .hardware import HardwareRig
-    return HardwareRig(opts.port, opts.camera, library, world)
+    calibration = None
+    if opts.calibration:
+        try:
+            calibration = load_calibration(opts.calibration)
+            calibration.require_plane(opts.calibration)
+        except CalibrationError as exc:
+            raise SessionError(str(exc)) from None
+    return HardwareRig(opts.port, opts.camera, library, world, calibration=calibration,
+                       calibration_name=str(opts.calibration or ""), fps=opts.fps)
