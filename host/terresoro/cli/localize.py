@@ -47,7 +47,15 @@ def add_commands(sub):
     col.set_defaults(func=cmd_calibrate_colors)
 
     cam = csub.add_parser("camera", help="intrinsics and distortion from chessboard images")
-    cam.add_argument("--images", required=True, metavar="DIR", help="folder of chessboard images")
+    cam_src = cam.add_mutually_exclusive_group(required=True)
+    cam_src.add_argument("--images", metavar="DIR", help="folder of chessboard images")
+    cam_src.add_argument("--camera", metavar="SRC",
+                         help="grab the views from this camera while the board is moved round the "
+                              "arena (index, device, URL or video file)")
+    cam.add_argument("--views", type=int, default=10,
+                     help="with --camera: distinct board views to collect (default 10)")
+    cam.add_argument("--timeout", type=float, default=60.0,
+                     help="with --camera: give up collecting views after this many seconds")
     cam.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
     cam.add_argument("--square-mm", type=float, required=True, help="side of one square")
     cam.add_argument("--out", required=True, metavar="C.yaml")
@@ -58,6 +66,10 @@ def add_commands(sub):
                     help="pixel positions of the points (in the raw frame)")
     pl.add_argument("--world-points", required=True, nargs="+", metavar="X,Y",
                     help="their world positions in cm (x right, y up)")
+    pl_src = pl.add_mutually_exclusive_group()
+    pl_src.add_argument("--frame", metavar="F.png",
+                        help="a frame of the camera: its size is recorded (and checked against the points)")
+    pl_src.add_argument("--camera", metavar="SRC", help="as --frame, from one frame of this camera")
     pl.add_argument("--camera-calibration", metavar="C.yaml",
                     help="intrinsics: points are undistorted first, and the camera section is kept")
     pl.add_argument("--out", required=True, metavar="C.yaml")
@@ -195,6 +207,62 @@ def cmd_calibrate_colors(args):
     return 0
 
 
+def _grab_one(src):
+    """One frame of a camera (the newest, for a live one)."""
+    from terresoro.localize.capture import LatestFrameGrabber, SourceError, open_camera
+    try:
+        source = open_camera(src)
+        if not source.live:
+            item = source.read()
+            source.close()
+        else:
+            with LatestFrameGrabber(source) as grabber:
+                item = grabber.get(timeout=5.0)
+    except SourceError as exc:
+        raise CommandError(str(exc)) from None
+    if item is None:
+        raise CommandError(f"{src}: no frame came")
+    return item[2]
+
+
+def _board_views(src, inner, want: int, timeout_s: float):
+    """Frames of a live camera in which the board is found, each one differing from the ones
+    kept (some corner moved 20 px or more): the board was moved between them."""
+    from terresoro.localize.capture import LatestFrameGrabber, SourceError, open_camera
+    kept, corners_kept = [], []
+    try:
+        source = open_camera(src)
+        grabber = LatestFrameGrabber(source) if source.live else None
+        t_end = time.monotonic() + timeout_s
+        try:
+            while len(kept) < want and time.monotonic() < t_end:
+                item = grabber.get(timeout=5.0) if grabber else source.read()
+                if item is None:
+                    break
+                img = item[2]
+                grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+                found, corners = cv2.findChessboardCorners(grey, inner, flags=cv2.CALIB_CB_FAST_CHECK
+                                                           | cv2.CALIB_CB_ADAPTIVE_THRESH)
+                if not found:
+                    continue
+                c = corners.reshape(-1, 2)
+                if all(np.abs(c - k).max() >= 20.0 for k in corners_kept):
+                    kept.append((f"view{len(kept):02d}", img))
+                    corners_kept.append(c)
+        finally:
+            if grabber:
+                grabber.close()
+            else:
+                source.close()
+    except SourceError as exc:
+        raise CommandError(str(exc)) from None
+    if len(kept) < 3:
+        raise CommandError(f"{src}: the {inner[0]}x{inner[1]} board was seen in {len(kept)} distinct "
+                           f"views within {timeout_s:g} s; need at least 3 (move the board round the "
+                           f"arena, tilted; check --board: inner corners, cols x rows)")
+    return kept
+
+
 def cmd_calibrate_camera(args):
     from terresoro.localize.calibrate import camera_from_chessboards
     from terresoro.localize.capture import IMAGE_SUFFIXES
@@ -203,6 +271,9 @@ def cmd_calibrate_camera(args):
         cols, rows = (int(v) for v in args.board.lower().split("x"))
     except ValueError:
         raise CommandError(f"--board: '{args.board}' is not like 9x6") from None
+    if args.camera is not None:
+        images = _board_views(args.camera, (cols, rows), args.views, args.timeout)
+        return _calibrate_camera_from(images, (cols, rows), args, args.camera)
     folder = Path(args.images)
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if folder.is_dir() else []
     if not files:
@@ -213,10 +284,16 @@ def cmd_calibrate_camera(args):
         if img is None:
             raise CommandError(f"{f}: not a readable image")
         images.append((f.name, img))
+    return _calibrate_camera_from(images, (cols, rows), args, folder)
+
+
+def _calibrate_camera_from(images, inner, args, where):
+    from terresoro.localize.calibrate import camera_from_chessboards
+    from terresoro.localize.plane import save_calibration
     try:
-        cal = camera_from_chessboards(images, (cols, rows), args.square_mm)
+        cal = camera_from_chessboards(images, inner, args.square_mm)
     except ValueError as exc:
-        raise CommandError(f"{folder}: {exc}") from None
+        raise CommandError(f"{where}: {exc}") from None
     save_calibration(args.out, camera=cal.camera)
     k = cal.camera.matrix
     print(f"board found in {len(cal.used)} of {len(images)} images; reprojection RMS "
@@ -238,11 +315,28 @@ def cmd_calibrate_plane(args):
         if camera is None:
             raise CommandError(f"{args.camera_calibration}: no 'camera' section")
         img = camera.undistort_points(img)
+    size = None
+    if args.frame or args.camera:
+        if args.frame:
+            frame = cv2.imread(args.frame, cv2.IMREAD_COLOR)
+            if frame is None:
+                raise CommandError(f"{args.frame}: not a readable image")
+        else:
+            frame = _grab_one(args.camera)
+        size = (frame.shape[1], frame.shape[0])
+        if camera is not None and camera.image_size and tuple(camera.image_size) != size:
+            raise CommandError(f"{args.camera_calibration}: made for {camera.image_size[0]}x"
+                               f"{camera.image_size[1]} frames, but {args.frame or args.camera} gives "
+                               f"{size[0]}x{size[1]}")
+        raw = _pairs(args.image_points, "--image-points")
+        outside = [f"{u:g},{v:g}" for u, v in raw if not (0 <= u < size[0] and 0 <= v < size[1])]
+        if outside:
+            raise CommandError(f"--image-points {' '.join(outside)}: outside the {size[0]}x{size[1]} frame")
     try:
         h, rms = plane_from_points(img, world)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
-    save_calibration(args.out, camera=camera, homography=h)
+    save_calibration(args.out, camera=camera, homography=h, image_size=size)
     scale = 1.0 / math.sqrt(abs(np.linalg.det(h[:2, :2] / h[2, 2])))
     print(f"homography from {len(img)} points, fit RMS {rms:.3f} cm, about {scale:.3f} px/cm"
           f" -> {args.out}")
