@@ -27,6 +27,7 @@ DEFAULT_DISTORTION = (-0.12, 0.03, 0.0, 0.0, 0.0)   # k1 k2 p1 p2 k3: a mild bar
 DEFAULT_TILT_DEG = (-5.0, 9.0, 4.0)                   # roll, pitch, yaw of the camera
 DEFAULT_HEIGHT_CM = 180.0
 FIT_MARGIN = 0.94                                     # the arena fills this much of the frame
+MAP_STEP = 8                                          # px between exactly computed map points
 
 
 def _rot(axis: str, deg: float) -> np.ndarray:
@@ -75,7 +76,12 @@ class CameraView:
         self.dist = np.asarray(dist, dtype=float).ravel()
         self.size = (int(size[0]), int(size[1]))
         self._maps = None
-        self._rays = {}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CameraView":
+        """The camera as ``as_dict`` (and the twin's /camera) describes it."""
+        return cls(Mount(np.asarray(d["rotation"], float), np.asarray(d["centre_cm"], float)),
+                   d["matrix"], d["dist"], tuple(d["image_size"]))
 
     @classmethod
     def fitted(cls, world_size_cm, size=DEFAULT_SIZE, dist=DEFAULT_DISTORTION,
@@ -124,45 +130,43 @@ class CameraView:
         near = self.pixels_to_floor(grid + [1.0, 0.0])
         return float(1.0 / np.min(np.hypot(*(near - world).T)))
 
-    def rays(self, supersample: int = 1) -> np.ndarray:
-        """World-frame ray directions through every pixel (H*k, W*k, 3), k = supersample."""
-        if supersample not in self._rays:
-            w, h = self.size
-            k = supersample
-            u = (np.arange(w * k, dtype=np.float64) + 0.5) / k - 0.5
-            v = (np.arange(h * k, dtype=np.float64) + 0.5) / k - 0.5
-            uu, vv = np.meshgrid(u, v)
-            px = np.column_stack([uu.ravel(), vv.ravel()]).reshape(-1, 1, 2)
-            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-9)
-            norm = cv2.undistortPoints(px, self.matrix, self.dist, None, None, None, crit).reshape(-1, 2)
-            d = np.column_stack([norm, np.ones(len(norm))]) @ self.mount.rotation   # R^T d, row-wise
-            self._rays[k] = d.reshape(h * k, w * k, 3).astype(np.float32)
-        return self._rays[k]
-
-    def pixels_to_floor(self, px) -> np.ndarray:
+    def pixels_to_floor(self, px, allow_behind: bool = False) -> np.ndarray:
+        """Floor points (cm) seen at raw pixels; NaN for rays that miss the floor (if allowed)."""
         px = np.asarray(px, dtype=np.float64).reshape(-1, 1, 2)
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-9)
         norm = cv2.undistortPoints(px, self.matrix, self.dist, None, None, None, crit).reshape(-1, 2)
         d = np.column_stack([norm, np.ones(len(norm))]) @ self.mount.rotation
         c = self.mount.centre_cm
-        lam = -c[2] / d[:, 2]
-        return c[:2] + lam[:, None] * d[:, :2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = -c[2] / d[:, 2]
+        out = c[:2] + lam[:, None] * d[:, :2]
+        if allow_behind:
+            out[~(lam > 0)] = np.nan
+        return out
 
     # ---- the picture ----------------------------------------------------------------------
     def maps(self, ortho_px_per_cm: float, ortho_height_px: int):
-        """cv2.remap maps: camera pixel -> ortho pixel (computed once)."""
+        """cv2.remap maps: camera pixel -> ortho pixel (computed once).
+
+        The floor point of every MAP_STEP-th pixel is computed exactly and the maps are
+        interpolated between them: they are smooth (a homography and a lens polynomial), so
+        bilinear interpolation over a few pixels is off by far less than a pixel, and start-up
+        takes a fraction of the time of undistorting every pixel."""
         key = (float(ortho_px_per_cm), int(ortho_height_px))
         if self._maps is None or self._maps[0] != key:
-            d = self.rays().astype(np.float64)
-            c = self.mount.centre_cm
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lam = -c[2] / d[..., 2]
-            x = c[0] + lam * d[..., 0]
-            y = c[1] + lam * d[..., 1]
-            behind = ~(lam > 0)
-            mx = (x * ortho_px_per_cm - 0.5).astype(np.float32)
-            my = (ortho_height_px - 0.5 - y * ortho_px_per_cm).astype(np.float32)
-            mx[behind], my[behind] = -1e6, -1e6
+            w, h = self.size
+            step = MAP_STEP
+            us = np.append(np.arange(0, w - 1, step, dtype=np.float64), w - 1)
+            vs = np.append(np.arange(0, h - 1, step, dtype=np.float64), h - 1)
+            uu, vv = np.meshgrid(us, vs)
+            floor = self.pixels_to_floor(np.column_stack([uu.ravel(), vv.ravel()]), allow_behind=True)
+            gx = (floor[:, 0] * ortho_px_per_cm - 0.5).reshape(uu.shape)
+            gy = (ortho_height_px - 0.5 - floor[:, 1] * ortho_px_per_cm).reshape(uu.shape)
+            full_u, full_v = np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)
+            mx = _bilinear(us, vs, gx, full_u, full_v).astype(np.float32)
+            my = _bilinear(us, vs, gy, full_u, full_v).astype(np.float32)
+            bad = ~np.isfinite(mx) | ~np.isfinite(my)
+            mx[bad], my[bad] = -1e6, -1e6
             m1, m2 = cv2.convertMaps(mx, my, cv2.CV_16SC2)
             self._maps = (key, m1, m2)
         return self._maps[1], self._maps[2]
@@ -176,3 +180,16 @@ class CameraView:
         return {"image_size": list(self.size), "matrix": self.matrix.tolist(),
                 "dist": self.dist.tolist(), "homography_px_to_cm": self.homography_px_to_cm().tolist(),
                 "centre_cm": self.mount.centre_cm.tolist(), "rotation": self.mount.rotation.tolist()}
+
+
+def _bilinear(xs, ys, grid, x, y):
+    """Bilinear interpolation of grid (len(ys), len(xs)) at the points of the mesh x by y."""
+    ix = np.clip(np.searchsorted(xs, x, side="right") - 1, 0, len(xs) - 2)
+    iy = np.clip(np.searchsorted(ys, y, side="right") - 1, 0, len(ys) - 2)
+    fx = ((x - xs[ix]) / (xs[ix + 1] - xs[ix]))[None, :]
+    fy = ((y - ys[iy]) / (ys[iy + 1] - ys[iy]))[:, None]
+    g00 = grid[np.ix_(iy, ix)]
+    g01 = grid[np.ix_(iy, ix + 1)]
+    g10 = grid[np.ix_(iy + 1, ix)]
+    g11 = grid[np.ix_(iy + 1, ix + 1)]
+    return (g00 * (1 - fx) + g01 * fx) * (1 - fy) + (g10 * (1 - fx) + g11 * fx) * fy

@@ -171,7 +171,7 @@ class Twin:
             self.marks.draw(ortho, self.ortho)
         image = ortho if self.view is None else self.view.view(ortho, self.ortho_px_per_cm)
         if self.show == "chessboard":
-            image = self.chessboard.draw(image, self._camera_for_targets(), t_capture - self._t0)
+            image = self.chessboard.draw(image, self.view, t_capture - self._t0)
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         collided = bool(self.collisions.hits(self.robot.pose_at(fw_ms), state))
         self.collision_frames += int(collided)
@@ -179,9 +179,6 @@ class Twin:
         self.truth.append({"frame": self.frames_rendered, "t_capture": t_capture, "fw_ms": fw_ms,
                            "pose": list(pose), "state": int(state), "collided": collided})
         self.frames.publish(jpeg.tobytes())
-
-    def _camera_for_targets(self):
-        return self.view
 
     # ---- what the twin tells about itself (not on the hardware path) -----------------------
     def camera_truth(self) -> dict:
@@ -213,9 +210,15 @@ class Twin:
         target = q.get("target", "none")
         if target not in ("none", "marks", "chessboard"):
             return self._json({"error": f"target must be none, marks or chessboard, got {target!r}"}, 400)
+        if target == "chessboard" and self.view is None:
+            return self._json({"error": "the square camera is an ideal orthographic view: it needs "
+                                        "no camera calibration and cannot show a chessboard"}, 400)
+        n = self.frames.number
         self.show = target
         if target == "chessboard":
             self.chessboard.restart(time.monotonic() - self._t0)
+        # Answer once a frame begun after the change is out: the next frame anyone gets shows it.
+        self.frames.wait_newer(n + 1, timeout=3.0)
         return self._json({"show": target})
 
     def _h_marks(self, q):
