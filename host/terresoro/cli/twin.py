@@ -53,7 +53,8 @@ def cmd_twin(args) -> int:
         twin = Twin(world, robot, library.transition_ms, seed=args.seed, avr=args.avr, elf=args.elf,
                     camera=args.camera_pose, distortion=dist, size=_size(args.camera_size),
                     fps=args.fps, http_port=args.http_port, start_pose=start, show=args.show,
-                    primitives=args.primitives, trace_path=args.trace)
+                    primitives=args.primitives, trace_path=args.trace,
+                    stamp_frames=args.stamp_frames)
         port, url = twin.start()
     except (FirmwareNotFound, LinkError, OSError, ValueError) as exc:
         raise CommandError(f"cannot start the twin: {exc}") from None
@@ -99,4 +100,6 @@ def add_commands(sub) -> None:
     p.add_argument("--robot", help="robot file (default robots/terresoro.yaml)")
     p.add_argument("--primitives", action="append", help="primitives CSV of the truth model")
     p.add_argument("--trace", help="keep the firmware's limb trace in this file")
+    p.add_argument("--stamp-frames", action="store_true",
+                   help="draw each frame's number in its top-left corner (bench/twin_latency.py reads it)")
     p.set_defaults(func=cmd_twin)

@@ -222,3 +222,26 @@ def make_mapping(to_world, image_height: int | None = None) -> PlaneMapping:
             raise ValueError(f"px per cm must be positive, got {to_world}")
         return ScaleMapping(float(to_world), int(image_height))
     return HomographyMapping(to_world)
+
+
+def sample_grid(width: int, height: int, step: int):
+    """Every ``step``-th pixel coordinate along each axis, the last pixel included:
+    (us, vs), for maps computed exactly there and interpolated in between (interpolate_grid)."""
+    us = np.append(np.arange(0, width - 1, step, dtype=np.float64), width - 1)
+    vs = np.append(np.arange(0, height - 1, step, dtype=np.float64), height - 1)
+    return us, vs
+
+
+def interpolate_grid(us, vs, grid, width: int, height: int) -> np.ndarray:
+    """Bilinear interpolation of ``grid`` (len(vs), len(us)), given at the pixels of
+    sample_grid, at every pixel of a width x height image. For smooth maps (a homography, a lens
+    polynomial) this is off by far less than a pixel at a fraction of the exact cost."""
+    x = np.arange(width, dtype=np.float64)
+    y = np.arange(height, dtype=np.float64)
+    ix = np.clip(np.searchsorted(us, x, side="right") - 1, 0, len(us) - 2)
+    iy = np.clip(np.searchsorted(vs, y, side="right") - 1, 0, len(vs) - 2)
+    fx = ((x - us[ix]) / (us[ix + 1] - us[ix]))[None, :]
+    fy = ((y - vs[iy]) / (vs[iy + 1] - vs[iy]))[:, None]
+    g00, g01 = grid[np.ix_(iy, ix)], grid[np.ix_(iy, ix + 1)]
+    g10, g11 = grid[np.ix_(iy + 1, ix)], grid[np.ix_(iy + 1, ix + 1)]
+    return (g00 * (1 - fx) + g01 * fx) * (1 - fy) + (g10 * (1 - fx) + g11 * fx) * fy

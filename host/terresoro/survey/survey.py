@@ -12,7 +12,8 @@ calibration, segment the obstacles and the target by colour, find the robot.
    (the green cross). A closing of ``close_cm`` bridges the tether where it lies across an
    obstacle, an opening removes speckle, and regions under ``min_area_cm2`` are dropped.
 4. **Goal** = centroid of the largest target region; **start** = the robot's pose from the
-   localizer on the first frame (the averaged one would smear the markers if it moved).
+   localizer on the averaged frame (the robot stands still for a survey: less noise), else on
+   the first single frame where it is found (if it moved, the mean smears the markers).
 
 Unseen pixels are written as obstacles: the robot must stay where the camera sees it.
 """
@@ -26,6 +27,8 @@ import cv2
 import numpy as np
 import yaml
 
+from terresoro.localize.plane import interpolate_grid, sample_grid
+
 # OpenCV HSV (H 0..179). Pink paper: hue about 160-175, so the range wraps round red (0..5)
 # but stays clear of the robot's orange silicone (hue about 12) and the blue markers.
 DEFAULT_OBSTACLE_HSV = ((150, 60, 70), (5, 255, 255))
@@ -33,6 +36,7 @@ DEFAULT_TARGET_HSV = ((40, 80, 50), (85, 255, 255))
 DEFAULT_RESOLUTION_CM = 0.106314       # the paper's 1.06314 mm per pixel
 CLOSE_CM = 1.0
 MIN_AREA_CM2 = 1.0
+MAP_STEP = 8
 
 
 class SurveyError(ValueError):
@@ -121,14 +125,17 @@ def rectify(frame, calibration, size_cm, resolution_cm: float):
     """(rectified BGR, seen mask) of the world rectangle [0, W] x [0, H] cm."""
     w_px = int(math.ceil(size_cm[0] / resolution_cm - 1e-6))   # 1e-6: a whole number of pixels
     h_px = int(math.ceil(size_cm[1] / resolution_cm - 1e-6))   # stays whole despite rounding
-    u, v = np.meshgrid(np.arange(w_px, dtype=np.float64), np.arange(h_px, dtype=np.float64))
+    # The map is exact every MAP_STEP world pixels and interpolated in between (smooth: a
+    # homography and a lens polynomial).
+    us, vs = sample_grid(w_px, h_px, MAP_STEP)
+    u, v = np.meshgrid(us, vs)
     x = (u + 0.5) * resolution_cm
     y = (h_px - v - 0.5) * resolution_cm
     px = calibration.plane.to_pixels(np.column_stack([x.ravel(), y.ravel()]))
     if calibration.camera is not None:
         px = calibration.camera.distort_points(px)
-    mx = px[:, 0].reshape(h_px, w_px).astype(np.float32)
-    my = px[:, 1].reshape(h_px, w_px).astype(np.float32)
+    mx = interpolate_grid(us, vs, px[:, 0].reshape(u.shape), w_px, h_px).astype(np.float32)
+    my = interpolate_grid(us, vs, px[:, 1].reshape(u.shape), w_px, h_px).astype(np.float32)
     fh, fw = frame.shape[:2]
     seen = (mx >= 0) & (mx <= fw - 1) & (my >= 0) & (my <= fh - 1)
     out = cv2.remap(frame, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
@@ -184,7 +191,7 @@ def survey_frames(frames, calibration, robot=None, colours: Colours = Colours(),
     gx = float((uu.mean() + 0.5) * resolution_cm)
     gy = float((h - vv.mean() - 0.5) * resolution_cm)
     if start is None:
-        start = _find_robot(frames, calibration, robot)
+        start = _find_robot([mean] + frames, calibration, robot)
     s = Survey(rect, seen, obstacles, target, resolution_cm, (gx, gy), tuple(float(v) for v in start))
     s.info = {"frames": len(frames), "frame_size": [fw, fh], "size_cm": [float(size_cm[0]), float(size_cm[1])],
               "obstacle_cm2": float(obstacles.sum() * resolution_cm ** 2),
@@ -197,10 +204,10 @@ def survey_frames(frames, calibration, robot=None, colours: Colours = Colours(),
 def _find_robot(frames, calibration, robot):
     from terresoro.localize.localizer import Localizer
     from terresoro.localize.robot import load_robot
-    loc = Localizer(robot or load_robot(), calibration.plane, calibration.camera)
-    for k, frame in enumerate(frames):
-        est = loc.update(frame, k / 30.0)
+    for frame in frames:
+        # A fresh localizer each time: every frame is searched whole, from nothing.
+        est = Localizer(robot or load_robot(), calibration.plane, calibration.camera).update(frame, 0.0)
         if est.ok:
             return est.pose
-    raise SurveyError(f"the robot was not found in {len(frames)} frames (its markers: check the "
+    raise SurveyError(f"the robot was not found in {len(frames) - 1} frames nor in their mean (its markers: check the "
                       f"robot file's marker_hsv, or give the start pose with --start X,Y,THETA)")

@@ -79,7 +79,7 @@ class TwinBoard:
     def _relay(self) -> None:
         from_host, from_board = FrameSplitter(), FrameSplitter()
         starting = True          # the next host byte starts a frame
-        t_first = None
+        starts: deque = deque()  # first-byte times of the frames begun and not yet complete
         while not self._stop.is_set():
             try:
                 ready, _, _ = select.select([self._master, self._board], [], [], 0.1)
@@ -93,13 +93,14 @@ class TwinBoard:
                     data = b""
                 if data:
                     _write_all(self._board, data)
-                    # The time of a frame's first byte: a frame begins after each delimiter.
-                    for i, b in enumerate(data):
+                    for b in data:      # a frame begins with the first byte after a delimiter
                         if starting and b != 0:
-                            t_first, starting = now, False
-                        if b == 0:
+                            starts.append(now)
+                            starting = False
+                        elif b == 0:
                             starting = True
                     for item in from_host.feed(data):
+                        t_first = starts.popleft() if starts else now
                         self.commands.append((t_first, _command_kind(item)))
             if self._board in ready:
                 try:

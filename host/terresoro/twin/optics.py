@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from terresoro.localize.plane import interpolate_grid, sample_grid
+
 DEFAULT_SIZE = (1920, 1080)
 DEFAULT_DISTORTION = (-0.12, 0.03, 0.0, 0.0, 0.0)   # k1 k2 p1 p2 k3: a mild barrel, like a webcam
 # The default mount: not square over the arena, so a calibration is needed.
@@ -155,16 +157,13 @@ class CameraView:
         key = (float(ortho_px_per_cm), int(ortho_height_px))
         if self._maps is None or self._maps[0] != key:
             w, h = self.size
-            step = MAP_STEP
-            us = np.append(np.arange(0, w - 1, step, dtype=np.float64), w - 1)
-            vs = np.append(np.arange(0, h - 1, step, dtype=np.float64), h - 1)
+            us, vs = sample_grid(w, h, MAP_STEP)
             uu, vv = np.meshgrid(us, vs)
             floor = self.pixels_to_floor(np.column_stack([uu.ravel(), vv.ravel()]), allow_behind=True)
             gx = (floor[:, 0] * ortho_px_per_cm - 0.5).reshape(uu.shape)
             gy = (ortho_height_px - 0.5 - floor[:, 1] * ortho_px_per_cm).reshape(uu.shape)
-            full_u, full_v = np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)
-            mx = _bilinear(us, vs, gx, full_u, full_v).astype(np.float32)
-            my = _bilinear(us, vs, gy, full_u, full_v).astype(np.float32)
+            mx = interpolate_grid(us, vs, gx, w, h).astype(np.float32)
+            my = interpolate_grid(us, vs, gy, w, h).astype(np.float32)
             bad = ~np.isfinite(mx) | ~np.isfinite(my)
             mx[bad], my[bad] = -1e6, -1e6
             m1, m2 = cv2.convertMaps(mx, my, cv2.CV_16SC2)
@@ -181,15 +180,3 @@ class CameraView:
                 "dist": self.dist.tolist(), "homography_px_to_cm": self.homography_px_to_cm().tolist(),
                 "centre_cm": self.mount.centre_cm.tolist(), "rotation": self.mount.rotation.tolist()}
 
-
-def _bilinear(xs, ys, grid, x, y):
-    """Bilinear interpolation of grid (len(ys), len(xs)) at the points of the mesh x by y."""
-    ix = np.clip(np.searchsorted(xs, x, side="right") - 1, 0, len(xs) - 2)
-    iy = np.clip(np.searchsorted(ys, y, side="right") - 1, 0, len(ys) - 2)
-    fx = ((x - xs[ix]) / (xs[ix + 1] - xs[ix]))[None, :]
-    fy = ((y - ys[iy]) / (ys[iy + 1] - ys[iy]))[:, None]
-    g00 = grid[np.ix_(iy, ix)]
-    g01 = grid[np.ix_(iy, ix + 1)]
-    g10 = grid[np.ix_(iy + 1, ix)]
-    g11 = grid[np.ix_(iy + 1, ix + 1)]
-    return (g00 * (1 - fx) + g01 * fx) * (1 - fy) + (g10 * (1 - fx) + g11 * fx) * fy

@@ -43,8 +43,9 @@ from .stream import FrameBoard, MjpegServer
 from .targets import Chessboard, ReferenceMarks
 
 CLOCK_WINDOW_S = 3.0
-TRUTH_FRAMES_KEPT = 900          # 30 s at 30 fps
+TRUTH_FRAMES_KEPT = 3000         # 100 s at 30 fps
 JPEG_QUALITY = 90
+ORTHO_OVERSAMPLE = 1.3
 
 
 class FirmwareClock:
@@ -71,7 +72,7 @@ class Twin:
                  avr: bool = False, elf=None, binary=None, camera: str = "oblique",
                  distortion=DEFAULT_DISTORTION, size=DEFAULT_SIZE, fps: float = 30.0,
                  http_port: int = 0, start_pose=None, primitives=None, motion_noise: float = 1.0,
-                 trace_path=None, show: str = "none"):
+                 trace_path=None, show: str = "none", stamp_frames: bool = False):
         if camera not in ("oblique", "square"):
             raise ValueError(f"camera pose must be 'oblique' or 'square', got {camera!r}")
         self.world, self.robot_def = world, robot
@@ -80,9 +81,15 @@ class Twin:
         ss = np.random.SeedSequence(self.seed)           # as SimRig: the same streams per seed
         truth_seed, cam_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
         self.truth_model = TruthModel(primitives, seed=truth_seed, noise=motion_noise)
-        self.ortho, self.ortho_px_per_cm = make_camera(world, robot, cam_seed, 1.0)
         self.square = camera == "square"
         self.view = None if self.square else CameraView.fitted(world.size_cm, size, distortion)
+        # The floor is painted at the world image's scale, or less when the camera sees it at
+        # less (ORTHO_OVERSAMPLE times the camera's finest floor scale): painting is most of a
+        # frame's cost.
+        scale = 1.0
+        if self.view is not None:
+            scale = min(1.0, ORTHO_OVERSAMPLE * self.view.floor_scale_px_per_cm() * world.resolution_cm)
+        self.ortho, self.ortho_px_per_cm = make_camera(world, robot, cam_seed, scale)
         self.start_pose = tuple(start_pose if start_pose is not None else world.start)
         self.robot = SimRobot(self.truth_model, self.start_pose, transition_ms=library_transition_ms)
         self.collisions = CollisionChecker(world, robot.body)
@@ -94,10 +101,12 @@ class Twin:
         self.frames = FrameBoard()
         self.server = MjpegServer(self.frames, http_port, handlers={
             "/truth": self._h_truth, "/show": self._h_show, "/marks": self._h_marks,
-            "/camera": self._h_camera, "/commands": self._h_commands})
+            "/camera": self._h_camera, "/commands": self._h_commands, "/stats": self._h_stats,
+            "/transitions": self._h_transitions})
         self.marks = ReferenceMarks.for_world(world.size_cm)
         self.chessboard = Chessboard()
         self.show = show
+        self.stamp_frames = bool(stamp_frames)   # the frame number drawn in a corner (for bench/)
         self.truth: deque = deque(maxlen=TRUTH_FRAMES_KEPT)
         self.clock = None
         self._tail = None
@@ -108,6 +117,8 @@ class Twin:
         self.frames_rendered = 0
         self.frames_late = 0
         self.collision_frames = 0
+        self.collisions_count = 0
+        self._in_collision = False
 
     # ---- start and stop -------------------------------------------------------------------
     def start(self) -> tuple[str, str]:
@@ -172,9 +183,13 @@ class Twin:
         image = ortho if self.view is None else self.view.view(ortho, self.ortho_px_per_cm)
         if self.show == "chessboard":
             image = self.chessboard.draw(image, self.view, t_capture - self._t0)
+        if self.stamp_frames:
+            image = draw_stamp(image, self.frames_rendered + 1)
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         collided = bool(self.collisions.hits(self.robot.pose_at(fw_ms), state))
         self.collision_frames += int(collided)
+        self.collisions_count += int(collided and not self._in_collision)
+        self._in_collision = collided
         self.frames_rendered += 1
         self.truth.append({"frame": self.frames_rendered, "t_capture": t_capture, "fw_ms": fw_ms,
                            "pose": list(pose), "state": int(state), "collided": collided})
@@ -226,9 +241,46 @@ class Twin:
                            "image_px": self.project(self.marks.world_cm).tolist(),
                            "radius_cm": self.marks.radius_cm})
 
+    def _h_stats(self, q):
+        return self._json({"frames": self.frames_rendered, "frames_late": self.frames_late,
+                           "collisions": self.collisions_count, "collision_frames": self.collision_frames,
+                           "transitions": self.robot.completed, "clock_samples": self.clock.samples,
+                           "firmware": self.board.firmware,
+                           "seconds": time.monotonic() - self._t0})
+
+    def _h_transitions(self, q):
+        """Every state change of the limb outputs: host time (the firmware time through the
+        clock tie), firmware ms, from and to state."""
+        off = self.clock.offset_s
+        return self._json([[off + tr.t0_ms / 1000.0, tr.t0_ms, tr.from_state, tr.to_state]
+                           for tr in list(self.robot.history)])
+
     def _h_camera(self, q):
         return self._json(self.camera_truth())
 
     def _h_commands(self, q):
         since = float(q.get("since", 0.0))
         return self._json([[t, kind] for t, kind in list(self.board.commands) if t >= since])
+
+
+STAMP_BITS = 20
+STAMP_BLOCK_PX = 8
+
+
+def draw_stamp(image, number: int):
+    """The frame number as STAMP_BITS black/white blocks along the top-left edge (JPEG keeps
+    8 x 8 blocks of one colour intact), most significant bit first."""
+    image = image.copy()
+    b = STAMP_BLOCK_PX
+    for i in range(STAMP_BITS):
+        bit = (number >> (STAMP_BITS - 1 - i)) & 1
+        image[0:b, i * b:(i + 1) * b] = 255 if bit else 0
+    return image
+
+
+def read_stamp(image) -> int:
+    b = STAMP_BLOCK_PX
+    n = 0
+    for i in range(STAMP_BITS):
+        n = (n << 1) | int(image[1:b - 1, i * b + 1:(i + 1) * b - 1].mean() > 127)
+    return n
