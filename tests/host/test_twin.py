@@ -46,11 +46,8 @@ def _frame(url):
     return cv2.imdecode(np.frombuffer(_get(url, "frame.jpg"), np.uint8), cv2.IMREAD_COLOR)
 
 
-@pytest.fixture(scope="module")
-def twin(firmware_binary):
-    # 1280x720: a cheaper camera than the default 1080p for a machine shared with other jobs.
-    proc = subprocess.Popen([*CLI, "twin", "--world", str(WORLD), "--seed", "3",
-                             "--camera-size", "1280x720"], cwd=REPO,
+def _start_twin(*extra):
+    proc = subprocess.Popen([*CLI, "twin", "--world", str(WORLD), *extra], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines = {}
     t_end = time.monotonic() + 60
@@ -63,12 +60,41 @@ def twin(firmware_binary):
     if set(lines) != {"PORT", "CAMERA"}:
         proc.kill()
         pytest.fail(f"the twin did not announce PORT and CAMERA: {lines}; stderr {proc.stderr.read()}")
-    yield {"port": lines["PORT"], "url": lines["CAMERA"], "proc": proc}
-    proc.send_signal(signal.SIGINT)
+    return {"port": lines["PORT"], "url": lines["CAMERA"], "proc": proc}
+
+
+def _stop_twin(t):
+    t["proc"].send_signal(signal.SIGINT)
     try:
-        proc.wait(timeout=10)
+        t["proc"].wait(timeout=10)
     except subprocess.TimeoutExpired:
-        proc.kill()
+        t["proc"].kill()
+
+
+@pytest.fixture(scope="module")
+def twin(firmware_binary):
+    # 1280x720: a cheaper camera than the default 1080p for a machine shared with other jobs.
+    t = _start_twin("--seed", "3", "--camera-size", "1280x720")
+    yield t
+    _stop_twin(t)
+
+
+def test_the_square_twin_needs_no_calibration(firmware_binary, tmp_path):
+    t = _start_twin("--camera-pose", "square", "--fps", "10")
+    try:
+        r = _cli("info", "--port", t["port"])
+        assert r.returncode == 0 and "library hash" in r.stdout, r.stdout + r.stderr
+        world = load_world(WORLD)
+        out = tmp_path / "p.csv"
+        r = _cli("localize", "--camera", t["url"], "--px-per-cm", 1 / world.resolution_cm,
+                 "--out", out, "--max-frames", "5")
+        assert r.returncode == 0, r.stderr
+        rows = [row for row in csv.DictReader(out.open()) if row["x_cm"]]
+        assert rows and all(math.hypot(float(r_["x_cm"]) - world.start[0],
+                                       float(r_["y_cm"]) - world.start[1]) < 0.3 for r_ in rows)
+        assert json.loads(_get(t["url"], "camera"))["image_size"] == [world.width_px, world.height_px]
+    finally:
+        _stop_twin(t)
 
 
 def _find_marks(image, expected_px):

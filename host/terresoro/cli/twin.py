@@ -41,8 +41,12 @@ def cmd_twin(args) -> int:
         library = load_library(DEFAULT_LIBRARY)
     except (WorldError, RobotFileError, GaitLibraryError) as exc:
         raise CommandError(str(exc)) from None
-    if args.camera_pose not in ("oblique", "square"):
-        raise CommandError(f"--camera-pose must be oblique or square, got {args.camera_pose!r}")
+    pose = args.camera_pose
+    if pose not in ("oblique", "square"):
+        pose = _floats(pose, 4, "--camera-pose (oblique, square or HEIGHT_CM,ROLL,PITCH,YAW)")
+        if not pose[0] > 0 or any(abs(a) >= 60 for a in pose[1:]):
+            raise CommandError(f"--camera-pose {args.camera_pose}: the height must be positive and "
+                               f"each angle within +-60 deg of looking straight down")
     if args.camera_pose == "square" and args.distortion is not None:
         raise CommandError("--distortion goes with --camera-pose oblique (the square camera is ideal)")
     dist = DEFAULT_DISTORTION if args.distortion is None else _floats(args.distortion, 5, "--distortion")
@@ -51,7 +55,7 @@ def cmd_twin(args) -> int:
     start = _floats(args.start, 3, "--start") if args.start else None
     try:
         twin = Twin(world, robot, library.transition_ms, seed=args.seed, avr=args.avr, elf=args.elf,
-                    camera=args.camera_pose, distortion=dist, size=_size(args.camera_size),
+                    camera=pose, distortion=dist, size=_size(args.camera_size),
                     fps=args.fps, http_port=args.http_port, start_pose=start, show=args.show,
                     primitives=args.primitives, trace_path=args.trace,
                     stamp_frames=args.stamp_frames)
@@ -64,7 +68,7 @@ def cmd_twin(args) -> int:
     print(f"PORT {port}", flush=True)
     print(f"CAMERA {url}", flush=True)
     print(f"twin: world {world.name}, {twin.board.firmware} firmware at real time, camera "
-          f"{args.camera_pose} {twin.camera_truth()['image_size'][0]}x{twin.camera_truth()['image_size'][1]}"
+          f"{twin.camera_truth()['pose']} {twin.camera_truth()['image_size'][0]}x{twin.camera_truth()['image_size'][1]}"
           f" at {args.fps:g} fps, seed {args.seed}; truth at {url}truth; Ctrl-C stops", file=sys.stderr,
           flush=True)
     try:
@@ -86,9 +90,11 @@ def add_commands(sub) -> None:
     p.add_argument("--avr", action="store_true", help="the uno image under simavr instead of the native program")
     p.add_argument("--elf", help="with --avr: the image (default .pio/build/uno/firmware.elf)")
     p.add_argument("--seed", type=int, default=0, help="seed of the robot's motion and the camera's noise")
-    p.add_argument("--camera-pose", default="oblique", metavar="oblique|square",
-                   help="oblique (default): tilted, off-centre, distorting lens; square: the ideal camera "
-                        "square over the arena at the world image's scale")
+    p.add_argument("--camera-pose", default="oblique", metavar="oblique|square|H,ROLL,PITCH,YAW",
+                   help="oblique (default): 180 cm up, tilted (roll -5, pitch 9, yaw 4 deg), distorting "
+                        "lens; square: the ideal camera square over the arena at the world image's "
+                        "scale; or a mount of your own: height in cm and tilts in deg, aimed at the "
+                        "arena's centre")
     p.add_argument("--distortion", metavar="K1,K2,P1,P2,K3",
                    help="lens distortion of the oblique camera (OpenCV's model; default -0.12,0.03,0,0,0)")
     p.add_argument("--camera-size", default="1920x1080", metavar="WxH", help="oblique camera's frame size")

@@ -69,12 +69,14 @@ class FirmwareClock:
 
 class Twin:
     def __init__(self, world, robot, library_transition_ms: int = 450, *, seed: int = 0,
-                 avr: bool = False, elf=None, binary=None, camera: str = "oblique",
+                 avr: bool = False, elf=None, binary=None, camera="oblique",
                  distortion=DEFAULT_DISTORTION, size=DEFAULT_SIZE, fps: float = 30.0,
                  http_port: int = 0, start_pose=None, primitives=None, motion_noise: float = 1.0,
                  trace_path=None, show: str = "none", stamp_frames: bool = False):
-        if camera not in ("oblique", "square"):
-            raise ValueError(f"camera pose must be 'oblique' or 'square', got {camera!r}")
+        # camera: "oblique" (the default mount), "square" (the ideal camera), or a mount
+        # (height_cm, roll_deg, pitch_deg, yaw_deg) aimed at the arena's centre.
+        if isinstance(camera, str) and camera not in ("oblique", "square"):
+            raise ValueError(f"camera pose must be 'oblique', 'square' or (height, roll, pitch, yaw), got {camera!r}")
         self.world, self.robot_def = world, robot
         self.fps = float(fps)
         self.seed = int(seed)
@@ -82,7 +84,14 @@ class Twin:
         truth_seed, cam_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
         self.truth_model = TruthModel(primitives, seed=truth_seed, noise=motion_noise)
         self.square = camera == "square"
-        self.view = None if self.square else CameraView.fitted(world.size_cm, size, distortion)
+        if self.square:
+            self.view = None
+        elif camera == "oblique":
+            self.view = CameraView.fitted(world.size_cm, size, distortion)
+        else:
+            height, *tilt = (float(v) for v in camera)
+            self.view = CameraView.fitted(world.size_cm, size, distortion, tilt_deg=tuple(tilt),
+                                          height_cm=height)
         # The floor is painted at the world image's scale, or less when the camera sees it at
         # less (ORTHO_OVERSAMPLE times the camera's finest floor scale): painting is most of a
         # frame's cost.
