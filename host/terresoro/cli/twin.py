@@ -47,6 +47,9 @@ def cmd_twin(args) -> int:
         if not pose[0] > 0 or any(abs(a) >= 60 for a in pose[1:]):
             raise CommandError(f"--camera-pose {args.camera_pose}: the height must be positive and "
                                f"each angle within +-60 deg of looking straight down")
+    if args.camera_pose == "square" and args.show == "chessboard":
+        raise CommandError("--show chessboard goes with an oblique camera (the square camera is "
+                           "ideal: it needs no camera calibration)")
     if args.camera_pose == "square" and args.distortion is not None:
         raise CommandError("--distortion goes with --camera-pose oblique (the square camera is ideal)")
     dist = DEFAULT_DISTORTION if args.distortion is None else _floats(args.distortion, 5, "--distortion")

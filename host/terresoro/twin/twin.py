@@ -21,7 +21,6 @@ AVR's clock drifts from the wall clock).
 from __future__ import annotations
 
 import json
-import math
 import tempfile
 import threading
 import time
@@ -120,7 +119,6 @@ class Twin:
         self.clock = None
         self._tail = None
         self._pending: deque = deque()
-        self._events_seen = 0
         self._stop = threading.Event()
         self._thread = None
         self.frames_rendered = 0
