@@ -253,3 +253,37 @@ def test_nothing_on_the_hardware_path_imports_the_twin():
         if rel.parts[0] == "twin" or rel == Path("cli/twin.py"):
             continue
         assert "terresoro.twin" not in f.read_text() and "from ..twin" not in f.read_text(), rel
+
+
+def test_a_camera_lost_mid_run_stops_the_robot(twin, calibration, tmp_path):
+    proc = subprocess.Popen([*CLI, "plan-and-send", "--world", str(WORLD), "--port", twin["port"],
+                             "--camera", twin["url"], "--calibration", str(calibration["full"]),
+                             "--gaits", str(REPO / "gaits" / "sim.json"), "--quiet", "--no-report",
+                             "--out", str(tmp_path / "run")], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 40
+        while time.monotonic() < t_end:        # walking: a limb state change since the start
+            time.sleep(0.5)
+            if any(k == "plan" for _, k in json.loads(_get(twin["url"], "commands?since=0"))[-20:]):
+                break
+        time.sleep(3.0)
+        moving_before = json.loads(_get(twin["url"], "transitions"))
+        t_off = json.loads(_get(twin["url"], "fault?camera=off"))["t"]
+        out, err = proc.communicate(timeout=40)
+    finally:
+        _get(twin["url"], "fault?camera=on")
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert not summary["reached"] and "camera" in summary["failure"], summary["failure"]
+    assert len(moving_before) >= 2                 # it was walking when the camera went
+    kinds = [(t, k) for t, k in json.loads(_get(twin["url"], f"commands?since={t_off}"))]
+    assert kinds and kinds[-1][1] == "stop"
+    # Stopped: the limbs released and nothing changes any more.
+    time.sleep(1.0)
+    first = json.loads(_get(twin["url"], "truth"))
+    time.sleep(1.5)
+    later = json.loads(_get(twin["url"], "truth"))
+    assert first["state"] == later["state"] == 0 and first["pose"] == later["pose"]

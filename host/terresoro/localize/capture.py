@@ -249,8 +249,13 @@ class LatestFrameGrabber:
 
     def close(self):
         self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.source.close()
+        # The reader may be inside the source's read (a stalled network camera: up to its read
+        # timeout). Releasing a capture while another thread reads it crashes OpenCV, so the
+        # source is closed only once the reader has left; a reader still stuck past the timeout
+        # is left to the end of the process (it is a daemon thread).
+        self._thread.join(timeout=READ_TIMEOUT_MS / 1000.0 + 1.0)
+        if not self._thread.is_alive():
+            self.source.close()
 
     def __enter__(self):
         return self

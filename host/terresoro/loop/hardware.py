@@ -22,7 +22,7 @@ from terresoro.localize.capture import LatestFrameGrabber, SourceError, describe
 from terresoro.localize.plane import Calibration, ScaleMapping
 
 FIRST_FRAME_TIMEOUT_S = 5.0
-FRAME_TIMEOUT_S = 5.0
+FRAME_TIMEOUT_S = 2.0     # a live camera silent this long is gone: the loop stops the robot
 
 
 class RigError(RuntimeError):

@@ -110,11 +110,12 @@ class Twin:
         self.server = MjpegServer(self.frames, http_port, handlers={
             "/truth": self._h_truth, "/show": self._h_show, "/marks": self._h_marks,
             "/camera": self._h_camera, "/commands": self._h_commands, "/stats": self._h_stats,
-            "/transitions": self._h_transitions})
+            "/transitions": self._h_transitions, "/fault": self._h_fault})
         self.marks = ReferenceMarks.for_world(world.size_cm)
         self.chessboard = Chessboard()
         self.show = show
         self.stamp_frames = bool(stamp_frames)   # the frame number drawn in a corner (for bench/)
+        self.camera_on = True                      # off: frames are rendered but not served
         self.truth: deque = deque(maxlen=TRUTH_FRAMES_KEPT)
         self.clock = None
         self._tail = None
@@ -200,7 +201,8 @@ class Twin:
         self.frames_rendered += 1
         self.truth.append({"frame": self.frames_rendered, "t_capture": t_capture, "fw_ms": fw_ms,
                            "pose": list(pose), "state": int(state), "collided": collided})
-        self.frames.publish(jpeg.tobytes())
+        if self.camera_on:
+            self.frames.publish(jpeg.tobytes())
 
     # ---- what the twin tells about itself (not on the hardware path) -----------------------
     def camera_truth(self) -> dict:
@@ -254,6 +256,14 @@ class Twin:
                            "transitions": self.robot.completed, "clock_samples": self.clock.samples,
                            "firmware": self.board.firmware,
                            "seconds": time.monotonic() - self._t0})
+
+    def _h_fault(self, q):
+        """``?camera=off``: the camera stops delivering (a pulled cable); ``?camera=on``."""
+        state = q.get("camera")
+        if state not in ("on", "off"):
+            return self._json({"error": "give camera=on or camera=off"}, 400)
+        self.camera_on = state == "on"
+        return self._json({"camera": state, "t": time.monotonic()})
 
     def _h_transitions(self, q):
         """Every state change of the limb outputs: host time (the firmware time through the
