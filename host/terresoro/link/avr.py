@@ -130,10 +130,6 @@ class AvrEmulator(NativeFirmware):
         self.start_timeout = start_timeout
         self.proc = None
         self.port = None
-        # NativeFirmware.start's lockstep clock: the emulated AVR keeps its own cycle clock.
-        self.lockstep = False
-        self.clock = None
-        self._child_end = None
 
     def start(self) -> str:
         try:
