@@ -17,6 +17,8 @@ _COMMAND_MODULES: list[str] = [
     "localize",
     "plan",
     "loop",
+    "twin",
+    "world",
 ]
 
 
