@@ -157,6 +157,7 @@ def test_a_bad_speed_is_refused(avr_files):
         AvrEmulator(avr_files[1], emulator=avr_files[0], speed=0)
 
 
+@pytest.mark.realtime   # a rate against the wall clock: make test-realtime
 def test_paced_to_real_time_the_clock_follows_the_wall(avr_files):
     fw = AvrEmulator(avr_files[1], emulator=avr_files[0], speed=1)
     fw.start()

@@ -155,7 +155,8 @@ def test_a_minute_of_random_bytes_while_a_plan_runs(firmware_binary, tmp_path):
             line.quiet()
             time.sleep(0.1)               # the firmware's Nacks to the last noise drain
             after = link.status()
-            assert line.bursts > 0.5 * wall / 0.003, (line.bursts, wall)
+            # noise really went in (a count, not a rate: a loaded machine runs the relay less often)
+            assert line.bursts >= 50, (line.bursts, wall)
 
             # The plan completed, or stopped with a reason (a noise frame can be a valid Stop
             # with a chance of 1 in 65536; a starved watchdog would be WATCHDOG).
