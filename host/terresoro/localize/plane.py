@@ -114,6 +114,13 @@ class CameraModel:
 class Calibration:
     camera: CameraModel | None = None
     plane: PlaneMapping | None = None
+    image_size: tuple[int, int] | None = None   # (W, H) of the frames it was made for
+
+    def require_plane(self, path) -> PlaneMapping:
+        if self.plane is None:
+            raise CalibrationError(f"{path}: no 'plane' section (run `terresoro calibrate plane`):"
+                                   f" world centimetres need the floor plane's mapping")
+        return self.plane
 
 
 def _matrix(path, raw, key, shape):
@@ -166,10 +173,26 @@ def load_calibration(path) -> Calibration:
             cal.plane = ScaleMapping(float(p["px_per_cm"]), int(size[1]))
         else:
             raise CalibrationError(f"{path}: 'plane' needs 'homography_px_to_cm' or 'px_per_cm'")
+    sizes = {}
+    for section in ("camera", "plane"):
+        raw = (data.get(section) or {}).get("image_size") if isinstance(data.get(section), dict) else None
+        if raw is not None:
+            try:
+                w, h = (int(v) for v in raw)
+            except (TypeError, ValueError):
+                raise CalibrationError(f"{path}: '{section}.image_size' must be [W, H] in pixels") from None
+            if w <= 0 or h <= 0:
+                raise CalibrationError(f"{path}: '{section}.image_size' must be positive, got {raw}")
+            sizes[section] = (w, h)
+    if len(set(sizes.values())) > 1:
+        raise CalibrationError(f"{path}: camera.image_size {sizes['camera']} and plane.image_size "
+                               f"{sizes['plane']} differ")
+    cal.image_size = next(iter(sizes.values()), None)
     return cal
 
 
-def save_calibration(path, camera: CameraModel | None = None, homography=None, extra=None):
+def save_calibration(path, camera: CameraModel | None = None, homography=None, extra=None,
+                     image_size=None):
     data = {}
     if camera is not None:
         data["camera"] = {"matrix": np.asarray(camera.matrix).tolist(),
@@ -180,6 +203,9 @@ def save_calibration(path, camera: CameraModel | None = None, homography=None, e
             data["camera"]["rms_px"] = float(camera.rms_px)
     if homography is not None:
         data["plane"] = {"homography_px_to_cm": np.asarray(homography, dtype=float).tolist()}
+        size = image_size or (camera.image_size if camera is not None else None)
+        if size:
+            data["plane"]["image_size"] = [int(v) for v in size]
     if extra:
         data.update(extra)
     Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
@@ -196,3 +222,26 @@ def make_mapping(to_world, image_height: int | None = None) -> PlaneMapping:
             raise ValueError(f"px per cm must be positive, got {to_world}")
         return ScaleMapping(float(to_world), int(image_height))
     return HomographyMapping(to_world)
+
+
+def sample_grid(width: int, height: int, step: int):
+    """Every ``step``-th pixel coordinate along each axis, the last pixel included:
+    (us, vs), for maps computed exactly there and interpolated in between (interpolate_grid)."""
+    us = np.append(np.arange(0, width - 1, step, dtype=np.float64), width - 1)
+    vs = np.append(np.arange(0, height - 1, step, dtype=np.float64), height - 1)
+    return us, vs
+
+
+def interpolate_grid(us, vs, grid, width: int, height: int) -> np.ndarray:
+    """Bilinear interpolation of ``grid`` (len(vs), len(us)), given at the pixels of
+    sample_grid, at every pixel of a width x height image. For smooth maps (a homography, a lens
+    polynomial) this is off by far less than a pixel at a fraction of the exact cost."""
+    x = np.arange(width, dtype=np.float64)
+    y = np.arange(height, dtype=np.float64)
+    ix = np.clip(np.searchsorted(us, x, side="right") - 1, 0, len(us) - 2)
+    iy = np.clip(np.searchsorted(vs, y, side="right") - 1, 0, len(vs) - 2)
+    fx = ((x - us[ix]) / (us[ix + 1] - us[ix]))[None, :]
+    fy = ((y - vs[iy]) / (vs[iy + 1] - vs[iy]))[:, None]
+    g00, g01 = grid[np.ix_(iy, ix)], grid[np.ix_(iy, ix + 1)]
+    g10, g11 = grid[np.ix_(iy + 1, ix)], grid[np.ix_(iy + 1, ix + 1)]
+    return (g00 * (1 - fx) + g01 * fx) * (1 - fy) + (g10 * (1 - fx) + g11 * fx) * fy

@@ -43,7 +43,8 @@ class Options:
     world: str
     sim: bool = True
     port: str | None = None
-    camera: int | None = None
+    camera: str | None = None           # hardware: --camera SRC (index, device, URL, video file)
+    calibration: str | None = None      # hardware: calibration file (plane homography, intrinsics)
     gaits: str | None = None
     robot: str | None = None
     seed: int = 0
@@ -95,7 +96,7 @@ def run(opts: Options) -> dict:
         raise SessionError("--avr and --firmware-reset are simulator options (give --sim)")
     if opts.avr and opts.firmware_resets_s:
         raise SessionError("--firmware-reset needs the native firmware: it cannot be combined with --avr")
-    if opts.speed not in (None, "auto") and opts.sim and not (opts.realtime or opts.avr):
+    if opts.speed not in (None, "auto") and opts.sim and not opts.realtime:
         raise SessionError("--speed is the free-running clock's: give it with --realtime "
                            "(the default lockstep clock runs as fast as the CPU allows)")
     if opts.speed not in (None, "auto"):
@@ -114,6 +115,10 @@ def run(opts: Options) -> dict:
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
     recorder = _make_recorder(opts, world, planner)    # before the rig: a bad port moves nothing
     rig = _make_rig(opts, world, library, robot)
+    localizer = None
+    if not opts.sim:
+        from terresoro.localize.localizer import Localizer
+        localizer = Localizer(robot, rig.to_world, rig.camera_model)
     log = RunLog(opts.out)
     progress = Progress(enabled=opts.progress)
     video = None
@@ -125,12 +130,13 @@ def run(opts: Options) -> dict:
         try:
             rig.start()
         except Exception as exc:   # firmware binary missing, port busy, handshake refused
-            raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot link'}: {exc}") from None
+            raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot'}: {exc}") from None
         if opts.video and opts.out:
             from .video import VideoWriter
             video = VideoWriter(Path(opts.out) / "video.mp4", rig.fps)
         loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
-                          planner=planner, on_frame=video.write if video else None)
+                          planner=planner, localizer=localizer,
+                          on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{_rig_words(opts, rig)}")
         loop.on_frame = _on_frame(video, recorder, log)     # the video and the recording
@@ -266,5 +272,14 @@ def _make_rig(opts: Options, world, library, robot):
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,
                       firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf,
                       realtime=opts.realtime, latency=latency)
+    from terresoro.localize.plane import CalibrationError, load_calibration
     from .hardware import HardwareRig
-    return HardwareRig(opts.port, opts.camera, library, world)
+    calibration = None
+    if opts.calibration:
+        try:
+            calibration = load_calibration(opts.calibration)
+            calibration.require_plane(opts.calibration)
+        except CalibrationError as exc:
+            raise SessionError(str(exc)) from None
+    return HardwareRig(opts.port, opts.camera, library, world, calibration=calibration,
+                       calibration_name=str(opts.calibration or ""), fps=opts.fps)

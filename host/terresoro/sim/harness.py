@@ -98,8 +98,9 @@ class SimRig:
         self.avr = bool(avr)
         self.elf = elf
         self.firmware = "avr" if self.avr else "native"
-        # The emulated uno runs paced to real time (the runner's lockstep mode is not wired here).
-        self.realtime = bool(realtime) or self.avr
+        # The emulated uno is in lockstep too (the runner steps its cycle counter to the
+        # harness's times, docs/avr-emulation.md "Lockstep"); --realtime paces it to the wall.
+        self.realtime = bool(realtime)
         self.clock_mode = "realtime" if self.realtime else "lockstep"
         self.latency = latency or HostLatency()
         if self.avr and self.resets_s:
@@ -155,7 +156,10 @@ class SimRig:
 
     def _start_lockstep(self) -> None:
         self.speed = None
-        if self.resets_s:
+        if self.avr:
+            from terresoro.link.avr import AvrEmulator
+            self.fw = AvrEmulator(self.elf, trace=self.trace_path, lockstep=True)
+        elif self.resets_s:
             self.fw = RebootableFirmware(self.binary, trace=self.trace_path, lockstep=True)
         else:
             self.fw = NativeFirmware(self.binary, trace=self.trace_path, lockstep=True)
@@ -233,9 +237,13 @@ class SimRig:
         self._pending_trace.extend(self._trace_records())
         now_ms = self.fw_now_ms()
         self._pending_trace.extend((now_ms, "L", (limb, "C")) for limb in range(4))
+        # Every byte of the dead boot has been read (run_to waits for them, commands for their
+        # replies): count from here, before the fresh boot writes its BOOT, which the reader may
+        # take before or after rebooted() runs.
+        rx_dead = self.link.rx_bytes
         trace = self.fw.reboot()
         # The fresh firmware's clock starts now: its time 0 is the reset's simulated time.
-        self.time.rebooted(getattr(self.fw, "clock", None))
+        self.time.rebooted(getattr(self.fw, "clock", None), rx_dead)
         self._tail = TraceTail(trace)
         self.resets_done += 1
 
