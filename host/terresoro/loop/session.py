@@ -114,7 +114,12 @@ def run(opts: Options) -> dict:
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
     recorder = _make_recorder(opts, world, planner)    # before the rig: a bad port moves nothing
-    rig = _make_rig(opts, world, library, robot)
+    try:
+        rig = _make_rig(opts, world, library, robot)
+    except BaseException:
+        if recorder is not None:
+            recorder.discard()        # no recording of a run that did not start
+        raise
     localizer = None
     if not opts.sim:
         from terresoro.localize.localizer import Localizer

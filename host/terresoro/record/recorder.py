@@ -432,6 +432,12 @@ class RunRecorder:
         self.flush()
         self.sink.close()
 
+    def discard(self) -> None:
+        """Close, and remove the MCAP file: nothing was recorded worth keeping."""
+        self.close()
+        if self.sink.mcap_path is not None:
+            self.sink.mcap_path.unlink(missing_ok=True)
+
     # ---- text for /events -------------------------------------------------------------------
     @staticmethod
     def _describe(kind: str, rec: dict) -> str | None:
