@@ -360,3 +360,14 @@ def test_fields_of_an_unknown_shape_skip_that_record_only(tmp_path):
     assert len(warnings) == 1 and warnings[0].startswith("plan record not drawn")
     assert msgs["/log/plan"][0].decoded["steps"] == [{"gait": "T1"}]       # still mirrored
     assert len(msgs["/robot/pose"]) == 1 and len(msgs["/loop/state"]) == 2
+
+
+def test_infinite_numbers_are_null_in_json(tmp_path):
+    sink = Sink(tmp_path / "r.mcap")
+    rec = RunRecorder(sink)
+    rec.on_record({"type": "mystery", "t": 0.0, "x": float("inf")})
+    rec.on_summary({"config": {"replan_threshold_cm": float("inf")}, "n": float("nan")})
+    rec.close()
+    msgs = read_mcap(tmp_path / "r.mcap")
+    assert msgs["/log/summary"][0].decoded == {"config": {"replan_threshold_cm": None}, "n": None}
+    assert msgs["/log/mystery"][0].decoded["x"] is None

@@ -8,6 +8,7 @@ Channels are made on first use: a live viewer is offered only channels that carr
 from __future__ import annotations
 
 import json
+import math
 import threading
 from pathlib import Path
 
@@ -69,7 +70,7 @@ class Sink:
 
     def log_json(self, topic: str, doc: dict, t_ns: int, schema: dict | None = None) -> None:
         """A JSON object on topic; schema (a JSON schema) is used for the channel's first message."""
-        payload = json.dumps(doc, separators=(",", ":"), allow_nan=False, default=_plain).encode()
+        payload = json.dumps(_finite(doc), separators=(",", ":"), allow_nan=False, default=_plain).encode()
         self._log(topic, payload, t_ns, lambda: ("json", foxglove.Schema(
             name=(schema or {}).get("title", topic.strip("/").replace("/", ".")), encoding="jsonschema",
             data=json.dumps(schema or {"type": "object"}).encode())))
@@ -125,6 +126,17 @@ class _Latch(foxglove.websocket.ServerListener):
         timer = threading.Timer(RESEND_AFTER_S, self._sink._resend, args=(channel.id,))
         timer.daemon = True
         timer.start()
+
+
+def _finite(v):
+    """JSON has no inf or NaN (a replan threshold of inf, say): null, as log.jsonl writes them."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    return v
 
 
 def _plain(v):
