@@ -28,6 +28,10 @@ WALL_TIME_FIELDS = frozenset({
     "duration_wall_s",      # summary: wall seconds of the run
     "realtime_factor",      # summary: simulated seconds per wall second
     "frame_cost_s",         # summary (--realtime only): measured render + localize cost
+    "mcap_cost_s",          # summary: the recorder's time on the loop's thread
+    "mcap_encode_s",        # summary: the recorder's JPEG thread's time
+    "mcap_camera_dropped",  # summary: camera frames left out because the JPEG thread was behind,
+    "mcap_camera_frames",   #   and so the frames written
 })
 
 
