@@ -58,7 +58,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
   pip_log="$VENV/pip-install.log"
   if ! { "$VENV/bin/pip" install -q --upgrade pip &&
-         "$VENV/bin/pip" install -q -e "host[plot,optimize,dev]" "${PIP_TOOLS[@]}"; } >"$pip_log" 2>&1; then
+         "$VENV/bin/pip" install -q -e "host[plot,optimize,dev,sweep]" "${PIP_TOOLS[@]}"; } >"$pip_log" 2>&1; then
     cat "$pip_log" >&2; echo "[setup] pip install failed (log above)" >&2; exit 1
   fi
   echo "$want" > "$stamp"

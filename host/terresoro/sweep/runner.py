@@ -1,0 +1,87 @@
+"""A sweep end to end: find the runs already done, run the others on Ray, write the results.
+
+    result = run_sweep(grid, Path("out/sweep"), workers=2)
+    result.records, result.ran, result.skipped, result.interrupted
+
+Steps:
+  1. Resume: every run whose folder holds its finished record (or summary.json) is taken as is.
+  2. The remaining runs go to Ray, at most `workers` at a time; each finished run becomes a
+     record at once (a failing run is a record with its failure, never an exception here).
+  3. results.csv and timing.csv are written over all runs with a record, in grid order, also
+     after Ctrl-C (then with the runs finished so far, and `interrupted` set).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .execute import run_one
+from .progress import SweepProgress
+from .record import RecordMismatch, make_record, read_done
+from .results import write_results
+
+
+class SweepError(Exception):
+    """The sweep cannot start: its output folder holds other runs, Ray is missing..."""
+
+
+@dataclass
+class SweepResult:
+    records: dict            # run name -> record, for every run with one
+    ran: int                 # runs executed by this call
+    skipped: int             # runs already done before this call
+    interrupted: bool
+    wall_s: float            # wall time of this call's runs (Ray start included)
+    results_csv: Path
+
+
+def run_task(item) -> dict:
+    """The Ray task: one run into its folder (a module-level function, so Ray ships it by name)."""
+    run, folder = item
+    return run_one(run, folder)
+
+
+def run_sweep(grid, out: Path, workers: int | None = None, address: str | None = None,
+              progress: bool = True) -> SweepResult:
+    from .pool import PoolError, RayPool
+    out = Path(out)
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    # 1. resume
+    records: dict = {}
+    try:
+        for run in grid.runs:
+            rec = read_done(runs_dir / run.name, run)
+            if rec is not None:
+                records[run.name] = rec
+    except RecordMismatch as exc:
+        raise SweepError(str(exc)) from None
+    todo = [r for r in grid.runs if r.name not in records]
+    bar = SweepProgress(len(grid.runs), len(records), enabled=progress)
+    skipped, interrupted = len(records), False
+    t0 = time.monotonic()
+
+    # 2. the rest on Ray
+    def done(item, record):
+        records[item[0].name] = record
+        bar.finished(record)
+
+    def lost(item, exc):
+        text = str(exc).strip().splitlines()
+        done(item, make_record(item[0], "crashed",
+                               failure=f"crashed: {type(exc).__name__}: {text[-1] if text else ''}"))
+
+    if todo:
+        try:
+            with RayPool(workers=workers, address=address) as pool:
+                pool.map(run_task, [(r, str(runs_dir / r.name)) for r in todo], done, lost)
+        except PoolError as exc:
+            raise SweepError(str(exc)) from None
+        except KeyboardInterrupt:
+            interrupted = True
+    bar.close()
+    # 3. results
+    path = write_results(out, grid, records)
+    return SweepResult(records=records, ran=len(records) - skipped, skipped=skipped,
+                       interrupted=interrupted, wall_s=time.monotonic() - t0, results_csv=path)
