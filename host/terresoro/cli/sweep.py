@@ -33,7 +33,7 @@ def cmd_sweep(args) -> int:
     grid = build_grid(args)
     from terresoro.sweep.figure import plot
     from terresoro.sweep.runner import SweepError, run_sweep
-    from terresoro.sweep.table import format_table, stats
+    from terresoro.sweep.table import constant_settings, format_table, stats
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {out}: exists and is not a folder")
@@ -43,6 +43,9 @@ def cmd_sweep(args) -> int:
     except SweepError as exc:
         raise CommandError(str(exc)) from None
     rows = stats(grid, result.records)
+    shared = " ".join(filter(None, [constant_settings(grid)] + [f"{k}={v}" for k, v in grid.runs[0].fixed]))
+    if shared:
+        print(f"every run: {shared}")
     print(format_table(rows))
     missing = len(grid.runs) - len(result.records)
     print(f"{len(result.records)}/{len(grid.runs)} runs ({result.skipped} from earlier calls, "

@@ -1,0 +1,179 @@
+"""`terresoro sweep`: a grid of simulator runs on a local Ray, resumable, failures as rows.
+
+Each run is a short task (about 8 cm from a fixed start, camera at 0.4 scale) so a run costs a few
+seconds; Ray starts once for the module (the sweep uses a Ray that is already running and leaves
+it running), with 2 CPUs like the CI machine.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import pytest
+
+import ray   # never skipped: scripts/setup.sh installs it (host[sweep])
+
+from terresoro.cli import main
+from terresoro.sweep import grid as G
+from terresoro.sweep import settings as S
+from terresoro.sweep.pool import RayPool
+
+# Start (30, 50) cm heading +y, goal 8 cm ahead: free in both worlds (checked by the planner).
+SHORT = ["--set", "start=30:50:90", "--set", "goal=30:58", "--set", "camera_scale=0.4"]
+WORLDS = ["--world", "worlds/world2.yaml", "--world", "worlds/open.yaml"]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray():
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
+             object_store_memory=100 * 1024 * 1024)
+    yield
+    ray.shutdown()
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def sweep(*argv):
+    return main(["sweep", *argv, "--quiet", "--no-figure"])
+
+
+# ---- the grid, without Ray --------------------------------------------------------------------
+
+def test_seeds_parse_ranges_and_lists():
+    assert G.parse_seeds("1-3") == [1, 2, 3]
+    assert G.parse_seeds("7") == [7]
+    assert G.parse_seeds("5,1-2,2") == [1, 2, 5]
+    for bad in ("", "a", "3-1", "1-", "-2", "1.5"):
+        with pytest.raises(G.GridError):
+            G.parse_seeds(bad)
+
+
+def test_set_values_follow_the_options_field_types():
+    assert S.parse_set("replan_every=5,10") == ("replan_every", [5, 10])
+    assert S.parse_set("replan_threshold_cm=3,inf") == ("replan_threshold_cm", [3.0, float("inf")])
+    assert S.parse_set("goal=22:78") == ("goal", [(22.0, 78.0)])
+    assert S.parse_set("video=true,no") == ("video", [True, False])
+    assert S.parse_set("speed=auto,8") == ("speed", ["auto", 8])
+    assert S.parse_set("search=greedy") == ("search", ["greedy"])
+    for bad in ("replan_every=2.5", "camera_scale=0", "goal=1:2:3", "search=bfs", "video=maybe",
+                "seed=1", "out=x", "nokey=1", "replan_every", "margin_cm=-1", "speed=0",
+                "replan_every=5,5", "gaits=no/such.json"):
+        with pytest.raises(S.SettingError):
+            S.parse_set(bad)
+
+
+def test_run_names_are_stable_safe_and_distinct():
+    a = G.Grid.build(["worlds/world1.yaml"], [3], [("replan_every", [5]), ("goal", [(22.0, 78.5)])])
+    b = G.Grid.build(["worlds/world1.yaml"], [3], [("goal", [(22.0, 78.5)]), ("replan_every", [5])])
+    assert a.runs[0].name == b.runs[0].name == "world1-goal=22_78.5-replan_every=5-seed3"
+    g = G.Grid.build(["worlds/world1.yaml", "worlds/open.yaml"], [1, 2],
+                     [("replan_every", [5, 10]), ("camera_scale", [0.4])])
+    names = [r.name for r in g.runs]
+    assert len(set(names)) == len(names) == 8
+    assert all(set(n) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._=+-")
+               for n in names)
+    assert g.runs[0].options_kwargs()["world"] == os.path.abspath("worlds/world1.yaml")
+
+
+# ---- the command ------------------------------------------------------------------------------
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    out = tmp_path / "sw"
+    cases = [
+        (["--seeds", "1-x"], "--seeds"),
+        (["--seeds", "5-2"], "--seeds"),
+        (["--seeds", "1", "--set", "replan_evry=5"], "replan_evry"),
+        (["--seeds", "1", "--set", "replan_every=fast"], "replan_every=fast"),
+        (["--seeds", "1", "--set", "camera_scale=-1"], "camera_scale"),
+        (["--seeds", "1", "--set", "seed=4"], "--set seed"),
+        (["--seeds", "1", "--workers", "0"], "--workers"),
+    ]
+    for extra, names in cases:
+        assert sweep("--world", "worlds/open.yaml", "--out", str(out), *extra) == 2, extra
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and names in err and "Traceback" not in err, err
+    assert sweep("--world", "worlds/nowhere.yaml", "--seeds", "1", "--out", str(out)) == 2
+    assert "worlds/nowhere.yaml" in capsys.readouterr().err
+    assert not out.exists()            # nothing written for a sweep that never started
+
+
+def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(out)) == 0
+    table = capsys.readouterr().out
+    rows = read_csv(out / "results.csv")
+    assert [(r["world"], r["seed"]) for r in rows] == [("world2", "1"), ("world2", "2"),
+                                                       ("open", "1"), ("open", "2")]
+    for r in rows:
+        assert r["reached"] == "true", r["failure"]
+        assert r["goal"] == "30:58" and r["camera_scale"] == "0.4"
+        assert int(r["gait_cycles"]) > 0 and float(r["duration_s"]) > 0 and r["failure"] == ""
+        assert "duration_wall_s" not in r            # wall time lives in timing.csv
+        summary = json.loads((out / "runs" / f"{r['world']}-camera_scale=0.4-goal=30_58-start=30_50_90-seed{r['seed']}"
+                              / "summary.json").read_text())
+        assert summary["gait_cycles"] == int(r["gait_cycles"]) and summary["seed"] == int(r["seed"])
+    lines = table.splitlines()
+    assert lines[0] == "every run: start=30:50:90 goal=30:58 camera_scale=0.4"
+    assert lines[1].split()[:4] == ["world", "setting", "runs", "success"]
+    assert lines[3].split()[:5] == ["world2", "all", "runs", "2", "100%"]
+    assert lines[4].split()[:5] == ["open", "all", "runs", "2", "100%"]
+    assert "4/4 runs (0 from earlier calls, 4 run now" in table
+    assert len(read_csv(out / "timing.csv")) == 4
+
+    before = {p: p.stat().st_mtime_ns for p in out.glob("runs/*/*")}
+    csv_before = (out / "results.csv").read_text()
+    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(out)) == 0
+    assert "4/4 runs (4 from earlier calls, 0 run now" in capsys.readouterr().out
+    assert {p: p.stat().st_mtime_ns for p in out.glob("runs/*/*")} == before   # nothing re-run
+    assert (out / "results.csv").read_text() == csv_before
+
+    # Other options under the same names: refused, not mixed into the old results.
+    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--gaits", "gaits/reference.json",
+                 "--out", str(out)) == 2
+    assert "other options (gaits)" in capsys.readouterr().err
+
+
+def test_failing_runs_are_rows_not_a_crashed_sweep(tmp_path, capsys):
+    bad_gaits = tmp_path / "bad.json"
+    bad_gaits.write_text("{}\n")
+    bad_prims = tmp_path / "bad.csv"
+    bad_prims.write_text("not,a,primitives,file\n")
+    out = tmp_path / "sw"
+    # goal 2:2 lies inside the border's c-space: the loop's planning fails (a row of its own);
+    # a gait library without a name: the session refuses to start; a primitives file without
+    # its columns: an exception inside the task.
+    argv = ["--world", "worlds/open.yaml", "--seeds", "1", "--set", "start=30:50:90",
+            "--set", "camera_scale=0.4", "--out", str(out)]
+    assert sweep(*argv, "--set", "goal=30:58,2:2") == 0
+    assert sweep(*argv, "--set", "goal=30:58", "--set", f"gaits={bad_gaits}") == 0
+    assert sweep(*argv, "--set", "goal=30:58", "--set", f"primitives={bad_prims}") == 0
+    capsys.readouterr()
+    rows = read_csv(out / "results.csv")
+    assert len(rows) == 1 and rows[0]["reached"] == "false"
+    assert rows[0]["failure"].startswith("crashed: PrimitivesError"), rows[0]["failure"]
+    crashed = [p for p in (out / "runs").iterdir() if "primitives=" in p.name]
+    assert len(crashed) == 1 and not (crashed[0] / "result.json").exists()   # so it is retried
+    # The grid with the planning failure, looked at again (resumed: nothing re-runs).
+    assert sweep(*argv, "--set", "goal=30:58,2:2") == 0
+    rows = read_csv(out / "results.csv")
+    assert [(r["goal"], r["reached"]) for r in rows] == [("30:58", "true"), ("2:2", "false")]
+    assert rows[1]["failure"].startswith("planning failed") and "c-space" in rows[1]["failure"]
+    assert "2/2 runs (2 from earlier calls" in capsys.readouterr().out
+    assert sweep(*argv, "--set", "goal=30:58", "--set", f"gaits={bad_gaits}") == 0
+    rows = read_csv(out / "results.csv")
+    assert rows[0]["failure"].startswith("session refused") and "bad.json" in rows[0]["failure"]
+    assert "1/1 runs (1 from earlier calls" in capsys.readouterr().out   # refusals are not retried
+
+
+def test_a_lost_worker_is_reported_and_the_others_go_on():
+    done, lost = [], []
+    with RayPool(workers=2) as pool:
+        pool.map(lambda code: os._exit(code) if code else "fine", [3, 0, 0],
+                 lambda item, r: done.append(r), lambda item, exc: lost.append((item, exc)))
+    assert done == ["fine", "fine"]
+    assert [item for item, _ in lost] == [3]
+    assert isinstance(lost[0][1], ray.exceptions.RayError)
