@@ -9,6 +9,11 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -17,7 +22,9 @@ import ray   # never skipped: scripts/setup.sh installs it (host[sweep])
 from terresoro.cli import main
 from terresoro.sweep import grid as G
 from terresoro.sweep import settings as S
+from terresoro.loop.runlog import WALL_TIME_FIELDS
 from terresoro.sweep.pool import RayPool
+from terresoro.sweep.record import RESULT_COLUMNS
 
 # Start (30, 50) cm heading +y, goal 8 cm ahead: free in both worlds (checked by the planner).
 SHORT = ["--set", "start=30:50:90", "--set", "goal=30:58", "--set", "camera_scale=0.4"]
@@ -79,6 +86,10 @@ def test_run_names_are_stable_safe_and_distinct():
     assert g.runs[0].options_kwargs()["world"] == os.path.abspath("worlds/world1.yaml")
 
 
+def test_results_csv_holds_no_wall_time_field():
+    assert not set(RESULT_COLUMNS) & WALL_TIME_FIELDS
+
+
 # ---- the command ------------------------------------------------------------------------------
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
@@ -103,7 +114,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
     out = tmp_path / "sw"
-    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(out)) == 0
+    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(out), "--workers", "2") == 0
     table = capsys.readouterr().out
     rows = read_csv(out / "results.csv")
     assert [(r["world"], r["seed"]) for r in rows] == [("world2", "1"), ("world2", "2"),
@@ -130,6 +141,10 @@ def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
     assert "4/4 runs (4 from earlier calls, 0 run now" in capsys.readouterr().out
     assert {p: p.stat().st_mtime_ns for p in out.glob("runs/*/*")} == before   # nothing re-run
     assert (out / "results.csv").read_text() == csv_before
+
+    # One worker instead of two: the same results.csv (the lockstep clock owns simulated time).
+    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(tmp_path / "one"), "--workers", "1") == 0
+    assert (tmp_path / "one" / "results.csv").read_text() == csv_before
 
     # Other options under the same names: refused, not mixed into the old results.
     assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--gaits", "gaits/reference.json",
@@ -177,3 +192,29 @@ def test_a_lost_worker_is_reported_and_the_others_go_on():
     assert done == ["fine", "fine"]
     assert [item for item, _ in lost] == [3]
     assert isinstance(lost[0][1], ray.exceptions.RayError)
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_the_next_call_does_the_rest(tmp_path):
+    out = tmp_path / "sw"
+    argv = [str(Path(sys.executable).parent / "terresoro"), "sweep", "--world", "worlds/open.yaml",
+            "--seeds", "1-4", *SHORT, "--out", str(out), "--workers", "1", "--no-figure"]
+    # SIGINT as a terminal's Ctrl-C delivers it (a background job would start with it ignored).
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        while not list(out.glob("runs/*/result.json")) and proc.poll() is None:
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr, stderr
+    rows = read_csv(out / "results.csv")
+    assert 1 <= len(rows) < 4 and all(r["reached"] == "true" for r in rows)
+    assert f"{len(rows)}/4 runs" in stdout
+    # The next call skips the finished runs and redoes the one cut off (its folder cleared).
+    assert sweep("--world", "worlds/open.yaml", "--seeds", "1-4", *SHORT, "--out", str(out)) == 0
+    again = read_csv(out / "results.csv")
+    assert [r["seed"] for r in again] == ["1", "2", "3", "4"] and again[:len(rows)] == rows
+    assert all(r["reached"] == "true" for r in again)
