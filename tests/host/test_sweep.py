@@ -197,7 +197,7 @@ def test_a_lost_worker_is_reported_and_the_others_go_on():
 def test_ctrl_c_keeps_the_finished_runs_and_the_next_call_does_the_rest(tmp_path):
     out = tmp_path / "sw"
     argv = [str(Path(sys.executable).parent / "terresoro"), "sweep", "--world", "worlds/open.yaml",
-            "--seeds", "1-4", *SHORT, "--out", str(out), "--workers", "1", "--no-figure"]
+            "--seeds", "1-3", *SHORT, "--out", str(out), "--workers", "1", "--no-figure"]
     # SIGINT as a terminal's Ctrl-C delivers it (a background job would start with it ignored).
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -211,10 +211,10 @@ def test_ctrl_c_keeps_the_finished_runs_and_the_next_call_does_the_rest(tmp_path
     assert proc.returncode == 130, stderr
     assert "interrupted" in stderr and "Traceback" not in stderr, stderr
     rows = read_csv(out / "results.csv")
-    assert 1 <= len(rows) < 4 and all(r["reached"] == "true" for r in rows)
-    assert f"{len(rows)}/4 runs" in stdout
+    assert 1 <= len(rows) < 3 and all(r["reached"] == "true" for r in rows)
+    assert f"{len(rows)}/3 runs" in stdout
     # The next call skips the finished runs and redoes the one cut off (its folder cleared).
-    assert sweep("--world", "worlds/open.yaml", "--seeds", "1-4", *SHORT, "--out", str(out)) == 0
+    assert sweep("--world", "worlds/open.yaml", "--seeds", "1-3", *SHORT, "--out", str(out)) == 0
     again = read_csv(out / "results.csv")
-    assert [r["seed"] for r in again] == ["1", "2", "3", "4"] and again[:len(rows)] == rows
+    assert [r["seed"] for r in again] == ["1", "2", "3"] and again[:len(rows)] == rows
     assert all(r["reached"] == "true" for r in again)

@@ -5,7 +5,7 @@
 
 Steps:
   1. Resume: every run whose folder holds its finished record (or summary.json) is taken as is.
-  2. The remaining runs go to Ray, at most `workers` at a time; each finished run becomes a
+  2. The remaining runs go to Ray seed by seed, at most `workers` at a time; each finished run becomes a
      record at once (a failing run is a record with its failure, never an exception here).
   3. results.csv and timing.csv are written over all runs with a record, in grid order, also
      after Ctrl-C (then with the runs finished so far, and `interrupted` set).
@@ -30,6 +30,7 @@ class SweepError(Exception):
 class SweepResult:
     records: dict            # run name -> record, for every run with one
     ran: int                 # runs executed by this call
+    ran_names: list          # their names, in the order they finished
     skipped: int             # runs already done before this call
     interrupted: bool
     wall_s: float            # wall time of this call's runs (Ray start included)
@@ -57,14 +58,21 @@ def run_sweep(grid, out: Path, workers: int | None = None, address: str | None =
                 records[run.name] = rec
     except RecordMismatch as exc:
         raise SweepError(str(exc)) from None
-    todo = [r for r in grid.runs if r.name not in records]
+    # Seed-major: after any number of finished runs every world and setting has about as many
+    # (a sweep stopped early is still a fair comparison); results.csv keeps the grid order.
+    order = {r.name: i for i, r in enumerate(grid.runs)}
+    todo = sorted((r for r in grid.runs if r.name not in records),
+                  key=lambda r: (r.seed, order[r.name]))
     bar = SweepProgress(len(grid.runs), len(records), enabled=progress)
     skipped, interrupted = len(records), False
     t0 = time.monotonic()
 
     # 2. the rest on Ray
+    ran_names: list = []
+
     def done(item, record):
         records[item[0].name] = record
+        ran_names.append(item[0].name)
         bar.finished(record)
 
     def lost(item, exc):
@@ -83,5 +91,5 @@ def run_sweep(grid, out: Path, workers: int | None = None, address: str | None =
     bar.close()
     # 3. results
     path = write_results(out, grid, records)
-    return SweepResult(records=records, ran=len(records) - skipped, skipped=skipped,
+    return SweepResult(records=records, ran=len(ran_names), ran_names=ran_names, skipped=skipped,
                        interrupted=interrupted, wall_s=time.monotonic() - t0, results_csv=path)
