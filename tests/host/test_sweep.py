@@ -86,6 +86,14 @@ def test_run_names_are_stable_safe_and_distinct():
     assert g.runs[0].options_kwargs()["world"] == os.path.abspath("worlds/world1.yaml")
 
 
+def test_only_the_pool_imports_ray():
+    pkg = Path(__file__).resolve().parents[2] / "host" / "terresoro"
+    importers = sorted(str(p.relative_to(pkg)) for p in pkg.rglob("*.py")
+                       if any(l.strip().startswith(("import ray", "from ray"))
+                              for l in p.read_text().splitlines()))
+    assert importers == ["sweep/pool.py"]
+
+
 def test_results_csv_holds_no_wall_time_field():
     assert not set(RESULT_COLUMNS) & WALL_TIME_FIELDS
 

@@ -5,6 +5,7 @@ print the table, write the figure.
 """
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -27,6 +28,10 @@ def build_grid(args):
         raise CommandError(str(exc)) from None
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def cmd_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise CommandError(f"--workers {args.workers}: must be >= 1")
@@ -37,11 +42,16 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {out}: exists and is not a folder")
+    # SIGTERM (a job scheduler's stop, `kill`) ends the sweep as Ctrl-C does: the runs in
+    # flight are cancelled, the finished ones written, and a local Ray is shut down.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         result = run_sweep(grid, out, workers=args.workers, address=args.address,
                            progress=not args.quiet)
     except SweepError as exc:
         raise CommandError(str(exc)) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     rows = stats(grid, result.records)
     shared = " ".join(filter(None, [constant_settings(grid)] + [f"{k}={v}" for k, v in grid.runs[0].fixed]))
     if shared:

@@ -35,7 +35,8 @@ NOT_SWEEPABLE = {
 }
 # Ranges the session does not check itself (it would fail deep inside the run, or hang).
 POSITIVE = {"camera_scale", "fps", "lost_timeout_s", "max_duration_s"}
-NON_NEGATIVE = {"replan_every", "replan_threshold_cm", "margin_cm", "max_resets"}
+NON_NEGATIVE = {"replan_every", "replan_threshold_cm", "margin_cm", "max_resets",
+                "frame_latency_ms", "plan_latency_ms"}
 CHOICES = {"search": ("complete", "greedy")}
 TUPLE_LENGTH = {"goal": 2, "start": 3}      # (x_cm, y_cm); (x_cm, y_cm, theta_deg)
 FLOAT_LISTS = {"firmware_resets_s"}          # list fields whose items are numbers
