@@ -25,6 +25,7 @@ from terresoro.sweep import settings as S
 from terresoro.loop.runlog import WALL_TIME_FIELDS
 from terresoro.sweep.pool import RayPool
 from terresoro.sweep.record import RESULT_COLUMNS
+from terresoro.sweep.runner import run_sweep
 
 # Start (30, 50) cm heading +y, goal 8 cm ahead: free in both worlds (checked by the planner).
 SHORT = ["--set", "start=30:50:90", "--set", "goal=30:58", "--set", "camera_scale=0.4"]
@@ -68,7 +69,8 @@ def test_set_values_follow_the_options_field_types():
     assert S.parse_set("search=greedy") == ("search", ["greedy"])
     for bad in ("replan_every=2.5", "camera_scale=0", "goal=1:2:3", "search=bfs", "video=maybe",
                 "seed=1", "out=x", "nokey=1", "replan_every", "margin_cm=-1", "speed=0",
-                "replan_every=5,5", "gaits=no/such.json"):
+                "replan_every=5,5", "gaits=no/such.json", "gaits=worlds/open.yaml",
+                "primitives=worlds/open.yaml"):
         with pytest.raises(S.SettingError):
             S.parse_set(bad)
 
@@ -110,6 +112,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         (["--seeds", "1", "--set", "camera_scale=-1"], "camera_scale"),
         (["--seeds", "1", "--set", "seed=4"], "--set seed"),
         (["--seeds", "1", "--workers", "0"], "--workers"),
+        (["--seeds", "1", "--gaits", "worlds/open.yaml"], "--gaits worlds/open.yaml"),
+        (["--seeds", "1", "--world", "gaits/sim.json"], "--world gaits/sim.json"),
     ]
     for extra, names in cases:
         assert sweep("--world", "worlds/open.yaml", "--out", str(out), *extra) == 2, extra
@@ -150,9 +154,11 @@ def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
     assert {p: p.stat().st_mtime_ns for p in out.glob("runs/*/*")} == before   # nothing re-run
     assert (out / "results.csv").read_text() == csv_before
 
-    # One worker instead of two: the same results.csv (the lockstep clock owns simulated time).
-    assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(tmp_path / "one"), "--workers", "1") == 0
-    assert (tmp_path / "one" / "results.csv").read_text() == csv_before
+    # One worker instead of two: the same rows (the lockstep clock owns simulated time), here
+    # for one world's two runs to keep the test short.
+    assert sweep("--world", "worlds/open.yaml", "--seeds", "1-2", *SHORT, "--out", str(tmp_path / "one"),
+                 "--workers", "1") == 0
+    assert read_csv(tmp_path / "one" / "results.csv") == [r for r in rows if r["world"] == "open"]
 
     # Other options under the same names: refused, not mixed into the old results.
     assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--gaits", "gaits/reference.json",
@@ -161,35 +167,40 @@ def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
 
 
 def test_failing_runs_are_rows_not_a_crashed_sweep(tmp_path, capsys):
-    bad_gaits = tmp_path / "bad.json"
-    bad_gaits.write_text("{}\n")
-    bad_prims = tmp_path / "bad.csv"
-    bad_prims.write_text("not,a,primitives,file\n")
     out = tmp_path / "sw"
     # goal 2:2 lies inside the border's c-space: the loop's planning fails (a row of its own);
-    # a gait library without a name: the session refuses to start; a primitives file without
-    # its columns: an exception inside the task.
+    # --speed without the free-running clock: the session refuses to start.
     argv = ["--world", "worlds/open.yaml", "--seeds", "1", "--set", "start=30:50:90",
             "--set", "camera_scale=0.4", "--out", str(out)]
     assert sweep(*argv, "--set", "goal=30:58,2:2") == 0
-    assert sweep(*argv, "--set", "goal=30:58", "--set", f"gaits={bad_gaits}") == 0
-    assert sweep(*argv, "--set", "goal=30:58", "--set", f"primitives={bad_prims}") == 0
+    assert sweep(*argv, "--set", "goal=30:58", "--set", "speed=8") == 0
     capsys.readouterr()
     rows = read_csv(out / "results.csv")
     assert len(rows) == 1 and rows[0]["reached"] == "false"
-    assert rows[0]["failure"].startswith("crashed: PrimitivesError"), rows[0]["failure"]
-    crashed = [p for p in (out / "runs").iterdir() if "primitives=" in p.name]
-    assert len(crashed) == 1 and not (crashed[0] / "result.json").exists()   # so it is retried
+    assert rows[0]["failure"].startswith("session refused") and "--speed" in rows[0]["failure"]
+    assert sweep(*argv, "--set", "goal=30:58", "--set", "speed=8") == 0
+    assert "1/1 runs (1 from earlier calls" in capsys.readouterr().out   # refusals are not retried
     # The grid with the planning failure, looked at again (resumed: nothing re-runs).
     assert sweep(*argv, "--set", "goal=30:58,2:2") == 0
     rows = read_csv(out / "results.csv")
     assert [(r["goal"], r["reached"]) for r in rows] == [("30:58", "true"), ("2:2", "false")]
     assert rows[1]["failure"].startswith("planning failed") and "c-space" in rows[1]["failure"]
     assert "2/2 runs (2 from earlier calls" in capsys.readouterr().out
-    assert sweep(*argv, "--set", "goal=30:58", "--set", f"gaits={bad_gaits}") == 0
-    rows = read_csv(out / "results.csv")
-    assert rows[0]["failure"].startswith("session refused") and "bad.json" in rows[0]["failure"]
-    assert "1/1 runs (1 from earlier calls" in capsys.readouterr().out   # refusals are not retried
+
+
+def test_an_exception_inside_a_run_is_its_row_and_it_is_retried(tmp_path):
+    # A primitives file without its columns (the command refuses it up front; the grid API
+    # does not): the simulator raises inside the Ray task.
+    bad = tmp_path / "bad.csv"
+    bad.write_text("not,a,primitives,file\n")
+    grid = G.Grid.build(["worlds/open.yaml"], [1], [("primitives", [[str(bad)]])],
+                        fixed={"camera_scale": 0.4, "start": (30.0, 50.0, 90.0), "goal": (30.0, 58.0)})
+    for _ in range(2):
+        result = run_sweep(grid, tmp_path / "sw", progress=False)
+        assert result.ran == 1 and result.skipped == 0          # the second call tries again
+        rows = read_csv(tmp_path / "sw" / "results.csv")
+        assert len(rows) == 1 and rows[0]["reached"] == "false"
+        assert rows[0]["failure"].startswith("crashed: PrimitivesError"), rows[0]["failure"]
 
 
 def test_a_lost_worker_is_reported_and_the_others_go_on():

@@ -20,9 +20,10 @@ def build_grid(args):
         sets = [parse_set(s) for s in args.set]
         fixed = {}
         if args.gaits:
-            fixed["gaits"] = parse_value("gaits", args.gaits)
+            fixed["gaits"] = parse_value("gaits", args.gaits, where=f"--gaits {args.gaits}")
         if args.primitives:
-            fixed["primitives"] = parse_value("primitives", ":".join(args.primitives))
+            fixed["primitives"] = parse_value("primitives", ":".join(args.primitives),
+                                              where=f"--primitives {' '.join(args.primitives)}")
         return Grid.build(args.world, seeds, sets, fixed=fixed)
     except (GridError, SettingError) as exc:
         raise CommandError(str(exc)) from None

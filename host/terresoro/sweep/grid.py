@@ -16,6 +16,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from terresoro.plan.world import WorldError, load_world
+
 from .settings import SettingError, absolute, value_text
 
 MAX_NAME = 120          # characters of a run's folder name before the tail becomes a hash
@@ -98,6 +100,10 @@ class Grid:
             p = Path(w)
             if not p.is_file():
                 raise GridError(f"--world {w}: no such file")
+            try:
+                load_world(p)        # a world that does not load would fail every run of it
+            except (WorldError, OSError) as exc:
+                raise GridError(f"--world {w}: {exc}") from None
             if p.stem in ids:
                 raise GridError(f"--world {w}: another world is also named {p.stem!r} "
                                 "(runs are named by the world file's stem)")

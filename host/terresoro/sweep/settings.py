@@ -59,11 +59,12 @@ def check_key(key: str) -> str:
     return key
 
 
-def parse_value(key: str, text: str):
-    """The value of Options.<key> that `text` stands for; SettingError names key and text."""
+def parse_value(key: str, text: str, where: str | None = None):
+    """The value of Options.<key> that `text` stands for; SettingError names `where` (the
+    option as typed: '--set key=text' unless told)."""
     kind = option_fields()[check_key(key)].replace(" ", "")
     base = kind.split("|")[0]
-    where = f"--set {key}={text}"
+    where = where or f"--set {key}={text}"
     if text.lower() == "none":
         if "None" in kind.split("|"):
             return None
@@ -107,10 +108,7 @@ def parse_value(key: str, text: str):
     except ValueError:
         raise SettingError(f"{where}: not a valid {base} for {key}") from None
     if key in PATH_FIELDS:
-        missing = next((p for p in (value if isinstance(value, list) else [value])
-                        if not Path(p).is_file()), None)
-        if missing is not None:
-            raise SettingError(f"{where}: no such file {missing}")
+        check_file(key, value, where)
     if key in POSITIVE and not value > 0:
         raise SettingError(f"{where}: {key} must be > 0")
     if key in NON_NEGATIVE and not value >= 0:
@@ -133,6 +131,26 @@ def parse_set(spec: str) -> tuple[str, list]:
     if dup is not None:
         raise SettingError(f"--set {key}: value {dup} is given twice")
     return key, parsed
+
+
+def check_file(key: str, value, where: str) -> None:
+    """A file option's files exist and read as what they are (a gait library, primitives, a
+    robot file): a bad one would fail every run of the sweep, so it is bad input instead."""
+    from terresoro import gaitlib, primitives
+    from terresoro.localize.robot import RobotFileError, load_robot
+    paths = value if isinstance(value, list) else [value]
+    missing = next((p for p in paths if not Path(p).is_file()), None)
+    if missing is not None:
+        raise SettingError(f"{where}: no such file {missing}")
+    try:
+        if key == "gaits":
+            gaitlib.load_library(value)
+        elif key == "primitives":
+            primitives.read_many(paths)
+        elif key == "robot":
+            load_robot(value)
+    except (gaitlib.GaitLibraryError, primitives.PrimitivesError, RobotFileError, OSError) as exc:
+        raise SettingError(f"{where}: {exc}") from None
 
 
 def absolute(key: str, value):
