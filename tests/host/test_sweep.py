@@ -45,8 +45,8 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
-def sweep(*argv):
-    return main(["sweep", *argv, "--quiet", "--no-figure"])
+def sweep(*argv, figure=False):
+    return main(["sweep", *argv, "--quiet"] + ([] if figure else ["--no-figure"]))
 
 
 # ---- the grid, without Ray --------------------------------------------------------------------
@@ -180,8 +180,10 @@ def test_failing_runs_are_rows_not_a_crashed_sweep(tmp_path, capsys):
     assert rows[0]["failure"].startswith("session refused") and "--speed" in rows[0]["failure"]
     assert sweep(*argv, "--set", "goal=30:58", "--set", "speed=8") == 0
     assert "1/1 runs (1 from earlier calls" in capsys.readouterr().out   # refusals are not retried
-    # The grid with the planning failure, looked at again (resumed: nothing re-runs).
-    assert sweep(*argv, "--set", "goal=30:58,2:2") == 0
+    # The grid with the planning failure, looked at again (resumed: nothing re-runs), and its
+    # figure comparing the two settings.
+    assert sweep(*argv, "--set", "goal=30:58,2:2", figure=True) == 0
+    assert (out / "sweep.png").stat().st_size > 10_000
     rows = read_csv(out / "results.csv")
     assert [(r["goal"], r["reached"]) for r in rows] == [("30:58", "true"), ("2:2", "false")]
     assert rows[1]["failure"].startswith("planning failed") and "c-space" in rows[1]["failure"]

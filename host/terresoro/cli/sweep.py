@@ -63,7 +63,7 @@ def cmd_sweep(args) -> int:
           f"{result.ran} run now in {result.wall_s:.1f} s wall)"
           + (f"; {missing} not run (interrupted)" if missing else ""))
     if rows and not args.no_figure:
-        plot(rows, out / "sweep.png")
+        plot(rows, out / "sweep.png", title=f"every run: {shared}" if shared else "")
     print(f"output: {out}/ (results.csv, timing.csv{'' if args.no_figure else ', sweep.png'}, runs/)")
     if result.interrupted:
         print("terresoro sweep: interrupted; call again to run the rest", file=sys.stderr)

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def plot(rows: list[dict], path: Path) -> Path:
+def plot(rows: list[dict], path: Path, title: str = "") -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -30,6 +30,8 @@ def plot(rows: list[dict], path: Path) -> Path:
             ax.set_xticks(x)
             ax.set_xticklabels(labels, fontsize=7)
             ax.grid(axis="y", alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
