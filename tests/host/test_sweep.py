@@ -219,13 +219,14 @@ def test_ctrl_c_keeps_the_finished_runs_and_the_next_call_does_the_rest(tmp_path
     out = tmp_path / "sw"
     argv = [str(Path(sys.executable).parent / "terresoro"), "sweep", "--world", "worlds/open.yaml",
             "--seeds", "1-3", *SHORT, "--out", str(out), "--workers", "1", "--no-figure"]
-    # SIGINT as a terminal's Ctrl-C delivers it (a background job would start with it ignored).
+    # SIGINT as a terminal's Ctrl-C delivers it: to the whole process group (the sweep, its
+    # Ray, the runs), with SIGINT not ignored (as a background job would start).
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=lambda: (signal.signal(signal.SIGINT, signal.SIG_DFL), os.setpgrp()))
     try:
         while not list(out.glob("runs/*/result.json")) and proc.poll() is None:
             time.sleep(0.1)
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         proc.kill()
