@@ -48,7 +48,10 @@ def run_sweep(grid, out: Path, workers: int | None = None, address: str | None =
     from .pool import PoolError, RayPool
     out = Path(out)
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SweepError(f"--out {out}: cannot make {runs_dir}: {exc.strerror}") from None
     # 1. resume
     records: dict = {}
     try:
