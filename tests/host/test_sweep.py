@@ -2,7 +2,7 @@
 
 Each run is a short task (about 8 cm from a fixed start, camera at 0.4 scale) so a run costs a few
 seconds; Ray starts once for the module (the sweep uses a Ray that is already running and leaves
-it running), with 2 CPUs like the CI machine.
+it running), with 2 CPUs like the CI machine; the tests of the grid alone need no Ray.
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ SHORT = ["--set", "start=30:50:90", "--set", "goal=30:58", "--set", "camera_scal
 WORLDS = ["--world", "worlds/world2.yaml", "--world", "worlds/open.yaml"]
 
 
-@pytest.fixture(scope="module", autouse=True)
+@pytest.fixture(scope="module")
 def local_ray():
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
              object_store_memory=100 * 1024 * 1024)
@@ -124,7 +124,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert not out.exists()            # nothing written for a sweep that never started
 
 
-def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
+def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(local_ray, tmp_path, capsys):
     out = tmp_path / "sw"
     assert sweep(*WORLDS, "--seeds", "1-2", *SHORT, "--out", str(out), "--workers", "2") == 0
     table = capsys.readouterr().out
@@ -166,7 +166,7 @@ def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(tmp_path, capsys):
     assert "other options (gaits)" in capsys.readouterr().err
 
 
-def test_failing_runs_are_rows_not_a_crashed_sweep(tmp_path, capsys):
+def test_failing_runs_are_rows_not_a_crashed_sweep(local_ray, tmp_path, capsys):
     out = tmp_path / "sw"
     # goal 2:2 lies inside the border's c-space: the loop's planning fails (a row of its own);
     # --speed without the free-running clock: the session refuses to start.
@@ -190,7 +190,7 @@ def test_failing_runs_are_rows_not_a_crashed_sweep(tmp_path, capsys):
     assert "2/2 runs (2 from earlier calls" in capsys.readouterr().out
 
 
-def test_an_exception_inside_a_run_is_its_row_and_it_is_retried(tmp_path):
+def test_an_exception_inside_a_run_is_its_row_and_it_is_retried(local_ray, tmp_path):
     # A primitives file without its columns (the command refuses it up front; the grid API
     # does not): the simulator raises inside the Ray task.
     bad = tmp_path / "bad.csv"
@@ -205,7 +205,7 @@ def test_an_exception_inside_a_run_is_its_row_and_it_is_retried(tmp_path):
         assert rows[0]["failure"].startswith("crashed: PrimitivesError"), rows[0]["failure"]
 
 
-def test_a_lost_worker_is_reported_and_the_others_go_on():
+def test_a_lost_worker_is_reported_and_the_others_go_on(local_ray):
     done, lost = [], []
     with RayPool(workers=2) as pool:
         pool.map(lambda code: os._exit(code) if code else "fine", [3, 0, 0],
