@@ -8,7 +8,8 @@ Steps:
   2. The remaining runs go to Ray seed by seed, at most `workers` at a time; each finished run becomes a
      record at once (a failing run is a record with its failure, never an exception here).
   3. results.csv and timing.csv are written over all runs with a record, in grid order, also
-     after Ctrl-C (then with the runs finished so far, and `interrupted` set).
+     after Ctrl-C (then with the runs finished so far, those whose task wrote its record as
+     the interrupt came included, and `interrupted` set).
 """
 from __future__ import annotations
 
@@ -91,6 +92,18 @@ def run_sweep(grid, out: Path, workers: int | None = None, address: str | None =
             raise SweepError(str(exc)) from None
         except KeyboardInterrupt:
             interrupted = True
+    if interrupted:
+        # A run can finish (its record written by the task) after the driver stopped listening:
+        # it is done, so it belongs in results.csv now, not only in the next call's.
+        for run in todo:
+            if run.name not in records:
+                try:
+                    rec = read_done(runs_dir / run.name, run)
+                except RecordMismatch:
+                    rec = None
+                if rec is not None:
+                    records[run.name] = rec
+                    ran_names.append(run.name)
     bar.close()
     # 3. results
     path = write_results(out, grid, records)
