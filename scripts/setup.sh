@@ -34,10 +34,13 @@ fi
 NANOPB_DIR="$top/.deps/nanopb"
 if [ ! -f "$NANOPB_DIR/pb_decode.c" ]; then
   log "nanopb runtime: apt-get source nanopb -> .deps/nanopb"
-  if ! grep -rqs "^Types: deb-src" /etc/apt/sources.list.d/ && ! grep -qs "^deb-src" /etc/apt/sources.list; then
+  # Source packages need a deb-src entry; if apt has none for nanopb, add one derived from the
+  # machine's own apt sources (same URIs, suites, components, Signed-By: scripts/apt_deb_src.py),
+  # so a machine behind its own mirror or proxy keeps using it. No mirror is named here.
+  if ! apt-cache showsrc nanopb 2>/dev/null | grep -q "^Package: nanopb"; then
     SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
-    printf 'Types: deb-src\nURIs: http://deb.debian.org/debian\nSuites: bookworm\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' \
-      | $SUDO tee /etc/apt/sources.list.d/terresoro-deb-src.sources >/dev/null
+    entry=$(python3 scripts/apt_deb_src.py) || { echo "[setup] no apt source to derive a deb-src entry from (/etc/apt/sources.list*)" >&2; exit 1; }
+    printf '%s\n' "$entry" | $SUDO tee /etc/apt/sources.list.d/terresoro-deb-src.sources >/dev/null
     $SUDO apt-get update -qq
   fi
   tmp=$(mktemp -d)
