@@ -31,13 +31,15 @@ python3 firmware/tools/gen_gait_table.py gaits/reference.json "$out/gen" >/dev/n
 
 SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
 INC="-I $core -I $out/gen -I .deps/nanopb"
+PB_FLAGS="-DPB_BUFFER_ONLY -DPB_NO_ERRMSG -DPB_WITHOUT_64BIT"   # as platformio.ini [env]
 objs=()
-for c in "$core"/*.c "$out/gen/gait_table.c"; do
+# The firmware core and nanopb's runtime it decodes with, both instrumented.
+for c in "$core"/*.c "$out/gen/gait_table.c" "$out/gen/terresoro.pb.c" .deps/nanopb/pb_*.c; do
   o="$out/obj/$(basename "${c%.c}").o"
-  $CC -g -O1 -DTSR_BOARD_NAME=\"native\" ${SAN/fuzzer,/fuzzer-no-link,} $INC -c "$c" -o "$o"
+  $CC -g -O1 -DTSR_BOARD_NAME=\"native\" $PB_FLAGS ${SAN/fuzzer,/fuzzer-no-link,} $INC -c "$c" -o "$o"
   objs+=("$o")
 done
-$CXX -g -O1 -std=c++17 $SAN $INC tests/fuzz/fuzz_firmware.cpp "${objs[@]}" -o "$out/fuzz_firmware"
+$CXX -g -O1 -std=c++17 $PB_FLAGS $SAN $INC tests/fuzz/fuzz_firmware.cpp "${objs[@]}" -o "$out/fuzz_firmware"
 
 cp -n tests/fuzz/corpus/* "$out/corpus/" 2>/dev/null || true
 seeds=$(ls tests/fuzz/corpus | wc -l)

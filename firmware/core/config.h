@@ -67,4 +67,12 @@
 #endif
 #endif
 
+/* Keeps a function with a large frame out of its callers, so its stack is given back before
+ * they go deeper (the Uno has 2 KB of RAM). */
+#if defined(__GNUC__)
+#define FW_NOINLINE __attribute__((noinline))
+#else
+#define FW_NOINLINE
+#endif
+
 #endif

@@ -25,25 +25,27 @@ static void clear_queues(exec_t *e)
     e->pending = PEND_NONE;
 }
 
-void exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles)
+bool exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles)
 {
     exec_step_t *s;
-    if (e->step_count >= TSR_MAX_STEPS) return; /* exec_check said it fits; never overrun */
+    if (e->step_count >= TSR_MAX_STEPS) return false;
     s = &e->steps[(e->step_head + e->step_count) % TSR_MAX_STEPS];
     s->gait = gait;
     s->cycles = cycles;
     e->step_count++;
+    return true;
 }
 
-void exec_push_state(exec_t *e, uint8_t state)
+bool exec_push_state(exec_t *e, uint8_t state)
 {
     uint16_t i;
     uint8_t *b;
-    if (e->st_count >= TSR_MAX_STATES) return;
+    if (e->st_count >= TSR_MAX_STATES) return false;
     i = (uint16_t)((e->st_head + e->st_count) % TSR_MAX_STATES);
     b = &e->states[i >> 1];
     *b = (i & 1) ? (uint8_t)((*b & 0x0F) | (state << 4)) : (uint8_t)((*b & 0xF0) | (state & 0x0F));
     e->st_count++;
+    return true;
 }
 
 static uint8_t pop_state(exec_t *e)
@@ -165,25 +167,24 @@ uint8_t exec_latest_kind(const exec_t *e)
     return e->pending ? e->next_run : e->run;
 }
 
-uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
-                   uint16_t n, uint32_t *detail)
+bool exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint32_t mode, uint16_t n,
+                fw_error_t *err)
 {
     uint16_t cap = is_states ? TSR_MAX_STATES : TSR_MAX_STEPS;
     uint16_t used;
-    *detail = 0;
-    if (mode > MODE_APPEND) return EXEC_BAD_MODE;
+    if (mode > MODE_APPEND) FW_RETURN_ERROR(err, EXEC_BAD_MODE, 0);
     if (mode == MODE_APPEND) {
         uint8_t want = is_states ? RUN_KIND_STATES : RUN_KIND_GAITS;
         uint32_t latest = e->pending ? e->next_plan_id : e->plan_id;
-        if (exec_latest_kind(e) != want || latest != plan_id) return EXEC_BAD_MODE;
+        if (exec_latest_kind(e) != want || latest != plan_id) FW_RETURN_ERROR(err, EXEC_BAD_MODE, 0);
         used = is_states ? e->st_count : e->step_count;
-        if (n > cap - used) { *detail = (uint32_t)(cap - used); return EXEC_QUEUE_FULL; }
-        return EXEC_OK;
+        if (n > cap - used) FW_RETURN_ERROR(err, EXEC_QUEUE_FULL, (uint32_t)(cap - used));
+        return true;
     }
     /* A replacement after the current step keeps that step in the queue. */
     if (!is_states && mode != MODE_REPLACE_NOW && e->run == RUN_KIND_GAITS) cap--;
-    if (n > cap) { *detail = cap; return EXEC_PLAN_TOO_LONG; }
-    return EXEC_OK;
+    if (n > cap) FW_RETURN_ERROR(err, EXEC_PLAN_TOO_LONG, cap);
+    return true;
 }
 
 void exec_begin(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode, uint32_t now)

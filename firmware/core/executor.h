@@ -9,20 +9,24 @@
 #ifndef FW_EXECUTOR_H
 #define FW_EXECUTOR_H
 #include <stdint.h>
+#include <stdbool.h>
 #include "config.h"
+#include "fw_error.h"
 #include "limbs.h"
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-enum { RUN_KIND_IDLE = 0, RUN_KIND_GAITS = 1, RUN_KIND_STATES = 2 }; /* = proto RunState */
+/* The proto's enums, copied so that the executor needs no protobuf header; report.c and
+ * firmware.c tie every value to the generated terresoro.pb.h with _Static_assert. */
+enum { RUN_KIND_IDLE = 0, RUN_KIND_GAITS = 1, RUN_KIND_STATES = 2 }; /* RunState */
 enum { MODE_REPLACE_NOW = 0, MODE_REPLACE_AFTER_CYCLE = 1, MODE_REPLACE_AFTER_STEP = 2,
-       MODE_APPEND = 3 };                                          /* = proto Replace */
+       MODE_APPEND = 3 };                                          /* Replace */
 enum { EV_BOOT = 1, EV_STATE_ENTERED = 2, EV_CYCLE_DONE = 3, EV_STEP_DONE = 4,
-       EV_PLAN_DONE = 5, EV_STOPPED = 6 };                          /* = proto EventKind */
-enum { STOPR_NONE = 0, STOPR_HOST = 1, STOPR_WATCHDOG = 2, STOPR_REPLACED = 3 };
-/* Error codes returned by exec_check: = proto Error */
-enum { EXEC_OK = 0, EXEC_PLAN_TOO_LONG = 4, EXEC_QUEUE_FULL = 7, EXEC_BAD_MODE = 10 };
+       EV_PLAN_DONE = 5, EV_STOPPED = 6 };                          /* EventKind */
+enum { STOPR_NONE = 0, STOPR_HOST = 1, STOPR_WATCHDOG = 2, STOPR_REPLACED = 3 }; /* StopReason */
+/* The errors exec_check reports (Error) */
+enum { EXEC_PLAN_TOO_LONG = 4, EXEC_QUEUE_FULL = 7, EXEC_BAD_MODE = 10 };
 
 typedef struct {
     uint8_t gait;
@@ -52,7 +56,7 @@ typedef struct {
 
     exec_step_t steps[TSR_MAX_STEPS]; /* ring; steps[step_head] is the running step */
     uint8_t step_head, step_count;
-    uint8_t states[TSR_MAX_STATES];   /* ring of states not yet entered */
+    uint8_t states[(TSR_MAX_STATES + 1) / 2]; /* ring of states not yet entered, 2 per byte */
     uint16_t st_head, st_count;
 
     /* A replacement waiting for a boundary (REPLACE_AFTER_CYCLE / _STEP). Its content is
@@ -66,16 +70,17 @@ typedef struct {
 void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx, uint32_t now);
 
 /* Can `n` steps (is_states = 0) or states (is_states = 1) under plan_id / mode be accepted
- * now? Returns EXEC_OK or an error code, with *detail as the protocol documents it. */
-uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
-                   uint16_t n, uint32_t *detail);
+ * now? False with err = EXEC_BAD_MODE, EXEC_QUEUE_FULL or EXEC_PLAN_TOO_LONG and the detail
+ * docs/protocol.md gives. mode is the wire value: anything above MODE_APPEND is a bad mode. */
+bool exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint32_t mode, uint16_t n,
+                fw_error_t *err);
 /* Commit what exec_check accepted, in three calls: exec_begin (drops or truncates what runs,
  * as the mode says), one exec_push_* per step or state, exec_end (starts the new run if it
  * starts now). The firmware decodes the command a second time to feed exec_push_*, so no
  * staging copy of a plan is ever held in RAM. */
 void exec_begin(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode, uint32_t now);
-void exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles);
-void exec_push_state(exec_t *e, uint8_t state);
+bool exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles); /* false: the queue is full */
+bool exec_push_state(exec_t *e, uint8_t state);                 /* false: the buffer is full */
 void exec_end(exec_t *e, uint32_t now);
 
 /* Release all limbs at once, drop everything queued, report STOPPED(reason) if running. */

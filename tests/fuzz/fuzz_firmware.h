@@ -15,7 +15,7 @@
 //
 // The oracle (a failure names the first thing that broke):
 //   - every byte the firmware writes parses: COBS frames, CRC-16, a well-formed Envelope whose
-//     body is a reply (Ack, Nack, Info, Status) or an Event
+//     body is a reply (Ack, Nack, Info, Status) or an Event (seq 0); no internal fault counted
 //   - exactly one reply per non-empty frame received, none for a lone 0x00 or a partial frame
 //   - frames_ok + frames_bad_crc + frames_undecodable + frames_too_long = frames received
 //   - the executor's queues stay within their capacities, every queued step names a library
@@ -36,7 +36,7 @@
 #include "crc16.h"
 #include "firmware.h"
 #include "gaits.h"
-#include "pbreader.h"
+#include "pb_decode.h"
 #include "terresoro.pb.h"
 
 namespace tsr_fuzz {
@@ -94,20 +94,17 @@ struct Board {
             if (n < 2) { fail("firmware sent a frame that is not COBS or too short"); continue; }
             uint16_t crc = (uint16_t)(f[(size_t)n - 2] | (f[(size_t)n - 1] << 8));
             if (crc != crc16_ccitt_false(f.data(), (size_t)n - 2)) { fail("firmware sent a bad CRC"); continue; }
-            pbr_t r;
-            pbr_field_t fld;
-            int k;
-            uint32_t body = 0;
-            pbr_t msg = {nullptr, nullptr};
-            pbr_init(&r, f.data(), (size_t)n - 2);
-            while ((k = pbr_next(&r, &fld)) > 0)
-                if (fld.field != terresoro_Envelope_seq_tag) { body = fld.field; msg = fld.sub; }
-            if (k != 0) { fail("firmware sent a malformed Envelope"); continue; }
+            // Decoded by nanopb as the host's protobuf would: the Event in full; Info.gaits, a
+            // callback field, skipped.
+            terresoro_Envelope env = terresoro_Envelope_init_zero;
+            pb_istream_t is = pb_istream_from_buffer(f.data(), (size_t)n - 2);
+            if (!pb_decode(&is, terresoro_Envelope_fields, &env)) { fail("firmware sent a malformed Envelope"); continue; }
+            pb_size_t body = env.which_body;
             if (body == terresoro_Envelope_event_tag) {
-                check_event(msg);
+                if (env.seq != 0) fail("firmware sent an event with a seq");
+                check_event(env.body.event);
             } else if (body == terresoro_Envelope_ack_tag || body == terresoro_Envelope_nack_tag ||
                        body == terresoro_Envelope_info_tag || body == terresoro_Envelope_status_tag) {
-                if (!pbr_check(msg)) fail("firmware sent a malformed reply body");
                 replies++;
             } else {
                 fail("firmware sent an Envelope with no reply or event body");
@@ -116,14 +113,9 @@ struct Board {
         out.erase(out.begin(), out.begin() + (long)start);
     }
 
-    void check_event(pbr_t r) {
-        pbr_field_t f;
-        uint32_t t = 0, state = 0;
-        while (pbr_next(&r, &f) > 0) {
-            if (f.field == terresoro_Event_time_ms_tag) t = f.value;
-            if (f.field == terresoro_Event_state_tag) state = f.value;
-        }
-        if (state > 15) fail("event with a state above 15");
+    void check_event(const terresoro_Event &ev) {
+        uint32_t t = ev.time_ms;
+        if (ev.state > 15) fail("event with a state above 15");
         if (any_event && (int32_t)(t - last_event_t) < 0) fail("event times went backwards");
         any_event = true;
         last_event_t = t;
@@ -132,7 +124,8 @@ struct Board {
     void check_state() {
         const exec_t &e = fw.exec;
         const fw_counters_t &c = fw.counters;
-        if (fw.rx_len > TSR_RX_BUF) fail("receive length past the buffer");
+        if (fw.rx.len > TSR_RX_BUF) fail("receive length past the buffer");
+        if (fw.faults != 0) fail("the firmware counted an internal fault");
         if (c.frames_ok + c.frames_bad_crc + c.frames_undecodable + c.frames_too_long != frames_in)
             fail("frame counters do not add up to the frames received");
         if (e.run > RUN_KIND_STATES) fail("run kind out of range");
