@@ -46,7 +46,7 @@
 #define TSR_BAUD 115200
 #endif
 #ifndef TSR_WATCHDOG_MS
-#define TSR_WATCHDOG_MS 0           /* host watchdog at power-up; 0 = off (Configure sets it) */
+#define TSR_WATCHDOG_MS 0           /* host watchdog at power-up; 0 = off. Boards: 3000 (platformio.ini) */
 #endif
 
 /* Capacities (reported in Info). */
