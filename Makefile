@@ -36,9 +36,9 @@ host-test: firmware
 
 test: firmware-test firmware-avr host-test
 
-# The host-link tests on the emulated uno, paced to real time (about 2.5 min; not part of `make test`).
+# The host-link tests on the emulated uno, paced to real time (about 3 min; not part of `make test`).
 test-avr: firmware-avr
-	@TERRESORO_TARGET=avr $(PYTEST) -q -rs tests/host/test_link_firmware.py tests/host/test_link_cli.py
+	@TERRESORO_TARGET=avr $(PYTEST) -q -rs tests/host/test_link_firmware.py tests/host/test_link_cli.py tests/host/test_link_protocol.py
 
 run: firmware
 	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT)

@@ -4,6 +4,11 @@
 #include "pb_decode.h"
 #include "terresoro.pb.h"
 
+/* Every struct is decoded with PB_DECODE_NOINIT: each is zeroed by its *_init_zero (proto3
+ * defaults are all zero) and has its callbacks set before pb_decode, which then need not walk
+ * the descriptor once more to set defaults (a walk of packed 32-bit descriptor words: slow on
+ * an 8-bit AVR, and once per Step of a plan). */
+
 /* What the callbacks share while one Envelope is decoded. */
 typedef struct {
     const uint8_t *msg, *msg_end; /* the message's bytes: see length_delimited() */
@@ -92,7 +97,7 @@ static bool on_step(pb_istream_t *s, const pb_field_t *field, void **arg)
     name.text[0] = 0;
     step.gait.funcs.decode = on_gait;
     step.gait.arg = &name;
-    if (!pb_decode(s, terresoro_Step_fields, &step)) return false;
+    if (!pb_decode_ex(s, terresoro_Step_fields, &step, PB_DECODE_NOINIT)) return false;
     d->cmd->count++;
     if (index >= TSR_MAX_STEPS) { note(d, terresoro_Error_ERROR_PLAN_TOO_LONG, TSR_MAX_STEPS); return true; }
     g = gait_find(name.text);
@@ -165,7 +170,7 @@ static FW_NOINLINE bool decode_envelope(decoding_t *d, const uint8_t *msg, size_
     d->msg_end = msg + len;
     env.cb_body.funcs.decode = on_body;
     env.cb_body.arg = d;
-    if (!pb_decode(&s, terresoro_Envelope_fields, &env)) return false;
+    if (!pb_decode_ex(&s, terresoro_Envelope_fields, &env, PB_DECODE_NOINIT)) return false;
     d->cmd->seq = env.seq;
     if (env.which_body == terresoro_Envelope_configure_tag) d->cmd->watchdog_ms = env.body.configure.watchdog_ms;
     return true;
@@ -181,7 +186,7 @@ static bool decode_run(decoding_t *d)
         plan.mode.arg = d;
         plan.steps.funcs.decode = on_step;
         plan.steps.arg = d;
-        if (!pb_decode(&s, terresoro_Plan_fields, &plan)) return false;
+        if (!pb_decode_ex(&s, terresoro_Plan_fields, &plan, PB_DECODE_NOINIT)) return false;
         d->cmd->plan_id = plan.plan_id;
     } else {
         terresoro_StateSequence seq = terresoro_StateSequence_init_zero;
@@ -189,7 +194,7 @@ static bool decode_run(decoding_t *d)
         seq.mode.arg = d;
         seq.states.funcs.decode = on_states;
         seq.states.arg = d;
-        if (!pb_decode(&s, terresoro_StateSequence_fields, &seq)) return false;
+        if (!pb_decode_ex(&s, terresoro_StateSequence_fields, &seq, PB_DECODE_NOINIT)) return false;
         d->cmd->plan_id = seq.plan_id;
     }
     return true;

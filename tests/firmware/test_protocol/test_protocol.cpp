@@ -52,7 +52,7 @@ TEST(FrameLimit, MaxFrameBytesAcceptedOneMoreRefusedEvenIfMostlyZeros) {
     EXPECT_LE(f.size(), (size_t)TSR_RX_BUF + 1);          // fits, delimiter included
     expect_ack(b.command(Pb{biggest}), 2);
 
-    auto zeros = ping_of_length(3, max_frame + 1, 0x00); // encodes well under the buffer
+    auto zeros = ping_of_length(3, max_frame + 1, 0x00); // zeros: less COBS overhead, fits the buffer
     EXPECT_LT(frame_of(zeros).size(), (size_t)TSR_RX_BUF);
     size_t from = b.msgs.size();
     b.send(Pb{zeros});
