@@ -388,3 +388,20 @@ TEST(StateSequence, ReplacesAGaitPlanAfterTheCycleAndBack) {
     EXPECT_EQ(ev[3].plan_id, 2u);
     EXPECT_EQ(ev[4].plan_id, 3u);
 }
+
+// No silent failure: a push beyond the queue's capacity is refused (the firmware then stops
+// rather than run half a command), and what was queued is untouched.
+TEST(Queue, PushBeyondCapacityIsRefusedNotDropped) {
+    Board b;
+    exec_t &e = b.fw.exec;
+    exec_begin(&e, 0, 1, MODE_REPLACE_NOW, b.now);
+    for (int i = 0; i < TSR_MAX_STEPS; i++) ASSERT_TRUE(exec_push_step(&e, 0, 1));
+    EXPECT_FALSE(exec_push_step(&e, 0, 1));
+    EXPECT_EQ(e.step_count, TSR_MAX_STEPS);
+    exec_stop(&e, STOPR_HOST, b.now);
+    exec_begin(&e, 1, 2, MODE_REPLACE_NOW, b.now);
+    for (int i = 0; i < TSR_MAX_STATES; i++) ASSERT_TRUE(exec_push_state(&e, (uint8_t)(i % 16)));
+    EXPECT_FALSE(exec_push_state(&e, 1));
+    EXPECT_EQ(e.st_count, TSR_MAX_STATES);
+    static_assert(sizeof e.states == (TSR_MAX_STATES + 1) / 2, "two states per byte");
+}
