@@ -36,14 +36,32 @@ SAME_VALUE(_terresoro_RunState_MAX, terresoro_RunState_RUN_STATES);
 #define SMALL_MSG (ENVELOPE_OVERHEAD + terresoro_Event_size)
 _Static_assert(terresoro_Nack_size <= terresoro_Event_size, "SMALL_MSG holds a Nack");
 
+/* The body is encoded once, 2 bytes past where its length goes, and moved back by one if its
+ * length takes one byte. pb_encode_submessage would encode it twice (a sizing pass first), and
+ * nanopb's descriptor walks are what an 8-bit AVR spends its time on: every event of a running
+ * plan and every reply costs half as much this way. Bodies are < 16384 B (TSR_RX_BUF). */
 static bool send_envelope(const fw_hal_t *hal, uint8_t *buf, size_t cap, uint32_t seq,
                           uint32_t tag, const pb_msgdesc_t *fields, const void *body)
 {
     pb_ostream_t s = pb_ostream_from_buffer(buf, cap - 2); /* 2 bytes left for the CRC */
+    pb_ostream_t b;
+    size_t at, n;
     if (seq && (!pb_encode_tag(&s, PB_WT_VARINT, terresoro_Envelope_seq_tag) || !pb_encode_varint(&s, seq)))
         return false;
-    if (!pb_encode_tag(&s, PB_WT_STRING, tag) || !pb_encode_submessage(&s, fields, body)) return false;
-    frame_send(hal, buf, s.bytes_written);
+    if (!pb_encode_tag(&s, PB_WT_STRING, tag) || s.bytes_written + 2 > s.max_size) return false;
+    at = s.bytes_written;
+    b = pb_ostream_from_buffer(buf + at + 2, s.max_size - at - 2);
+    if (!pb_encode(&b, fields, body)) return false;
+    n = b.bytes_written;
+    if (n < 0x80) {
+        buf[at] = (uint8_t)n;
+        memmove(buf + at + 1, buf + at + 2, n);
+        frame_send(hal, buf, at + 1 + n);
+    } else {
+        buf[at] = (uint8_t)(0x80 | (n & 0x7F));
+        buf[at + 1] = (uint8_t)(n >> 7);
+        frame_send(hal, buf, at + 2 + n);
+    }
     return true;
 }
 
@@ -88,18 +106,22 @@ static size_t gait_entry_size(uint8_t g)
 }
 
 /* Info.gaits from the flash table: as many gaits, in library order, as leave room for the rest
- * of Info in the buffer. nanopb calls this twice (sizing, then writing): both times the same. */
+ * of Info in the buffer. Each GaitInfo's length is known beforehand (gait_entry_size), so it is
+ * written with one pb_encode instead of pb_encode_submessage's two. */
 static bool encode_gaits(pb_ostream_t *s, const pb_field_t *field, void *const *arg)
 {
     uint8_t fit = *(const uint8_t *)*arg, g, k;
     for (g = 0; g < fit; g++) {
         terresoro_GaitInfo gi = terresoro_GaitInfo_init_zero;
         uint8_t n = gait_len(g);
+        size_t before;
         gait_name(g, gi.name);
         for (k = 0; k < n && k < sizeof gi.states.bytes; k++) gi.states.bytes[k] = gait_state(g, k);
         gi.states.size = k;
-        if (!pb_encode_tag_for_field(s, field) || !pb_encode_submessage(s, terresoro_GaitInfo_fields, &gi))
-            return false;
+        if (!pb_encode_tag_for_field(s, field) || !pb_encode_varint(s, gait_entry_size(g) - 2)) return false;
+        before = s->bytes_written;
+        if (!pb_encode(s, terresoro_GaitInfo_fields, &gi)) return false;
+        if (s->bytes_written - before != gait_entry_size(g) - 2) return false; /* never: sizes agree */
     }
     return true;
 }
