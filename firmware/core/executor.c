@@ -3,9 +3,39 @@
 
 enum { PEND_NONE = 0, PEND_CYCLE = 1, PEND_STEP = 2, PEND_STATE = 3 };
 
+/* The events of one deadline (at most CYCLE_DONE, STEP_DONE and STATE_ENTERED or PLAN_DONE),
+ * held by exec_poll until the state that follows has switched the pins: written first, their
+ * frames would delay the next state's outputs at every cycle boundary by their writing time.
+ * They go out in the order they happened. */
+#define HELD_MAX 3
+struct exec_held {
+    exec_event_t ev[HELD_MAX];
+    uint8_t n;
+};
+
+static void send_held(exec_t *e, struct exec_held *h)
+{
+    uint8_t i;
+    for (i = 0; i < h->n; i++)
+        if (e->on_event) e->on_event(e->event_ctx, &h->ev[i]);
+    h->n = 0;
+}
+
 static void emit(exec_t *e, uint8_t kind, uint32_t t, uint8_t reason)
 {
     exec_event_t ev;
+    if (e->held) {
+        if (e->held->n == HELD_MAX) send_held(e, e->held); /* never more than 3: but never lost */
+        e->held->ev[e->held->n].kind = kind;
+        e->held->ev[e->held->n].time_ms = t;
+        e->held->ev[e->held->n].plan_id = e->plan_id;
+        e->held->ev[e->held->n].step_index = e->step_index;
+        e->held->ev[e->held->n].cycle_index = e->cycle_index;
+        e->held->ev[e->held->n].state = e->state;
+        e->held->ev[e->held->n].reason = reason;
+        e->held->n++;
+        return;
+    }
     ev.kind = kind;
     ev.time_ms = t;
     ev.plan_id = e->plan_id;
@@ -78,6 +108,7 @@ void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx
     e->next_run = RUN_KIND_IDLE;
     e->next_plan_id = 0;
     e->start_now = 0;
+    e->held = NULL;
     clear_queues(e);
 }
 
@@ -156,8 +187,13 @@ void exec_poll(exec_t *e, uint32_t now)
 {
     while (e->run != RUN_KIND_IDLE) {
         uint32_t deadline = e->t_state + e->transition_ms;
+        struct exec_held held;
         if ((int32_t)(now - deadline) < 0) break;
+        held.n = 0;
+        e->held = &held;
         advance(e, deadline);
+        e->held = NULL;
+        send_held(e, &held);
     }
     limbs_poll(&e->limbs, now);
 }

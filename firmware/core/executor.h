@@ -65,6 +65,7 @@ typedef struct {
     uint8_t next_run;
     uint32_t next_plan_id;
     uint8_t start_now;    /* between exec_begin and exec_end: the new run starts at once */
+    struct exec_held *held; /* while exec_poll advances: events held until the pins switched */
 } exec_t;
 
 void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx, uint32_t now);

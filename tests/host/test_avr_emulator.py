@@ -7,15 +7,15 @@ below is on the AVR's cycle clock, so it does not depend on how fast the emulati
 Tolerances, from the firmware's design (docs/avr-emulation.md):
 - state starts: the executor's deadlines are absolute (T_0 + k x 450 ms on millis(), T_0 the
   time it reports for the first state), millis() on a 16 MHz ATmega lags the cycle clock by up
-  to 1.024 ms (timer-0 overflow steps) and the loop adds its latency: at the end of a cycle or
-  step the CYCLE_DONE / STEP_DONE frames are written before the next state's pins, and
-  Serial.write waits once its 64-byte buffer is full (~1 ms more); the first start waits for the
-  plan frame's handling (0.6-1.4 ms). So each pin change is 0..LATE_MAX_MS after
+  to 1.024 ms (timer-0 overflow steps) and the loop adds its latency (the CYCLE_DONE /
+  STEP_DONE frames of a cycle's end are held until the next state's pins have switched, so
+  they add none); the first start waits for the
+  plan frame's handling (1.4-2.9 ms). So each pin change is 0..LATE_MAX_MS after
   T_0 + k x 450, nothing drifts, and against the first start |t_k - t_0 - k x 450| <= START_TOL_MS;
 - unspool pulse: 50 ms on millis() from the release's scheduled time, so on the cycle clock it
   is shorter by the release's lateness (<= LATE_MAX_MS) and longer by at most one millis() step
   (MILLIS_STEP_MS) while the host sends nothing (a frame being handled delays the executor: up
-  to 6.6 ms for a 32-step plan);
+  to 12.5 ms for a 32-step plan);
 - stack: at least STACK_MARGIN bytes of the painted RAM never touched after the whole plan.
 """
 from __future__ import annotations
@@ -37,7 +37,7 @@ PLAN = [("T1", 2), ("R", 2)]
 START_TOL_MS = 2.5
 LATE_MAX_MS = 3.0       # pin change after the firmware's own (millis) time of the state
 MILLIS_STEP_MS = 1.1     # 1.024 ms timer-0 overflow, plus loop latency
-STACK_MARGIN = 512      # bytes; the uno has 2048 B of RAM (851 B static in this image)
+STACK_MARGIN = 400      # bytes: the budget of scripts/firmware_size.sh (2048 B of RAM, ~1120 B static)
 FRAME_MAX_US = 5000     # frame end read -> first reply byte written
 
 
