@@ -96,6 +96,10 @@ class AvrEmulator(NativeFirmware):
         self.uart_log = Path(uart_log) if uart_log is not None else None
         self.watchdog_ms = watchdog_ms
         self.start_timeout = start_timeout
+        # The emulator keeps its own clock: no lockstep (what NativeFirmware's start/stop read).
+        self.lockstep = False
+        self.clock = None
+        self._child_end = None
         self.proc = None
         self.port = None
 
