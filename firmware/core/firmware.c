@@ -51,7 +51,7 @@ static void send_reply(fw_t *fw, uint32_t seq, uint8_t tag, const fw_error_t *er
         sent = report_info(fw->hal, fw->rx.buf, sizeof fw->rx.buf, seq, &info);
     } else if (tag == terresoro_Envelope_status_tag) {
         sent = report_status(fw->hal, fw->rx.buf, sizeof fw->rx.buf, seq, &fw->exec, &fw->counters,
-                             now_ms(fw));
+                             fw->frame_ms);
     } else {
         sent = report_ack(fw->hal, seq, tag == terresoro_Envelope_nack_tag ? err->code : 0,
                           err->detail);
@@ -119,7 +119,7 @@ static void dispatch(fw_t *fw, const frame_t *f, const command_t *cmd)
         break;
     case terresoro_Envelope_stop_tag:
         answer(fw, cmd, f->crc, terresoro_Envelope_ack_tag, &none);
-        exec_stop(&fw->exec, STOPR_HOST, now_ms(fw));
+        exec_stop(&fw->exec, STOPR_HOST, fw->frame_ms);
         break;
     case terresoro_Envelope_plan_tag:
     case terresoro_Envelope_states_tag:
@@ -134,6 +134,9 @@ static void on_frame(fw_t *fw)
     frame_t f;
     command_t cmd;
     fw_error_t err = {0, 0};
+    /* One clock reading per frame: the watchdog's t_last, Status.time_ms and a Stop's moment
+     * are the same value, as docs/protocol.md says. */
+    fw->frame_ms = now_ms(fw);
     if (!frame_open(&fw->rx, &f, &err)) {
         if (err.code == terresoro_Error_ERROR_FRAME_TOO_LONG) fw->counters.frames_too_long++;
         else if (err.code == terresoro_Error_ERROR_UNDECODABLE) fw->counters.frames_undecodable++;
@@ -141,7 +144,7 @@ static void on_frame(fw_t *fw)
         nack0(fw, &err);
         return;
     }
-    fw->last_host_ms = now_ms(fw); /* any CRC-valid frame feeds the watchdog */
+    fw->last_host_ms = fw->frame_ms; /* any CRC-valid frame feeds the watchdog */
     if (!command_decode(f.msg, f.len, &cmd, &err) && err.code == terresoro_Error_ERROR_UNDECODABLE) {
         fw->counters.frames_undecodable++;
         nack0(fw, &err);

@@ -35,6 +35,7 @@ typedef struct fw {
     fw_counters_t counters;   /* each frame received counted in exactly one of the four */
     uint32_t faults;          /* internal failures (never expected; the robot is stopped) */
 
+    uint32_t frame_ms;        /* clock when the frame being handled closed (read once per frame) */
     uint32_t watchdog_ms;
     uint32_t last_host_ms;    /* time of the last CRC-valid frame */
 
