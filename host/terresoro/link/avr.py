@@ -45,10 +45,11 @@ LOCKSTEP_BOOT_MS = 5
 SETUP_FIRST_SEQ = 1_000_000
 # [ms of AVR time] lockstep: how long the UART transmitter must stay idle after a frame that came
 # while the clock stood before the AVR stands still again. LOCKSTEP.md says 2 ms (the runner's
-# default), but the firmware computes for 6.6 ms on a 32-step Plan (the queue's depth) before
-# its Ack's first byte (measured, uart log): with 2 ms the board would stand still before
-# answering, and RobotLink would wait on the wall for an Ack only an ADVANCE can bring.
-LOCKSTEP_IDLE_MS = 10
+# default), but the firmware computes for 12.4 ms on a 32-step Plan (the queue's depth; nanopb's
+# decoder, bench/avr_timing.py) before its Ack's first byte, and a Stop that meets a state's
+# events waits up to 9.5 ms: with 2 ms the board would stand still before answering, and
+# RobotLink would wait on the wall for an Ack only an ADVANCE can bring.
+LOCKSTEP_IDLE_MS = 20
 
 
 def find_elf(path: str | Path | None = None) -> Path:
