@@ -33,6 +33,12 @@ SUBSTRATE_BGR = (150, 165, 172)
 _SHIFT = 4                      # sub-pixel drawing: coordinates in 1/16 px
 _NOISE_PAD = 64
 NOISY_FRAMES = 8                # noisy backgrounds precomputed: a copy per frame, not an add
+MAX_SUBPOSES = 16               # motion blur: one sub-pose per pixel of blur, at most this many
+_TRUNC = 0.4999                 # float -> uint8 by rounding x - _TRUNC: truncation, as astype
+_TETHER_N = 24                  # points on the tether's polyline
+_S = np.linspace(0, 1, _TETHER_N)[:, None]
+_BEZIER = np.hstack([(1 - _S) ** 3, 3 * (1 - _S) ** 2 * _S, 3 * (1 - _S) * _S ** 2, _S ** 3])
+_TETHER_PULL = np.linspace(1, 0, _TETHER_N)[:, None] ** 2   # how much of the hub's shift each point takes
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,30 @@ class OverheadCamera:
         self.set_light(light)
         self.last_visible_fraction = np.ones(self.robot.n_markers)
         self.last_roi = (0, 0, 0, 0)
+        self._geometry: dict[int, tuple] = {}
+        self._static = self._drawing_constants()
+
+    def _drawing_constants(self):
+        """Sizes and colours of the robot's parts in fixed-point pixels (per camera, not frame)."""
+        body, s, rb = self.robot.body, self.s, self.robot
+        r = rb.marker_radius_cm * s
+        g = np.arange(-math.ceil(r), math.ceil(r) + 1)
+        du, dv = np.meshgrid(g, g)
+        inside = du ** 2 + dv ** 2 <= r * r
+        self._disc = (du[inside].astype(float), dv[inside].astype(float))
+        a = lambda bgr: tuple(int(v) for v in bgr) + (255,)   # noqa: E731 - colour + alpha
+        return {
+            "limb_w": max(2, int(round(body.limb_width_cm * s))),
+            "limb_colour": a(int(0.9 * v) for v in body.colour_bgr),
+            "hub_colour": a(body.colour_bgr),
+            "r_hub": self._fix_len(body.hub_radius_cm * s),
+            "r_m": self._fix_len(rb.marker_radius_cm * s),
+            "r_occ": self._fix_len(1.5 * rb.marker_radius_cm * s),
+            "marker_colour": a(rb.marker_colour_bgr),
+            "markers": [(float(mx), float(my)) for mx, my in rb.markers_cm],
+            "tether_colour": a(TETHER_BGR),
+            "tether_w": self._tether_width(),
+        }
 
     # ---- static parts ---------------------------------------------------------------------
     def world_to_px(self, xy_cm):
@@ -176,32 +206,34 @@ class OverheadCamera:
         """
         if not 0 <= int(state) <= 15:
             raise ValueError(f"state must be 0..15, got {state}")
+        state = int(state)
         t = self._frame_no / 30.0 if t_s is None else float(t_s)
         self._frame_no += 1
         frame = self._noisy[int(self.rng.integers(len(self._noisy)))].copy()
 
         x, y, th_deg = (float(v) for v in pose)
-        centre = self.world_to_px((x, y))[0]
+        s = self.s
+        centre = (x * s - 0.5, self.h - 0.5 - y * s)          # world_to_px, scalar
         tether_px = self._tether_path(centre, th_deg, t) if tether else None
         if tether_px is not None:   # the long run outside the robot's region
             pts = np.round(tether_px * 16).astype(np.int32).reshape(-1, 1, 2)
             colour = tuple(float(c) * self.light.gain for c in TETHER_BGR)
             cv2.polylines(frame, [pts], False, colour, self._tether_width(), cv2.LINE_AA, _SHIFT)
 
-        # Sub-poses over the exposure for motion blur.
+        # Sub-poses over the exposure for motion blur: about one per pixel of blur.
         poses = [(x, y, th_deg)]
         blur_px = 0.0
         if motion is not None and self.exposure_s > 0:
             vx, vy, om = (float(v) for v in motion)
             half = 0.5 * self.exposure_s
-            blur_px = max(math.hypot(vx, vy) * self.exposure_s * self.s,
-                          abs(math.radians(om)) * self.exposure_s * self.robot.body.radius_cm * self.s)
-            k = int(min(16, max(1, math.ceil(blur_px / 1.0))))
+            blur_px = max(math.hypot(vx, vy) * self.exposure_s * s,
+                          abs(math.radians(om)) * self.exposure_s * self.robot.body.radius_cm * s)
+            k = int(min(MAX_SUBPOSES, max(1, math.ceil(blur_px / 1.0))))
             if k > 1:
-                fr = np.linspace(-half, half, k)
+                fr = [-half + 2 * half * i / (k - 1) for i in range(k)]
                 poses = [(x + vx * f, y + vy * f, th_deg + om * f) for f in fr]
 
-        reach = self.robot.body.radius_cm * self.s + blur_px + 6
+        reach = self.robot.body.radius_cm * s + blur_px + 6
         x0, y0 = int(max(0, centre[0] - reach)), int(max(0, centre[1] - reach))
         x1, y1 = int(min(self.w, centre[0] + reach + 1)), int(min(self.h, centre[1] + reach + 1))
         self.last_roi = (x0, y0, x1, y1)
@@ -209,27 +241,42 @@ class OverheadCamera:
             self.last_visible_fraction = np.zeros(self.robot.n_markers)
             return frame
         rw, rh = x1 - x0, y1 - y0
-        layer = np.zeros((rh, rw, 3), np.float32)
-        alpha = np.zeros((rh, rw), np.float32)
+        # The robot layer: colour in channels 0-2 and coverage (alpha) in channel 3, drawn in
+        # one pass (OpenCV blends an anti-aliased edge in all four channels alike). ``cov`` is
+        # what lies over the markers (tether, occluders), of the last sub-pose, as it always was.
         cov = np.zeros((rh, rw), np.uint8)
-        for p in poses:
-            lay_k = np.zeros((rh, rw, 3), np.uint8)
-            alp_k = np.zeros((rh, rw), np.uint8)
-            cov[:] = 0
-            self._draw_robot(lay_k, alp_k, cov, p, state, (x0, y0), tether_px, occlude, t)
-            layer += lay_k
-            alpha += alp_k
-        layer *= 1.0 / len(poses)
-        alpha *= 1.0 / (255.0 * len(poses))
-
-        albedo = self._albedo[y0:y1, x0:x1].astype(np.float32)
-        lit = (layer + albedo * (1.0 - alpha)[..., None]) * self._light3[y0:y1, x0:x1]
-        roi = np.clip(lit, 0, 255).astype(np.uint8)
+        n = len(poses)
+        if n == 1:
+            lay4 = np.zeros((rh, rw, 4), np.uint8)
+            self._draw_robot(lay4, cov, poses[0], state, (x0, y0), tether_px, occlude)
+            layer, alpha = cv2.cvtColor(lay4, cv2.COLOR_BGRA2BGR), cv2.extractChannel(lay4, 3)
+            # albedo * (1 - alpha) + layer, the alpha as 0..255
+            inv3 = cv2.cvtColor(cv2.bitwise_not(alpha), cv2.COLOR_GRAY2BGR)
+            lit = cv2.multiply(self._albedo[y0:y1, x0:x1], inv3, scale=1.0 / 255.0, dtype=cv2.CV_32F)
+            lit = cv2.add(lit, layer, dtype=cv2.CV_32F)
+        else:
+            acc = np.zeros((rh, rw, 4), np.float32)
+            lay4 = np.empty((rh, rw, 4), np.uint8)
+            for i, p in enumerate(poses):
+                lay4[:] = 0
+                self._draw_robot(lay4, cov if i == n - 1 else None, p, state, (x0, y0),
+                                 tether_px, occlude)
+                cv2.accumulate(lay4, acc)
+            layer, alpha = cv2.cvtColor(acc, cv2.COLOR_BGRA2BGR), cv2.extractChannel(acc, 3)
+            inv3 = cv2.cvtColor(cv2.subtract(255.0 * n, alpha), cv2.COLOR_GRAY2BGR)
+            lit = cv2.multiply(self._albedo[y0:y1, x0:x1], inv3, scale=1.0 / (255.0 * n),
+                               dtype=cv2.CV_32F)
+            lit = cv2.scaleAdd(layer, 1.0 / n, lit)
+        lit = cv2.multiply(lit, self._light3[y0:y1, x0:x1])
+        # To uint8 as the background was made (clip, then truncate: x - 0.5 rounded), minus the
+        # noise offset (saturating), then the noise tile added straight into the frame.
+        off = (self._noise_offset if self._noise_tile is not None else 0) + _TRUNC
+        roi = cv2.subtract(lit, (off, off, off, 0.0), dtype=cv2.CV_8U)
         if self._noise_tile is not None:
             oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
-            roi = cv2.add(cv2.subtract(roi, self._noise_offset),
-                          self._noise_tile[oy:oy + rh, ox:ox + rw])
-        frame[y0:y1, x0:x1] = roi
+            cv2.add(roi, self._noise_tile[oy:oy + rh, ox:ox + rw], dst=frame[y0:y1, x0:x1])
+        else:
+            frame[y0:y1, x0:x1] = roi
         self._measure_hidden(cov, (x, y, th_deg), (x0, y0))
         return frame
 
@@ -253,87 +300,86 @@ class OverheadCamera:
         """Pixel polyline from the hub centre to the anchor: a cubic Bezier whose first control
         point leaves the hub in a direction that swings slowly (so it crosses markers now and
         then) and whose middle sways sideways."""
-        a = np.asarray(self.tether_anchor_px, dtype=float)
-        c = np.asarray(centre, dtype=float)
-        d = a - c
-        dist = float(np.hypot(*d)) or 1.0
-        base = math.atan2(d[1], d[0])
+        ax, ay = self.tether_anchor_px
+        cx, cy = float(centre[0]), float(centre[1])
+        dx, dy = ax - cx, ay - cy
+        dist = math.hypot(dx, dy) or 1.0
+        base = math.atan2(dy, dx)
         ph = self._tether_phase
         swing = math.radians(110) * math.sin(0.35 * t + ph[0]) + math.radians(40) * math.sin(1.1 * t + ph[1])
         lead = 8.0 * self.s
-        c1 = c + lead * np.array([math.cos(base + swing), math.sin(base + swing)])
-        normal = np.array([-d[1], d[0]]) / dist
-        c2 = c + 0.6 * d + normal * (0.08 * dist) * math.sin(0.2 * t + ph[2])
-        n = 24
-        s = np.linspace(0, 1, n)[:, None]
-        return ((1 - s) ** 3) * c + 3 * ((1 - s) ** 2) * s * c1 + 3 * (1 - s) * s ** 2 * c2 + s ** 3 * a
+        c1 = (cx + lead * math.cos(base + swing), cy + lead * math.sin(base + swing))
+        sway = (0.08 * dist) * math.sin(0.2 * t + ph[2]) / dist
+        c2 = (cx + 0.6 * dx - dy * sway, cy + 0.6 * dy + dx * sway)
+        ctrl = np.array([[cx, cy], c1, c2, [ax, ay]])
+        return _BEZIER @ ctrl
 
-    def _draw_robot(self, layer, alpha, cov, pose, state, origin, tether_px, occlude, t):
+    def _robot_geometry(self, state):
+        """Body-frame points drawn for a state, as plain floats (cached: 16 states at most)."""
+        g = self._geometry.get(state)
+        if g is None:
+            body = self.robot.body
+            tips = tuple(tuple(float(v) for v in body.limb_tip_cm(limb, state)) for limb in range(4))
+            g = self._geometry[state] = tips
+        return g
+
+    def _draw_robot(self, lay4, cov, pose, state, origin, tether_px, occlude):
+        """The robot at one pose into ``lay4`` (BGR + alpha), and what covers its markers into
+        ``cov`` (None: not needed for this sub-pose)."""
         x, y, th_deg = pose
         body, s = self.robot.body, self.s
         th = math.radians(th_deg)
         c, sn = math.cos(th), math.sin(th)
-        o = np.array(origin, dtype=float)
+        ox, oy = origin[0] + 0.5, origin[1] - self.h + 0.5      # world_to_px minus the origin
 
-        ox, oy = o[0] + 0.5, o[1] - self.h + 0.5      # world_to_px minus the origin, inlined
-
-        def px(pt_body):
-            # scalar arithmetic: this runs ~15 times per frame, numpy's per-call cost dominated
-            wx = x + c * pt_body[0] - sn * pt_body[1]
-            wy = y + sn * pt_body[0] + c * pt_body[1]
+        def px(bx, by):
+            # scalar arithmetic: numpy's per-call cost would dominate at this size
+            wx = x + c * bx - sn * by
+            wy = y + sn * bx + c * by
             return (int(round((wx * s - ox) * 16)), int(round((-wy * s - oy) * 16)))
 
-        def both(draw, colour):
-            draw(layer, colour)
-            draw(alpha, 255)
-
-        hub = px((0.0, 0.0))
-        limb_w = max(2, int(round(body.limb_width_cm * s)))
-        limb_colour = tuple(int(0.9 * v) for v in body.colour_bgr)
-        for limb in range(4):
-            tip = px(body.limb_tip_cm(limb, state))
-            both(lambda img, col: cv2.line(img, hub, tip, col, limb_w, cv2.LINE_AA, _SHIFT), limb_colour)
-        both(lambda img, col: cv2.circle(img, hub, self._fix_len(body.hub_radius_cm * s), col, -1,
-                                         cv2.LINE_AA, _SHIFT), body.colour_bgr)
-        r_m = self._fix_len(self.robot.marker_radius_cm * s)
-        for m in self.robot.markers_cm:
-            both(lambda img, col: cv2.circle(img, px(m), r_m, col, -1, cv2.LINE_AA, _SHIFT),
-                 self.robot.marker_colour_bgr)
+        st = self._static
+        hub = px(0.0, 0.0)
+        limbs = [np.array([hub, px(*tip)], np.int32) for tip in self._robot_geometry(state)]
+        cv2.polylines(lay4, limbs, False, st["limb_colour"], st["limb_w"], cv2.LINE_AA, _SHIFT)
+        cv2.circle(lay4, hub, st["r_hub"], st["hub_colour"], -1, cv2.LINE_AA, _SHIFT)
+        for mx, my in st["markers"]:
+            cv2.circle(lay4, px(mx, my), st["r_m"], st["marker_colour"], -1, cv2.LINE_AA, _SHIFT)
         # What lies on top of the markers: the tether, and scraps of cable placed on purpose.
         # Drawn straight onto the layer (OpenCV blends the anti-aliased edge) and into ``cov``,
         # the coverage mask that tells which markers are hidden.
-        tether_colour = TETHER_BGR
+        targets = ((lay4, st["tether_colour"]),) if cov is None else \
+            ((lay4, st["tether_colour"]), (cov, 255))
         if tether_px is not None:
             # The tether's start moves with the robot (it leaves the hub centre).
-            shift = np.asarray(self.world_to_px((x, y))[0]) - tether_px[0]
-            w = np.linspace(1, 0, len(tether_px))[:, None] ** 2
-            fixed = np.round((tether_px + shift * w - o) * 16).astype(np.int32).reshape(-1, 1, 2)
-            for img, col in ((layer, tether_colour), (alpha, 255), (cov, 255)):
-                cv2.polylines(img, [fixed], False, col, self._tether_width(), cv2.LINE_AA, _SHIFT)
+            sx = x * s - 0.5 - tether_px[0, 0]
+            sy = self.h - 0.5 - y * s - tether_px[0, 1]
+            fixed = tether_px - (origin[0], origin[1])
+            fixed += _TETHER_PULL * (sx, sy)
+            fixed = np.round(fixed * 16).astype(np.int32).reshape(-1, 1, 2)
+            for img, col in targets:
+                cv2.polylines(img, [fixed], False, col, st["tether_w"], cv2.LINE_AA, _SHIFT)
         for i in occlude:
-            mc = px(self.robot.markers_cm[int(i)])
-            r_occ = self._fix_len(1.5 * self.robot.marker_radius_cm * s)
-            for img, col in ((layer, tether_colour), (alpha, 255), (cov, 255)):
-                cv2.circle(img, mc, r_occ, col, -1, cv2.LINE_AA, _SHIFT)
+            mx, my = st["markers"][int(i)]
+            mc = px(mx, my)
+            for img, col in targets:
+                cv2.circle(img, mc, st["r_occ"], col, -1, cv2.LINE_AA, _SHIFT)
 
     def _measure_hidden(self, cov, pose, origin):
         """Fraction of each marker's disc not covered by the tether or an occluder."""
         x, y, th_deg = pose
         th = math.radians(th_deg)
-        rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-        centres = self.world_to_px(np.array([x, y]) + self.robot.markers_cm @ rot.T) - origin
-        r = self.robot.marker_radius_cm * self.s
-        vis = np.ones(len(centres))
-        g = np.arange(-math.ceil(r), math.ceil(r) + 1)
-        du, dv = np.meshgrid(g, g)
-        inside = du ** 2 + dv ** 2 <= r * r
-        du, dv = du[inside], dv[inside]
-        for i, (cu, cv) in enumerate(centres):
-            uu, vv = np.round(cu + du).astype(int), np.round(cv + dv).astype(int)
-            ok = (uu >= 0) & (vv >= 0) & (uu < cov.shape[1]) & (vv < cov.shape[0])
-            if not ok.any():
-                vis[i] = 0.0
-                continue
-            covered = cov[vv[ok], uu[ok]] > 127
-            vis[i] = 1.0 - covered.sum() / len(inside.nonzero()[0])
+        c, sn = math.cos(th), math.sin(th)
+        m = self.robot.markers_cm
+        s = self.s
+        cu = (x + c * m[:, 0] - sn * m[:, 1]) * s - 0.5 - origin[0]
+        cv = self.h - 0.5 - (y + sn * m[:, 0] + c * m[:, 1]) * s - origin[1]
+        du, dv = self._disc
+        uu = np.round(cu[:, None] + du).astype(np.intp)       # (markers, disc pixels)
+        vv = np.round(cv[:, None] + dv).astype(np.intp)
+        ok = (uu >= 0) & (vv >= 0) & (uu < cov.shape[1]) & (vv < cov.shape[0])
+        covered = np.zeros(ok.shape, bool)
+        covered[ok] = cov[vv[ok], uu[ok]] > 127
+        vis = 1.0 - covered.sum(axis=1) / du.size
+        vis[~ok.any(axis=1)] = 0.0
         self.last_visible_fraction = vis
