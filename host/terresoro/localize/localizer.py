@@ -206,7 +206,7 @@ class Localizer:
         # whole markers in one frame have nearly the same area (same light, same blur), so a
         # blob much smaller than its fellows' median is left out while two or more remain.
         if len(assigned) >= 3:
-            typical = float(np.median([areas[b] for b in assigned.values()]))
+            typical = _median([float(areas[b]) for b in assigned.values()])
             whole = {i: b for i, b in assigned.items()
                      if areas[b] >= self._partial_area_frac * typical and not touched[b]}
             if len(whole) >= 2:
@@ -214,7 +214,7 @@ class Localizer:
         while len(assigned) >= 2:
             idx = sorted(assigned)
             pose, rms, res = fit_rigid_2d(self.model[idx], world[[assigned[i] for i in idx]])
-            worst = int(np.argmax(res))
+            worst = int(res.argmax())
             if res[worst] <= self.fit_tol_cm:
                 return _Fix(pose, assigned, rms)
             if len(assigned) == 2:
@@ -273,16 +273,25 @@ class Localizer:
 def _greedy_match(expected, world, gate):
     """Marker index -> blob index, nearest pairs first, each used once, within the gate."""
     d = np.hypot(*(expected[:, None, :] - world[None, :, :]).transpose(2, 0, 1))
+    nb = d.shape[1]
+    dl = d.ravel().tolist()                 # plain floats: a handful of pairs per frame
     assigned, used = {}, set()
-    for flat in np.argsort(d, axis=None):
-        i, b = np.unravel_index(flat, d.shape)
-        if d[i, b] > gate:
+    for flat in np.argsort(d, axis=None).tolist():
+        if dl[flat] > gate:
             break
+        i, b = divmod(flat, nb)
         if i in assigned or b in used:
             continue
-        assigned[int(i)] = int(b)
-        used.add(int(b))
+        assigned[i] = b
+        used.add(b)
     return assigned
+
+
+def _median(values):
+    """np.median of a short list, in plain floats (same value: the mean of the middle two)."""
+    v = sorted(values)
+    m = len(v) // 2
+    return v[m] if len(v) % 2 else (v[m - 1] + v[m]) / 2
 
 
 def _wrap(a):

@@ -75,7 +75,8 @@ class MarkerSegmenter:
                    | ((bx1 == w) & (x0 + w < fw)) | ((by1 == h) & (y0 + h < fh)))
             keep &= ~cut
         idx = np.flatnonzero(keep)
-        touched = np.array([self._touched(labels, hsv[..., 2], stats[i + 1], i + 1) for i in idx],
+        value = cv2.extractChannel(hsv, 2) if len(idx) else None
+        touched = np.array([self._touched(labels, value, stats[i + 1], i + 1) for i in idx.tolist()],
                            dtype=bool)
         c = cents[1:][idx] + (x0, y0)
         return Blobs(c.astype(float), areas[idx], touched)
@@ -85,18 +86,22 @@ class MarkerSegmenter:
         """Does something dark (the tether, a cable) lie against this blob? Its centroid is then
         biased even when the area still looks whole: the hub round a marker is bright, so dark
         pixels in a thin ring round the blob mean a cover, not the robot."""
-        x, y, w, h = stat[:4]
+        x, y, w, h = (int(v) for v in stat[:4])
         hh, ww = labels.shape
         xa, ya = max(0, x - ring_px), max(0, y - ring_px)
         xb, yb = min(ww, x + w + ring_px), min(hh, y + h + ring_px)
-        blob = (labels[ya:yb, xa:xb] == label).astype(np.uint8)
+        # cv2 calls on the blob's little box: numpy's per-call cost would be most of the work.
+        blob = cv2.compare(labels[ya:yb, xa:xb], label, cv2.CMP_EQ)          # 0 / 255
         k = 2 * ring_px + 1
-        ring = cv2.dilate(blob, np.ones((k, k), np.uint8)).astype(bool) & ~blob.astype(bool)
-        if not ring.any():
+        ring = cv2.subtract(cv2.dilate(blob, np.ones((k, k), np.uint8)), blob)
+        n_ring = cv2.countNonZero(ring)
+        if not n_ring:
             return False
         v = value[ya:yb, xa:xb]
-        dark = v[ring] < 0.4 * float(v[blob.astype(bool)].mean())
-        return bool(dark.mean() > dark_frac)
+        # v < t for integer v is v < ceil(t); compare against that integer exactly
+        limit = math.ceil(0.4 * cv2.mean(v, mask=blob)[0])
+        dark = cv2.countNonZero(cv2.bitwise_and(cv2.compare(v, limit, cv2.CMP_LT), ring))
+        return dark / n_ring > dark_frac
 
     def find_whole(self, frame, max_regions: int = 24) -> Blobs:
         """Blobs anywhere in the frame, found cheaply: a colour mask (of every other pixel when
