@@ -115,6 +115,25 @@ def test_collisions_use_the_raw_obstacles_and_the_body():
     assert not check.hits((wall_left - 9.0, y_mid, 0.0), 0b0010)
 
 
+@pytest.mark.parametrize("world_file", ["worlds/world1.yaml", "worlds/world3.yaml"])
+def test_collision_shortcut_gives_the_answer_of_every_footprint_point(world_file):
+    # hits() answers clear poses from a clearance map without placing the footprint; the judge
+    # here is the footprint itself: any of its points on an obstacle pixel or off the image.
+    world = load_world(world_file)
+    check = CollisionChecker(world, load_robot(None).body)
+    rng = np.random.default_rng(7)
+    w, h = world.size_cm
+    both = {True: 0, False: 0}
+    for _ in range(3000):
+        pose = (rng.uniform(-5, w + 5), rng.uniform(-5, h + 5), rng.uniform(-math.pi, math.pi))
+        state = int(rng.integers(16))
+        xy = check.points(pose, state)
+        judge = bool(world.is_obstacle(xy[:, 0], xy[:, 1]).any())
+        assert check.hits(pose, state) == judge, (pose, state)
+        both[judge] += 1
+    assert min(both.values()) > 300          # the sample holds plenty of hits and of misses
+
+
 def test_characterization_through_the_real_firmware_measures_the_truth_model():
     lib = gaitlib.load_library(gaitlib.DEFAULT_LIBRARY)
     truth = TruthModel(seed=0, noise=0.0)

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+_RING_KERNELS: dict[int, np.ndarray] = {}     # ring_px -> square dilation kernel
 
 
 @dataclass
@@ -92,8 +93,10 @@ class MarkerSegmenter:
         xb, yb = min(ww, x + w + ring_px), min(hh, y + h + ring_px)
         # cv2 calls on the blob's little box: numpy's per-call cost would be most of the work.
         blob = cv2.compare(labels[ya:yb, xa:xb], label, cv2.CMP_EQ)          # 0 / 255
-        k = 2 * ring_px + 1
-        ring = cv2.subtract(cv2.dilate(blob, np.ones((k, k), np.uint8)), blob)
+        kernel = _RING_KERNELS.get(ring_px)
+        if kernel is None:
+            kernel = _RING_KERNELS[ring_px] = np.ones((2 * ring_px + 1,) * 2, np.uint8)
+        ring = cv2.subtract(cv2.dilate(blob, kernel), blob)
         n_ring = cv2.countNonZero(ring)
         if not n_ring:
             return False
