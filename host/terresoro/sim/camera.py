@@ -356,7 +356,8 @@ class OverheadCamera:
             sy = self.h - 0.5 - y * s - tether_px[0, 1]
             fixed = tether_px - (origin[0], origin[1])
             fixed += _TETHER_PULL * (sx, sy)
-            fixed = np.round(fixed * 16).astype(np.int32).reshape(-1, 1, 2)
+            fixed = np.round(fixed[:self._tether_reach(fixed, lay4.shape)] * 16)
+            fixed = fixed.astype(np.int32).reshape(-1, 1, 2)
             for img, col in targets:
                 cv2.polylines(img, [fixed], False, col, st["tether_w"], cv2.LINE_AA, _SHIFT)
         for i in occlude:
@@ -364,6 +365,22 @@ class OverheadCamera:
             mc = px(mx, my)
             for img, col in targets:
                 cv2.circle(img, mc, st["r_occ"], col, -1, cv2.LINE_AA, _SHIFT)
+
+    def _tether_reach(self, pts, shape):
+        """How many of the tether's points (ROI pixels) to draw in the ROI: the run is cut where
+        every later point, padded by the line's half width and its anti-aliasing, lies off the
+        ROI on one side, so the segments and round caps left out would not touch a pixel of it
+        (what is drawn is pixel for pixel what the whole polyline draws there)."""
+        pad = 0.5 * self._static["tether_w"] + 2.0
+        h, w = shape[:2]
+        rev = pts[::-1]
+        lo = np.minimum.accumulate(rev, axis=0)[::-1]      # per index: min over it and later
+        hi = np.maximum.accumulate(rev, axis=0)[::-1]
+        off = ((lo[:, 0] > w + pad) | (hi[:, 0] < -pad) | (lo[:, 1] > h + pad) | (hi[:, 1] < -pad))
+        # off[j]: points j.. all off the ROI on one side. Keep points 0..m with m the first j
+        # such that off[j] (segment j-1 -> j is then drawn up to its end cap, as it would be).
+        j = np.flatnonzero(off)
+        return len(pts) if not len(j) else max(2, int(j[0]) + 1)
 
     def _measure_hidden(self, cov, pose, origin):
         """Fraction of each marker's disc not covered by the tether or an occluder."""
