@@ -106,18 +106,19 @@ MUTANTS = [
            ("tests/host/test_link_frame.py", "tests/host/test_link_vectors.py"),
            "the CRC appended in the wrong byte order"),
     # ---- localizer: correspondence, Arun, reflection ------------------------------------------
-    Mutant("arun_reflection_unhandled", "localizer", "host/terresoro/localize/arun.py",
-           "    if np.linalg.det(r) < 0:", "    if False and np.linalg.det(r) < 0:",
-           ("tests/host/test_localize_geometry.py",), "Arun's fit returns a reflection"),
-    Mutant("arun_transpose", "localizer", "host/terresoro/localize/arun.py",
-           "    r = vt.T @ u.T\n    if", "    r = u @ vt\n    if",
-           ("tests/host/test_localize_geometry.py",), "the SVD factors multiplied the wrong way round"),
+    Mutant("arun_mirrored_angle", "localizer", "host/terresoro/localize/arun.py",
+           "    th = math.atan2(cross, dot)", "    th = math.atan2(-cross, dot)",
+           ("tests/host/test_localize_geometry.py",),
+           "the fit's rotation from the mirrored correlation: the reflection case not handled"),
+    Mutant("arun_translation_unrotated", "localizer", "host/terresoro/localize/arun.py",
+           "    tx, ty = qcx - (c * pcx - s * pcy), qcy - (s * pcx + c * pcy)", "    tx, ty = qcx - pcx, qcy - pcy",
+           ("tests/host/test_localize_geometry.py",), "the translation from unrotated centroids"),
     Mutant("match_reuses_blobs", "localizer", "host/terresoro/localize/localizer.py",
            "        if i in assigned or b in used:", "        if i in assigned:",
            ("tests/host/test_localize_frames.py", "tests/host/test_localize_match.py"),
            "one blob assigned to two markers"),
     Mutant("match_gate_ignored", "localizer", "host/terresoro/localize/localizer.py",
-           "        if d[i, b] > gate:\n            break", "        if d[i, b] > 1e9:\n            break",
+           "        if dl[flat] > gate:\n            break", "        if dl[flat] > 1e9:\n            break",
            ("tests/host/test_localize_frames.py", "tests/host/test_localize_match.py"),
            "spurious far blobs matched to markers"),
     # ---- simulator ------------------------------------------------------------------------------
@@ -211,6 +212,8 @@ def build_native(root: Path) -> Path | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--list", action="store_true", help="print the mutants and exit")
+    ap.add_argument("--check", action="store_true",
+                    help="say which mutants no longer apply to the code (stale) and exit")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="these mutants only")
     ap.add_argument("--area", help="the mutants of one area only")
     ap.add_argument("--keep", help="keep each scratch copy under this folder")
@@ -226,6 +229,12 @@ def main() -> int:
         todo = [m for m in todo if m.name in args.only]
     if args.area:
         todo = [m for m in todo if m.area == args.area]
+    if args.check:
+        stale = [m for m in todo if (REPO / m.path).read_text().count(m.old) != 1]
+        for m in stale:
+            print(f"stale: {m.name} ({m.path}: its text is not there exactly once)")
+        print(f"{len(todo) - len(stale)} of {len(todo)} mutants apply")
+        return 1 if stale else 0
     if args.list:
         for m in todo:
             print(f"{m.name:34} {m.area:10} {m.path}: {m.why}\n{'':45}tests: {', '.join(m.tests)}")
