@@ -3,9 +3,39 @@
 
 enum { PEND_NONE = 0, PEND_CYCLE = 1, PEND_STEP = 2, PEND_STATE = 3 };
 
+/* The events of one deadline (at most CYCLE_DONE, STEP_DONE and STATE_ENTERED or PLAN_DONE),
+ * held by exec_poll until the state that follows has switched the pins: written first, their
+ * frames would delay the next state's outputs at every cycle boundary by their writing time.
+ * They go out in the order they happened. */
+#define HELD_MAX 3
+struct exec_held {
+    exec_event_t ev[HELD_MAX];
+    uint8_t n;
+};
+
+static void send_held(exec_t *e, struct exec_held *h)
+{
+    uint8_t i;
+    for (i = 0; i < h->n; i++)
+        if (e->on_event) e->on_event(e->event_ctx, &h->ev[i]);
+    h->n = 0;
+}
+
 static void emit(exec_t *e, uint8_t kind, uint32_t t, uint8_t reason)
 {
     exec_event_t ev;
+    if (e->held) {
+        if (e->held->n == HELD_MAX) send_held(e, e->held); /* never more than 3: but never lost */
+        e->held->ev[e->held->n].kind = kind;
+        e->held->ev[e->held->n].time_ms = t;
+        e->held->ev[e->held->n].plan_id = e->plan_id;
+        e->held->ev[e->held->n].step_index = e->step_index;
+        e->held->ev[e->held->n].cycle_index = e->cycle_index;
+        e->held->ev[e->held->n].state = e->state;
+        e->held->ev[e->held->n].reason = reason;
+        e->held->n++;
+        return;
+    }
     ev.kind = kind;
     ev.time_ms = t;
     ev.plan_id = e->plan_id;
@@ -25,25 +55,27 @@ static void clear_queues(exec_t *e)
     e->pending = PEND_NONE;
 }
 
-void exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles)
+bool exec_push_step(exec_t *e, uint8_t gait, uint16_t cycles)
 {
     exec_step_t *s;
-    if (e->step_count >= TSR_MAX_STEPS) return; /* exec_check said it fits; never overrun */
+    if (e->step_count >= TSR_MAX_STEPS) return false;
     s = &e->steps[(e->step_head + e->step_count) % TSR_MAX_STEPS];
     s->gait = gait;
     s->cycles = cycles;
     e->step_count++;
+    return true;
 }
 
-void exec_push_state(exec_t *e, uint8_t state)
+bool exec_push_state(exec_t *e, uint8_t state)
 {
     uint16_t i;
     uint8_t *b;
-    if (e->st_count >= TSR_MAX_STATES) return;
+    if (e->st_count >= TSR_MAX_STATES) return false;
     i = (uint16_t)((e->st_head + e->st_count) % TSR_MAX_STATES);
     b = &e->states[i >> 1];
     *b = (i & 1) ? (uint8_t)((*b & 0x0F) | (state << 4)) : (uint8_t)((*b & 0xF0) | (state & 0x0F));
     e->st_count++;
+    return true;
 }
 
 static uint8_t pop_state(exec_t *e)
@@ -76,6 +108,7 @@ void exec_init(exec_t *e, const fw_hal_t *hal, exec_event_fn on_event, void *ctx
     e->next_run = RUN_KIND_IDLE;
     e->next_plan_id = 0;
     e->start_now = 0;
+    e->held = NULL;
     clear_queues(e);
 }
 
@@ -154,8 +187,13 @@ void exec_poll(exec_t *e, uint32_t now)
 {
     while (e->run != RUN_KIND_IDLE) {
         uint32_t deadline = e->t_state + e->transition_ms;
+        struct exec_held held;
         if ((int32_t)(now - deadline) < 0) break;
+        held.n = 0;
+        e->held = &held;
         advance(e, deadline);
+        e->held = NULL;
+        send_held(e, &held);
     }
     limbs_poll(&e->limbs, now);
 }
@@ -165,25 +203,24 @@ uint8_t exec_latest_kind(const exec_t *e)
     return e->pending ? e->next_run : e->run;
 }
 
-uint8_t exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode,
-                   uint16_t n, uint32_t *detail)
+bool exec_check(const exec_t *e, uint8_t is_states, uint32_t plan_id, uint32_t mode, uint16_t n,
+                fw_error_t *err)
 {
     uint16_t cap = is_states ? TSR_MAX_STATES : TSR_MAX_STEPS;
     uint16_t used;
-    *detail = 0;
-    if (mode > MODE_APPEND) return EXEC_BAD_MODE;
+    if (mode > MODE_APPEND) FW_RETURN_ERROR(err, EXEC_BAD_MODE, 0);
     if (mode == MODE_APPEND) {
         uint8_t want = is_states ? RUN_KIND_STATES : RUN_KIND_GAITS;
         uint32_t latest = e->pending ? e->next_plan_id : e->plan_id;
-        if (exec_latest_kind(e) != want || latest != plan_id) return EXEC_BAD_MODE;
+        if (exec_latest_kind(e) != want || latest != plan_id) FW_RETURN_ERROR(err, EXEC_BAD_MODE, 0);
         used = is_states ? e->st_count : e->step_count;
-        if (n > cap - used) { *detail = (uint32_t)(cap - used); return EXEC_QUEUE_FULL; }
-        return EXEC_OK;
+        if (n > cap - used) FW_RETURN_ERROR(err, EXEC_QUEUE_FULL, (uint32_t)(cap - used));
+        return true;
     }
     /* A replacement after the current step keeps that step in the queue. */
     if (!is_states && mode != MODE_REPLACE_NOW && e->run == RUN_KIND_GAITS) cap--;
-    if (n > cap) { *detail = cap; return EXEC_PLAN_TOO_LONG; }
-    return EXEC_OK;
+    if (n > cap) FW_RETURN_ERROR(err, EXEC_PLAN_TOO_LONG, cap);
+    return true;
 }
 
 void exec_begin(exec_t *e, uint8_t is_states, uint32_t plan_id, uint8_t mode, uint32_t now)
