@@ -90,6 +90,7 @@ def test_message_counts_match_the_run(run):
     assert abs(len(cam_t) - len(bins)) <= 2, (len(cam_t), len(bins))
     assert np.diff(cam_t).min() >= step - 1e-3
     assert len(cam_t) == summary["mcap_camera_frames"] == len(msgs["/camera/markers"])
+    assert summary["mcap_camera_dropped"] == 0      # on the lockstep clock the loop waits for the JPEGs
 
 
 def test_times_are_the_runs_simulated_time(run):

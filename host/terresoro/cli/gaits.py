@@ -134,7 +134,7 @@ def _runner(args, seed: int):
         hz, width = SIM_CAMERA_HZ, SIM_CAMERA_MAX_WIDTH
     else:
         hz, width = None, None    # the robot's camera: every frame, as plan-and-send records it
-    recorder = RunRecorder(sink, camera_hz=hz, camera_max_width=width)
+    recorder = RunRecorder(sink, camera_hz=hz, camera_max_width=width, camera_wait=bool(args.sim))
     if hasattr(runner, "localizer"):      # a tracked runner: its camera frames and poses too
         runner.localizer = RecordingLocalizer(runner.localizer, recorder)
 

@@ -197,8 +197,11 @@ def _make_recorder(opts: Options, world, planners):
         sink = Sink(mcap_path, live_port=opts.live_port if opts.live else None)
     except SinkError as exc:
         raise SessionError(str(exc)) from None
+    # On the lockstep clock the loop waits for the JPEG thread (simulated time stands still);
+    # on hardware or --realtime a frame the thread cannot take is left out of the recording.
     return RunRecorder(sink, run_scene(world, planners), camera_hz=hz,
-                       camera_max_width=SIM_CAMERA_MAX_WIDTH if opts.sim else None)
+                       camera_max_width=SIM_CAMERA_MAX_WIDTH if opts.sim else None,
+                       camera_wait=opts.sim and not opts.realtime)
 
 
 def _on_frame(video, recorder, log):

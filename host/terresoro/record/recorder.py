@@ -119,10 +119,14 @@ def _pose3(v):
 
 class RunRecorder:
     def __init__(self, sink: Sink, scene: Scene | None = None, camera_hz: float | None = None,
-                 jpeg_quality: int = JPEG_QUALITY, camera_max_width: int | None = None):
+                 jpeg_quality: int = JPEG_QUALITY, camera_max_width: int | None = None,
+                 camera_wait: bool = False):
         """camera_hz: camera frames per second of run time written (None: every frame, 0: none);
         camera_max_width: frames wider than this are written scaled down to it (None: as they are),
-        the marker circles with them."""
+        the marker circles with them; camera_wait: when the JPEG thread is behind, wait for it
+        instead of leaving the frame out (a lockstep simulation: the wait costs wall time only,
+        and the recording stays the same run after run)."""
+        self.camera_wait = bool(camera_wait)
         self.sink = sink
         self.scene = scene
         self.camera_hz = camera_hz
@@ -381,7 +385,7 @@ class RunRecorder:
             self._encoder = threading.Thread(target=self._encode_frames, name="mcap-camera", daemon=True)
             self._encoder.start()
         try:
-            self._frames.put_nowait((t_s, image, points))
+            self._frames.put((t_s, image, points), block=self.camera_wait)
         except queue.Full:
             self.camera_dropped += 1
         self.cost_s += time.perf_counter() - t0
