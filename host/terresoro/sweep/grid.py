@@ -72,8 +72,10 @@ class Run:
 
     def options_kwargs(self) -> dict:
         """The session.Options keyword arguments of this run (without `out`), JSON-friendly."""
+        # No report figure and no run.mcap by default: a sweep of hundreds of runs would write
+        # gigabytes of camera frames (--set mcap=true or report=true asks for them).
         kw = {"world": self.world_path, "seed": self.seed, "sim": True,
-              "progress": False, "report": False}
+              "progress": False, "report": False, "mcap": False}
         kw.update((k, absolute(k, v)) for k, v in self.fixed + self.setting)
         return kw
 
