@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from terresoro.outfile import atomic_write
+
 from .docfile import read_json
 
 FORMAT = "terresoro-gait-library/1"
@@ -97,7 +99,7 @@ class GaitLibrary:
         return out
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        atomic_write(path, json.dumps(self.to_json(), indent=2) + "\n")
 
 
 def library_hash(entries) -> int:

@@ -24,6 +24,7 @@ import numpy as np
 
 from terresoro import se2
 from terresoro.docfile import read_json
+from terresoro.outfile import atomic_write
 
 N_STATES = 16
 N_EDGES = N_STATES * (N_STATES - 1)   # 240
@@ -196,7 +197,7 @@ def write_primitives(path: str | Path, table: PrimitivesTable, comments: Iterabl
         dx, dy, dth = table.motion[i]
         lines.append(f"{table.trial[i]},{table.edge[i]},{f},{t},{state_bits(f)},{state_bits(t)},"
                      f"{dx:.6f},{dy:.6f},{dth:.6f}")
-    Path(path).write_text("\n".join(lines) + "\n")
+    atomic_write(path, "\n".join(lines) + "\n")
 
 
 # ---- the learned model -------------------------------------------------------------------
@@ -291,7 +292,7 @@ def model_to_json(model: EdgeModel) -> dict:
 
 def save_model(path: str | Path, model: EdgeModel) -> None:
     import json
-    Path(path).write_text(json.dumps(model_to_json(model), indent=1) + "\n")
+    atomic_write(path, json.dumps(model_to_json(model), indent=1) + "\n")
 
 
 def load_model(path: str | Path) -> EdgeModel:

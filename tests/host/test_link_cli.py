@@ -21,10 +21,16 @@ CLI = [str(Path(sys.executable).with_name("terresoro"))]   # the installed conso
 
 
 def write_plan(path, steps, library_hash=LIB.hash):
+    """A complete plan file (format terresoro-plan/1) of these steps; poses all at the origin."""
     path.write_text(json.dumps({
+        "format": "terresoro-plan/1",
         "gait_library": {"name": LIB.name, "hash": f"0x{library_hash:08x}"},
-        "world": "worlds/world1.yaml", "start": [0, 0, 0], "goal": [10, 0],
-        "steps": [{"gait": g, "cycles": c} for g, c in steps]}))
+        "world": {"name": "world1", "file": "worlds/world1.yaml"},
+        "start": {"x_cm": 0, "y_cm": 0, "theta_deg": 0}, "goal": {"x_cm": 10, "y_cm": 0},
+        "goal_radius_cm": 3.0,
+        "steps": [{"gait": g, "cycles": c} for g, c in steps],
+        "poses": [{"step": i, "cycle": k, "x_cm": 0, "y_cm": 0, "theta_deg": 0}
+                  for i, (_, c) in enumerate(steps) for k in range(1, c + 1)]}))
     return path
 
 
@@ -73,8 +79,10 @@ def test_send_refuses_a_plan_for_another_library(firmware_port, tmp_path, capsys
 
 
 def test_send_names_the_bad_field(firmware_port, tmp_path, capsys):
-    plan = tmp_path / "bad.json"
-    plan.write_text(json.dumps({"gait_library": {"hash": "0x1"}, "steps": [{"gait": "T1", "cycles": 0}]}))
+    plan = write_plan(tmp_path / "bad.json", [("T1", 1)])
+    doc = json.loads(plan.read_text())
+    doc["steps"][0]["cycles"] = 0
+    plan.write_text(json.dumps(doc))
     assert main(["send", "--port", firmware_port, "--plan", str(plan)]) == 2
     assert "steps[0].cycles" in capsys.readouterr().err
 

@@ -27,6 +27,8 @@ import cv2
 import numpy as np
 import yaml
 
+from terresoro.outfile import atomic_write
+
 
 class CalibrationError(ValueError):
     """A calibration file that cannot be used; the message names the file and the field."""
@@ -182,7 +184,7 @@ def save_calibration(path, camera: CameraModel | None = None, homography=None, e
         data["plane"] = {"homography_px_to_cm": np.asarray(homography, dtype=float).tolist()}
     if extra:
         data.update(extra)
-    Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
+    atomic_write(path, yaml.safe_dump(data, sort_keys=False))
 
 
 def make_mapping(to_world, image_height: int | None = None) -> PlaneMapping:

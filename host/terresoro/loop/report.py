@@ -13,6 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from terresoro.outfile import atomic_path  # noqa: E402
+
 
 def write_report(path, world, records, summary) -> None:
     fig = plt.figure(figsize=(13, 6.2))
@@ -82,5 +84,6 @@ def write_report(path, world, records, summary) -> None:
         a.grid(alpha=0.3)
         if k == 1:
             a.set_xlabel("gait cycle")
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(str(tmp), dpi=110)
     plt.close(fig)

@@ -6,6 +6,8 @@ import math
 import time
 from pathlib import Path
 
+from terresoro.outfile import atomic_write
+
 
 def _clean(v):
     if isinstance(v, float):
@@ -44,7 +46,7 @@ class RunLog:
 
     def write_summary(self, summary: dict) -> None:
         if self.out_dir is not None:
-            (self.out_dir / "summary.json").write_text(json.dumps(_clean(summary), indent=2) + "\n")
+            atomic_write(self.out_dir / "summary.json", json.dumps(_clean(summary), indent=2) + "\n")
 
     def close(self) -> None:
         if self._f is not None:

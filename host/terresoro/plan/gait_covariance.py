@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from terresoro.gaitlib import DEFAULT_LIBRARY
+from terresoro.outfile import atomic_write
 from terresoro.primitives import EdgeModel, cycle_edges, learn, read_many
 
 REPO = Path(__file__).resolve().parents[3]
@@ -64,7 +65,7 @@ def main(argv=None) -> int:
             f" {sources} through one cycle's SE(2) chain (terresoro.plan.gait_covariance).")
     if "Covariances:" not in doc.get("provenance", ""):
         doc["provenance"] = doc.get("provenance", "") + note
-    path.write_text(json.dumps(doc, indent=2) + "\n")
+    atomic_write(path, json.dumps(doc, indent=2) + "\n")
     print(f"wrote covariances of {len(doc['gaits'])} gaits to {path}")
     return 0
 

@@ -1,5 +1,7 @@
 """plan.json: the planner's output, read by the closed loop (format ``terresoro-plan/1``).
 
+Written here; read (and checked field by field) by the one plan-file reader, terresoro.plandoc.
+
 Poses are the predicted pose after every gait cycle, in the world frame (cm, degrees CCW), each
 tagged with the 0-based index of its step and the 1-based cycle within that step.
 """
@@ -11,16 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from terresoro.docfile import read_json
 from terresoro.gaitlib import GaitLibrary
+from terresoro.outfile import atomic_write
+from terresoro.plandoc import FORMAT, PlanFileError, read_plan
 
 from .planner import Plan, PlannedPose, PlanStep
 
-FORMAT = "terresoro-plan/1"
-
-
-class PlanFileError(ValueError):
-    """A plan file that cannot be used; the message names the file and the field."""
+__all__ = ["FORMAT", "PlanFileError", "load_plan", "plan_to_json", "save_plan"]
 
 
 def plan_to_json(plan: Plan, world_file: str | Path | None = None,
@@ -56,70 +55,28 @@ def plan_to_json(plan: Plan, world_file: str | Path | None = None,
 
 
 def save_plan(plan: Plan, path: str | Path, **kw) -> None:
-    Path(path).write_text(json.dumps(plan_to_json(plan, **kw), indent=1) + "\n")
-
-
-def _field(doc, key, where, path):
-    if not isinstance(doc, dict) or key not in doc:
-        raise PlanFileError(f"{path}: missing field '{where}{key}'")
-    return doc[key]
-
-
-def _num(value, name, path) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise PlanFileError(f"{path}: field '{name}' must be a finite number, got {value!r}")
-    return float(value)
+    atomic_write(path, json.dumps(plan_to_json(plan, **kw), indent=1) + "\n")
 
 
 def load_plan(path: str | Path) -> Plan:
-    """Read plan.json back into a Plan (without the search's explored expansions)."""
-    path = Path(path)
-    doc = read_json(path, "plan file", PlanFileError)
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise PlanFileError(f"{path}: field 'format' must be {FORMAT!r}")
-    start = _field(doc, "start", "", path)
-    goal = _field(doc, "goal", "", path)
-    lib = _field(doc, "gait_library", "", path)
-    hash_text = _field(lib, "hash", "gait_library.", path)
-    try:
-        lib_hash = int(hash_text, 16)
-    except (TypeError, ValueError):
-        raise PlanFileError(f"{path}: field 'gait_library.hash' must be a hex string like"
-                            f" '0x2f64f5e6', got {hash_text!r}") from None
-    steps = []
-    for i, s in enumerate(_field(doc, "steps", "", path)):
-        gait = _field(s, "gait", f"steps[{i}].", path)
-        cycles = _field(s, "cycles", f"steps[{i}].", path)
-        if not isinstance(gait, str) or not isinstance(cycles, int) or cycles < 1:
-            raise PlanFileError(f"{path}: field 'steps[{i}]' needs a gait name and cycles >= 1")
-        steps.append(PlanStep(gait, cycles))
-    poses = []
-    for i, p in enumerate(_field(doc, "poses", "", path)):
-        w = f"poses[{i}]."
-        step = _field(p, "step", w, path)
-        cycle = _field(p, "cycle", w, path)
-        if not isinstance(step, int) or not 0 <= step < len(steps):
-            raise PlanFileError(f"{path}: field '{w}step' must index 'steps', got {step!r}")
-        if not isinstance(cycle, int) or not 1 <= cycle <= steps[step].cycles:
-            raise PlanFileError(f"{path}: field '{w}cycle' must be 1..{steps[step].cycles}, got {cycle!r}")
-        poses.append(PlannedPose(step, cycle, *(_num(_field(p, k, w, path), w + k, path)
-                                               for k in ("x_cm", "y_cm", "theta_deg"))))
-    if len(poses) != sum(s.cycles for s in steps):
-        raise PlanFileError(f"{path}: field 'poses' has {len(poses)} entries, but 'steps' add up"
-                            f" to {sum(s.cycles for s in steps)} cycles")
-    summary = doc.get("summary", {}) or {}
+    """Read plan.json back into a Plan (without the search's explored expansions), through the
+    one plan-file reader (terresoro.plandoc)."""
+    doc = read_plan(path)
+    summary = doc.summary
+
+    def number(key, default):
+        value = summary.get(key, default)
+        return value if isinstance(value, (int, float)) and not isinstance(value, bool) else default
+    timings = summary.get("timings_s", {})
     return Plan(
-        world=str(_field(_field(doc, "world", "", path), "name", "world.", path)),
-        start=tuple(_num(_field(start, k, "start.", path), "start." + k, path)
-                    for k in ("x_cm", "y_cm", "theta_deg")),
-        goal=tuple(_num(_field(goal, k, "goal.", path), "goal." + k, path) for k in ("x_cm", "y_cm")),
-        goal_radius_cm=_num(_field(doc, "goal_radius_cm", "", path), "goal_radius_cm", path),
-        library_name=str(_field(lib, "name", "gait_library.", path)), library_hash=lib_hash,
-        search=str(doc.get("search", "")), objective=str(doc.get("objective", "")),
-        steps=steps, poses=poses,
-        cost_to_go_at_start=float(summary.get("cost_to_go_at_start", math.nan)),
-        cost_to_go_at_end=float(summary.get("cost_to_go_at_end", math.nan)),
-        expansions=int(summary.get("expansions", 0)),
+        world=doc.world_name, start=doc.start, goal=doc.goal, goal_radius_cm=doc.goal_radius_cm,
+        library_name=doc.library_name, library_hash=doc.library_hash,
+        search=doc.search, objective=doc.objective,
+        steps=[PlanStep(g, c) for g, c in doc.steps],
+        poses=[PlannedPose(*p) for p in doc.poses],
+        cost_to_go_at_start=float(number("cost_to_go_at_start", math.nan)),
+        cost_to_go_at_end=float(number("cost_to_go_at_end", math.nan)),
+        expansions=int(number("expansions", 0)),
         expanded=np.zeros((0, 3)), explored=np.zeros((0, 3)),
-        timings_s=dict(summary.get("timings_s", {})),
-        params=dict(doc.get("planner", {}) or {}))
+        timings_s=dict(timings) if isinstance(timings, dict) else {},
+        params=doc.planner)

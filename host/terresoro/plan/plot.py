@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from terresoro.outfile import atomic_path
+
 # One colour per translation gait, as in Fig. 5 (cyan, yellow, light green, orange, ...).
 _GAIT_COLOURS = ["#00c8ff", "#ffd700", "#90ee90", "#ff8c00", "#ff69b4", "#9370db"]
 
@@ -54,5 +56,6 @@ def plot_plan(planner, plan, out: str | Path, title: str | None = None) -> None:
                           f" {plan.length_cm:.0f} cm, {plan.expansions} expansions")
     ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
-    fig.savefig(str(out))
+    with atomic_path(out) as tmp:
+        fig.savefig(str(tmp))
     plt.close(fig)
