@@ -7,7 +7,7 @@ import sys
 import time
 
 from terresoro import gaitlib
-from terresoro.cli import CommandError
+from terresoro.cli import CommandError, argtypes
 from terresoro.link import (LinkError, NativeFirmware, RobotLink, load_plan_file, run_plan)
 from terresoro.link.avr import AvrEmulator
 from terresoro.link.errors import LibraryMismatch
@@ -23,7 +23,8 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("send", help="send a plan file to the robot and show its progress until done")
     _port_args(p)
-    p.add_argument("--plan", required=True, help="plan file written by `terresoro plan --out`")
+    p.add_argument("--plan", required=True, help="plan file written by `terresoro plan --out`"
+                   " (checked as a whole against the firmware's gaits and queue before anything is sent)")
     p.add_argument("--mode", default="now", choices=["now", "after_cycle", "after_step", "append"],
                    help="how the plan takes over from what runs (default: now)")
     p.set_defaults(func=cmd_send)
@@ -35,7 +36,7 @@ def add_commands(sub) -> None:
     p.add_argument("--speed", type=_speed, help="firmware ms per wall ms (default: the program's, 1);"
                                                  " with --avr also 'max' (as fast as it emulates)")
     p.add_argument("--trace", help="write the limb/state trace to this file")
-    p.add_argument("--watchdog-ms", type=int, help="watchdog timeout, firmware ms (0 = off)")
+    p.add_argument("--watchdog-ms", type=argtypes.seed, help="watchdog timeout, firmware ms (0 = off)")
     p.add_argument("--avr", action="store_true",
                    help="run the flashed uno image under simavr instead (docs/avr-emulation.md)")
     p.add_argument("--elf", help="with --avr: the AVR image (default: $TERRESORO_AVR_ELF or"
@@ -57,8 +58,8 @@ def _speed(text: str):
 
 def _port_args(p) -> None:
     p.add_argument("--port", required=True, help="serial device or pyserial URL, e.g. /dev/ttyACM0")
-    p.add_argument("--baud", type=int, default=115200, help="baud rate (default: %(default)s)")
-    p.add_argument("--timeout", type=float, default=1.0, help="seconds to wait for each reply")
+    p.add_argument("--baud", type=argtypes.count, default=115200, help="baud rate")
+    p.add_argument("--timeout", type=argtypes.positive, default=1.0, help="seconds to wait for each reply")
 
 
 def _open(args, library=None) -> RobotLink:
@@ -88,15 +89,23 @@ def cmd_info(args) -> int:
 
 
 def cmd_send(args) -> int:
+    from terresoro.interrupt import first_interrupt_only
+    from terresoro.link.runner import check_plan
     try:
         plan = load_plan_file(args.plan)
     except PlanFileError as exc:
         raise CommandError(str(exc)) from None
-    with _open(args) as link:
+    # From here on a first Ctrl-C (or SIGTERM) raises KeyboardInterrupt and later ones are
+    # ignored, so the Stop below always goes out.
+    with first_interrupt_only(), _open(args) as link:
         if plan.library_hash != link.info.library_hash:
             raise CommandError(str(LibraryMismatch(f"plan file {plan.path} (gait library"
                                                    f" {plan.library_name!r})", plan.library_hash,
                                                    link.info.library_hash)))
+        try:
+            check_plan(link.info, plan.steps)      # the whole plan, before the first byte
+        except LinkError as exc:
+            raise CommandError(f"{plan.path}: {exc}") from None
         n = len(plan.steps)
         print(f"sending {plan.path}: {n} steps, {plan.total_cycles} cycles, about"
               f" {link.plan_wall_time(plan.steps):.1f} s", flush=True)
@@ -112,16 +121,26 @@ def cmd_send(args) -> int:
         try:
             run = run_plan(link, plan.steps, mode=args.mode, on_event=progress)
         except KeyboardInterrupt:
-            link.stop()
-            print("interrupted: robot stopped, limbs released", file=sys.stderr)
+            _stop(link)
+            print("terresoro send: interrupted: robot stopped, limbs released", file=sys.stderr)
             return 130
         except LinkError as exc:
-            raise CommandError(str(exc)) from None
+            stopped = _stop(link)
+            raise CommandError(f"{exc}; {stopped}") from None
         if not run.done:
             print(f"plan {run.plan_id} stopped early: {run.end.reason}", file=sys.stderr)
             return 1
         print(f"plan {run.plan_id} done at t={run.end.time_ms} ms")
     return 0
+
+
+def _stop(link) -> str:
+    """Send Stop (whatever state the plan is in); what happened, for the message."""
+    try:
+        link.stop()
+        return "robot stopped, limbs released"
+    except LinkError as exc:
+        return f"the Stop could not be sent ({exc}): check the robot"
 
 
 def cmd_firmware_sim(args) -> int:

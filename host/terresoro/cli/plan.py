@@ -1,7 +1,9 @@
 """`terresoro plan`: plan a gait sequence from a start pose to a world's goal."""
 from __future__ import annotations
 
-from terresoro.cli import CommandError
+from pathlib import Path
+
+from terresoro.cli import CommandError, argtypes
 
 
 def add_commands(subparsers) -> None:
@@ -13,9 +15,10 @@ def add_commands(subparsers) -> None:
     p.add_argument("--world", required=True, help="world file (YAML, see docs/planner.md)")
     p.add_argument("--gaits", default=None,
                    help="gait library JSON (default: gaits/reference.json)")
-    p.add_argument("--start", default=None, metavar="X,Y,THETA",
+    p.add_argument("--start", type=argtypes.pose, default=None, metavar="X,Y,THETA",
                    help="start pose in cm, cm, degrees (default: the world's start)")
-    p.add_argument("--goal", default=None, metavar="X,Y", help="goal in cm (default: the world's)")
+    p.add_argument("--goal", type=argtypes.xy, default=None, metavar="X,Y",
+                   help="goal in cm (default: the world's)")
     p.add_argument("--search", choices=("greedy", "complete"), default=None,
                    help="greedy (the paper's) or complete (A* over the lattice; default from the world)")
     p.add_argument("--objective", choices=("cycles", "length"), default=None,
@@ -25,16 +28,6 @@ def add_commands(subparsers) -> None:
     p.add_argument("--out", required=True, help="write the plan here (plan.json)")
     p.add_argument("--plot", default=None, help="also draw the plan like the paper's Fig. 5 (PNG)")
     p.set_defaults(func=cmd_plan)
-
-
-def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != n:
-        raise CommandError(f"{what} must be {n} comma-separated numbers, got {text!r}")
-    return values
 
 
 def _override(text: str):
@@ -50,16 +43,27 @@ def cmd_plan(args) -> int:
     from terresoro.plan import Planner, PlanningError, WorldError, load_world, save_plan
     from terresoro.plan.world import check_planner_params
 
+    from terresoro.outfile import check_output, refuse_inputs
+    from terresoro.plan.world import check_grid_size
+
+    # Outputs first: nothing is computed that could not be written.
+    refuse_inputs({"--out": args.out, "--plot": args.plot},
+                  {"--world": args.world, "--gaits": args.gaits})
+    check_output(args.out, "--out")
+    plot_plan = None
+    if args.plot:
+        check_output(args.plot, "--plot")
+        plot_plan = _plotter(args.plot)
     try:
         world = load_world(args.world)
         library = load_library(args.gaits)
     except (WorldError, GaitLibraryError) as exc:
         raise CommandError(str(exc)) from None
-    start = _floats(args.start, 3, "--start") if args.start else None
-    goal = _floats(args.goal, 2, "--goal") if args.goal else None
+    start, goal = args.start, args.goal
     overrides = dict(_override(t) for t in args.set)
     try:
-        check_planner_params({**world.planner, **overrides}, "--set")
+        params = check_planner_params({**world.planner, **overrides}, "--set")
+        check_grid_size(world.size_cm, params["cell_cm"], f"--set cell_cm={params['cell_cm']:g}")
     except WorldError as exc:
         raise CommandError(str(exc)) from None
     try:
@@ -75,17 +79,24 @@ def cmd_plan(args) -> int:
           f" from the goal")
     print(f"times: cost map {t['costmap'] * 1e3:.1f} ms, cost-to-go {t['cost_to_go'] * 1e3:.1f} ms,"
           f" search {t['search'] * 1e3:.1f} ms ({plan.expansions} expansions); wrote {args.out}")
-    if args.plot:
-        plot_plan = _plotter()
+    if plot_plan is not None:
         plot_plan(planner, plan, args.plot)
         print(f"wrote {args.plot}")
     return 0
 
 
-def _plotter():
+def _plotter(path: str):
+    """plot_plan, once matplotlib is known to be there and to write this file's format."""
     try:
         from terresoro.plan.plot import plot_plan
-        import matplotlib  # noqa: F401
+        import matplotlib
+        matplotlib.use("Agg")
+        from matplotlib.figure import Figure
     except ImportError:
         raise CommandError("--plot needs matplotlib (pip install 'terresoro[plot]')") from None
+    suffix = Path(path).suffix.lstrip(".").lower()
+    formats = Figure().canvas.get_supported_filetypes()
+    if suffix not in formats:
+        raise CommandError(f"--plot {path}: unknown picture format {suffix!r} (one of: "
+                           f"{', '.join(sorted(formats))})")
     return plot_plan

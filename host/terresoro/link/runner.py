@@ -8,9 +8,44 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from terresoro.link.errors import CommandRejected, LinkTimeout
+from terresoro.link.errors import CommandRejected, LinkError, LinkTimeout
 from terresoro.link.messages import LinkEvent
 from terresoro.link.robot import END_LOST, TERMINAL_EVENTS, RobotLink
+
+
+MAX_CYCLES = 0xFFFF_FFFF      # Step.cycles is a uint32 on the wire
+
+
+class PlanNotRunnable(LinkError):
+    """A plan the firmware cannot run to its end, found before anything was sent."""
+
+
+def check_plan(info, steps) -> None:
+    """PlanNotRunnable unless the firmware described by `info` (its Info) can run every step.
+
+    Checked as a whole before the first byte: a plan longer than the queue is streamed, and
+    a step the firmware refuses halfway (an unknown gait at step 35) would otherwise leave the
+    first 32 steps running."""
+    if not steps:
+        raise PlanNotRunnable("the plan has no steps")
+    known = [g.name for g in info.gaits]
+    for i, (gait, cycles) in enumerate(steps):
+        if gait not in known:
+            raise PlanNotRunnable(f"step {i + 1} of {len(steps)}: gait {gait!r} is not in the firmware's"
+                                  f" gait library ({', '.join(known) or 'none'}); nothing was sent")
+        if isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= MAX_CYCLES:
+            raise PlanNotRunnable(f"step {i + 1} of {len(steps)} (gait {gait!r}): cycles must be"
+                                  f" 1..{MAX_CYCLES}, got {cycles!r}; nothing was sent")
+
+
+def _named(exc: CommandRejected, steps, first: int) -> LinkError:
+    """A Nack whose detail is a step index inside the chunk sent from steps[first], as a message
+    naming the plan's step and gait."""
+    if exc.error in ("UNKNOWN_GAIT", "INVALID_CYCLES") and 0 <= first + exc.detail < len(steps):
+        i = first + exc.detail
+        return CommandRejected(f"plan step {i + 1} of {len(steps)} (gait {steps[i][0]!r},"
+                               f" {steps[i][1]} cycles)", exc.error, exc.detail, exc.seq)
+    return exc
 
 
 @dataclass
@@ -39,8 +74,12 @@ def run_plan(link: RobotLink, steps, *, mode="now", on_event=None, slack_s: floa
     seconds) while Status says the plan still runs.
     """
     steps = tuple((g, c) for g, c in steps)
+    check_plan(link.info, steps)
     cap = max(1, link.info.max_steps or len(steps))
-    plan_id = link.send_plan(steps[:cap], mode=mode)
+    try:
+        plan_id = link.send_plan(steps[:cap], mode=mode)
+    except CommandRejected as exc:
+        raise _named(exc, steps, 0) from None
     run = PlanRun(plan_id, steps)
     sent = min(cap, len(steps))
     quiet = max([link.plan_wall_time([s]) for s in steps] or [0.0]) + slack_s
@@ -66,7 +105,10 @@ def run_plan(link: RobotLink, steps, *, mode="now", on_event=None, slack_s: floa
             run.end = ev
             return run
         if ev.kind == "STEP_DONE" and sent < len(steps):
-            sent += _append_what_fits(link, plan_id, steps[sent:])
+            try:
+                sent += _append_what_fits(link, plan_id, steps[sent:])
+            except CommandRejected as exc:
+                raise _named(exc, steps, sent) from None
 
 
 def _append_what_fits(link: RobotLink, plan_id: int, rest) -> int:

@@ -14,6 +14,7 @@ x_cm = (u + 0.5) * r + origin_x, y_cm = (H - v - 0.5) * r + origin_y.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -44,6 +45,10 @@ PLANNER_DEFAULTS = {
     "closed_theta_deg": 15.0,
     "max_expansions": 20000,         # the complete search gives up after this many expansions
 }
+# Size guards, refused when the world is loaded (before any allocation): a world image and a
+# planner grid beyond these take minutes and gigabytes (a 20000 x 20000 image: 41 s, 7.5 GB).
+MAX_IMAGE_PIXELS = 25_000_000        # the world image (5000 x 5000); World 1 is 1920 x 1080
+MAX_GRID_CELLS = 4_000_000           # planner grid cells (2000 x 2000); World 1 is 305 x 172
 SEARCHES = ("complete", "greedy")
 OBJECTIVES = ("cycles", "length")
 
@@ -87,6 +92,17 @@ def check_planner_params(params: dict, where: str) -> dict:
             f" ({out['occupancy_threshold']}) inflate obstacles by only {inflation:.2f} cm;"
             f" need at least robot_radius_cm + cell_cm = {needed:.2f} cm")
     return out
+
+
+def check_grid_size(size_cm, cell_cm: float, where: str) -> int:
+    """The planner grid's cell count for a world of size_cm (w, h); WorldError over MAX_GRID_CELLS."""
+    w_cells = math.ceil(size_cm[0] / cell_cm - 1e-9)
+    h_cells = math.ceil(size_cm[1] / cell_cm - 1e-9)
+    if w_cells * h_cells > MAX_GRID_CELLS:
+        raise WorldError(f"{where}: a {size_cm[0]:.4g} x {size_cm[1]:.4g} cm world in cells of"
+                         f" {cell_cm:g} cm is {w_cells:,} x {h_cells:,} cells, over the limit of"
+                         f" {MAX_GRID_CELLS:,}")
+    return w_cells * h_cells
 
 
 def inflation_cm(params: dict) -> float:
@@ -220,9 +236,16 @@ def parse_world(doc, path: str | Path, image: np.ndarray | None = None) -> World
         image_path = path.parent / image_name
         if not image_path.is_file():
             raise WorldError(f"{path}: field 'image': file {image_path} not found")
+        _check_png_size(image_path, path)
         image = cv2.imread(str(image_path), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise WorldError(f"{path}: field 'image': {image_path} is not a readable image")
+    h_px, w_px = image.shape[:2]
+    if h_px * w_px > MAX_IMAGE_PIXELS:
+        raise WorldError(f"{path}: field 'image': {w_px} x {h_px} pixels is over the limit of"
+                         f" {MAX_IMAGE_PIXELS:,} pixels")
+    check_grid_size((w_px * res_m * 100.0, h_px * res_m * 100.0), params["cell_cm"],
+                    f"{path}: fields 'resolution' ({res_m:g} m/px) and 'planner.cell_cm'")
     mask = obstacle_mask_from_image(image, negate, occ_t, free_t)
     world = World(name=str(doc.get("name", path.stem)), path=path, image=image,
                   obstacle_mask=mask, resolution_cm=res_m * 100.0,
@@ -236,6 +259,17 @@ def parse_world(doc, path: str | Path, image: np.ndarray | None = None) -> World
             raise WorldError(f"{path}: field '{name}' ({x}, {y}) cm lies outside the map"
                              f" (x {ox}..{ox + w_cm:.1f}, y {oy}..{oy + h_cm:.1f} cm)")
     return world
+
+
+def _check_png_size(image_path: Path, path: Path) -> None:
+    """Refuse an over-large PNG from its header, before decoding it allocates the pixels."""
+    with open(image_path, "rb") as fh:
+        head = fh.read(24)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        w_px, h_px = struct.unpack(">II", head[16:24])
+        if w_px * h_px > MAX_IMAGE_PIXELS:
+            raise WorldError(f"{path}: field 'image': {image_path} is {w_px} x {h_px} pixels, over"
+                             f" the limit of {MAX_IMAGE_PIXELS:,} pixels")
 
 
 def load_world(path: str | Path) -> World:
