@@ -80,7 +80,7 @@ def main() -> int:
     base = None
     if not args.no_baseline:
         base = loop("plan-and-send, gaits/sim.json", REPO / "gaits" / "sim.json", ref_fw, out / "run-ref", args.seed)
-    keys = ("reached", "collisions", "replans", "gait_cycles", "duration_s", "path_length_actual_cm",
+    keys = ("reached", "collisions", "replans", "gait_cycles", "duration_s", "path_length_true_cm",
             "final_error_cm")
     print(f"\n{'World 1':24s} {'new library':>12s}" + (f" {'gaits/sim.json':>15s} {'ratio':>7s}" if base else ""))
     for k in keys:

@@ -28,7 +28,7 @@ def report(world, rows) -> None:
           f"{sum(1 for r in rows if r['collisions'])}/{len(rows)}, replans mean "
           f"{statistics.mean(r['replans'] for r in rows):.1f}, gait cycles mean (reached) "
           f"{statistics.mean(r['gait_cycles'] for r in ok) if ok else nan:.0f}, path actual/planned "
-          f"(reached) {statistics.mean(r['path_length_actual_cm'] / r['path_length_planned_cm'] for r in ok) if ok else nan:.2f}, "
+          f"(reached) {statistics.mean(r['path_length_true_cm'] / r['path_length_planned_cm'] for r in ok) if ok else nan:.2f}, "
           f"sim speed vs real time {statistics.mean(r['realtime_factor'] for r in rows):.2f}x "
           f"(min {min(r['realtime_factor'] for r in rows):.2f}x)", flush=True)
 
@@ -72,7 +72,7 @@ def run_all(args, rows) -> None:
                     shutil.copytree(tmp, Path(args.keep) / f"{world}-seed{seed}", dirs_exist_ok=True)
             rows[world].append(s)
             print(f"{world:8} {seed:4d} {int(s['reached']):3d} {s['collisions']:4d} {s['replans']:4d} "
-                  f"{s['gait_cycles']:4d} {s.get('path_length_actual_cm', 0):7.1f} "
+                  f"{s['gait_cycles']:4d} {s.get('path_length_true_cm', 0):7.1f} "
                   f"{s['path_length_planned_cm'] or 0:7.1f} {s['duration_s']:7.1f} "
                   f"{s['duration_wall_s']:7.1f} {s['realtime_factor']:5.2f}  {s['failure'] or ''}", flush=True)
 

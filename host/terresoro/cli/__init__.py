@@ -57,6 +57,12 @@ class HelpFormatter(argparse.HelpFormatter):
             return text
         return text + " (default: %(default)s)"
 
+    def _format_args(self, action, default_metavar):
+        # an action that takes its value in more than one spelling shows only the documented one
+        if getattr(action, "single_metavar", False):
+            return action.metavar
+        return super()._format_args(action, default_metavar)
+
 
 class Parser(argparse.ArgumentParser):
     """argparse with one-line errors, negative-number values and the defaults in --help.

@@ -4,11 +4,12 @@ Thin: parse, build the rig and the loop (terresoro.loop.session), print the outc
 """
 from __future__ import annotations
 
+import argparse
 import json
 import math
 from pathlib import Path
 
-from terresoro.cli import CommandError
+from terresoro.cli import CommandError, argtypes
 
 
 def _fault(text: str):
@@ -23,33 +24,65 @@ def _fault(text: str):
     return CameraFault(t0, t1, kind)
 
 
+class _GoalAction(argparse.Action):
+    """--goal X,Y (the syntax of every point option); the older `--goal X Y` still works."""
+    single_metavar = True
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        text = values[0] if len(values) == 1 else ",".join(values)
+        if len(values) > 2:
+            raise argparse.ArgumentError(self, f"expected X,Y, got {' '.join(values)!r}")
+        try:
+            setattr(namespace, self.dest, argtypes.xy(text))
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentError(self, str(exc)) from None
+
+
 def cmd_plan_and_send(args) -> int:
     from terresoro.loop import session
+    from terresoro.outfile import refuse_inputs
     if args.sim == (args.port is not None):
         raise CommandError("give either --sim or --port P (with --camera N)")
     if args.port is not None and args.camera is None:
         raise CommandError("--port needs --camera N (the overhead camera's index)")
+    # Every run keeps its record: without --out, a new time-stamped folder under out/.
+    out = Path(args.out) if args.out else session.default_out()
+    inputs = {"--world": args.world, "--gaits": args.gaits, "--robot": args.robot,
+              "--primitives": args.primitives, "--elf": args.elf}
+    for name in session.RUN_FILES:
+        refuse_inputs({"--out": out / name}, inputs)
     opts = session.Options(
         world=args.world, sim=args.sim, port=args.port, camera=args.camera, gaits=args.gaits,
-        robot=args.robot, seed=args.seed, goal=tuple(args.goal) if args.goal else None, out=args.out, speed=args.speed, fps=args.fps,
+        robot=args.robot, seed=args.seed, goal=args.goal, out=str(out), speed=args.speed, fps=args.fps,
         camera_scale=args.camera_scale, primitives=args.primitives,
         replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
-        search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
+        search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm,
+        lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
-        max_resets=args.max_resets)
+        max_resets=args.max_resets, force=args.force)
     try:
         summary = session.run(opts)
     except session.SessionError as exc:
         raise CommandError(str(exc)) from None
     keys = ("reached", "failure", "collisions", "replans", "firmware_resets", "gait_cycles", "duration_s",
-            "duration_wall_s", "realtime_factor", "final_error_cm", "path_length_actual_cm",
-            "path_length_planned_cm", "speed")
-    print(json.dumps({k: summary.get(k) for k in keys if k in summary}, indent=1))
-    if args.out:
-        print(f"output: {args.out}/ (log.jsonl, summary.json{', report.png' if not args.no_report else ''}"
-              f"{', video.mp4' if args.video else ''})")
+            "duration_wall_s", "realtime_factor", "final_error_cm", "path_length_true_cm",
+            "path_length_measured_cm", "path_length_planned_cm", "speed")
+    print(json.dumps({k: _rounded(summary.get(k)) for k in keys if k in summary}, indent=1))
+    print(f"output: {out}/ (log.jsonl, summary.json{', report.png' if not args.no_report else ''}"
+          f"{', video.mp4' if args.video else ''})")
+    if summary.get("interrupted"):
+        return 130
     return 0 if summary["reached"] and not summary["collisions"] else 1
+
+
+def _rounded(v):
+    return round(v, 3) if isinstance(v, float) and math.isfinite(v) else v
+
+
+# gaits/sim.json is shipped data (the simulator's default library): sim-characterize writes a new
+# file that a user copies over it deliberately, never over it by default.
+SHIPPED_SIM_LIBRARY = Path(__file__).resolve().parents[3] / "gaits" / "sim.json"
 
 
 def _repo_relative(sources: str) -> str:
@@ -70,6 +103,10 @@ def cmd_sim_characterize(args) -> int:
         ref = gaitlib.load_library(args.library)
     except gaitlib.GaitLibraryError as exc:
         raise CommandError(str(exc)) from None
+    from terresoro.outfile import check_output, refuse_inputs
+    refuse_inputs({"--out": args.out}, {"--library": args.library, "--primitives": args.primitives,
+                                        "the shipped simulator library": SHIPPED_SIM_LIBRARY})
+    check_output(args.out, "--out")
     truth = TruthModel(args.primitives, seed=args.seed)
     runner = FirmwareRunner(truth, ref, speed=args.speed)
     lib, raw = characterize_library(
@@ -95,36 +132,41 @@ def add_commands(sub) -> None:
     p.add_argument("--world", required=True, help="world file (worlds/*.yaml)")
     p.add_argument("--sim", action="store_true", help="run against the simulator (native firmware + simulated robot + camera)")
     p.add_argument("--port", help="hardware: the robot's serial port, e.g. /dev/ttyACM0")
-    p.add_argument("--camera", type=int, help="hardware: the overhead camera's index (OpenCV)")
+    p.add_argument("--camera", type=argtypes.seed, help="hardware: the overhead camera's index (OpenCV)")
     p.add_argument("--gaits", help="gait library to plan with (default: gaits/sim.json with --sim, "
                                    "gaits/reference.json on hardware)")
-    p.add_argument("--goal", nargs=2, type=float, metavar=("X_CM", "Y_CM"),
-                   help="another goal than the world file's (same goal radius)")
+    p.add_argument("--goal", nargs="+", action=_GoalAction, metavar="X,Y",
+                   help="another goal than the world file's, in cm (same goal radius)")
     p.add_argument("--robot", help="robot file (default: robots/terresoro.yaml)")
-    p.add_argument("--seed", type=int, default=0, help="simulation seed (robot motion, camera)")
-    p.add_argument("--out", help="output folder (log.jsonl, summary.json, report.png)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="simulation seed (robot motion, camera)")
+    p.add_argument("--out", help="output folder (log.jsonl, summary.json, report.png); refused when it"
+                                 " already holds a run (see --force) (default: a new out/run-DATE-TIME)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the run an existing --out folder holds")
     p.add_argument("--speed", default="auto", help="firmware clock speed-up in --sim: an integer, "
                                                    "or auto (the fastest the renderer sustains)")
-    p.add_argument("--fps", type=float, default=30.0, help="camera frames per second of simulated time")
-    p.add_argument("--camera-scale", type=float, default=1.0,
+    p.add_argument("--fps", type=argtypes.float_range(0.0, argtypes.MAX_FPS, lo_open=True), default=30.0,
+                   help="camera frames per second of simulated time")
+    p.add_argument("--camera-scale", type=argtypes.float_range(0.0, argtypes.MAX_CAMERA_SCALE, lo_open=True),
+                   default=1.0,
                    help="simulated camera resolution relative to the world image (1 = 1920x1080)")
     p.add_argument("--primitives", action="append",
                    help="primitives CSV of the simulator's truth model (default data/primitives/terresoro-ns.csv)")
-    p.add_argument("--replan-threshold-cm", type=float, default=3.0,
+    p.add_argument("--replan-threshold-cm", type=argtypes.float_range(0.0, allow_inf=True), default=3.0,
                    help="replan at a gait switch when the position error exceeds this (inf: never)")
-    p.add_argument("--replan-every", type=int, default=10, help="also replan every N gait cycles (0: off)")
-    p.add_argument("--margin-cm", type=float, default=None,
+    p.add_argument("--replan-every", type=argtypes.seed, default=10, help="also replan every N gait cycles (0: off)")
+    p.add_argument("--margin-cm", type=argtypes.non_negative, default=None,
                    help="extra clearance from obstacles the loop plans with (default: the replan"
                         " threshold 3 cm + localisation noise 0.5 cm; 0: the world's c-space as is)")
     p.add_argument("--search", choices=("complete", "greedy"), help="planner search (default: the world's)")
-    p.add_argument("--lost-timeout-s", type=float, default=20.0, help="give up when the robot is lost this long")
-    p.add_argument("--max-sim-s", type=float, default=1800.0, help="give up after this much (simulated) time")
+    p.add_argument("--lost-timeout-s", type=argtypes.positive, default=20.0, help="give up when the robot is lost this long")
+    p.add_argument("--max-sim-s", type=argtypes.positive, default=1800.0, help="give up after this much (simulated) time")
     p.add_argument("--camera-fault", action="append", default=[], metavar="[dark|cover@]T0:T1",
                    help="sim: the camera goes dark, or all markers are covered, from T0 to T1 s after the start")
-    p.add_argument("--firmware-reset", action="append", type=float, default=[], metavar="T",
+    p.add_argument("--firmware-reset", action="append", type=argtypes.non_negative, default=[], metavar="T",
                    help="sim: the board resets at T s of simulated time (the firmware process is"
                         " killed and a fresh one boots behind the same port); repeatable")
-    p.add_argument("--max-resets", type=int, default=3,
+    p.add_argument("--max-resets", type=argtypes.seed, default=3,
                    help="firmware resets the loop reconnects after; one more ends the run")
     p.add_argument("--avr", action="store_true",
                    help="sim: run the emulated uno image (simavr, real-time clock) instead of the native firmware")
@@ -134,11 +176,14 @@ def add_commands(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=cmd_plan_and_send)
 
-    c = sub.add_parser("sim-characterize", help="measure the reference gaits on the simulated robot -> gaits/sim.json")
+    c = sub.add_parser("sim-characterize", help="measure the reference gaits on the simulated robot"
+                       " (the library gaits/sim.json was made so)")
     c.add_argument("--library", default="gaits/reference.json", help="gaits whose state cycles to run")
-    c.add_argument("--cycles", type=int, default=120, help="cycles per gait (the paper ran 120)")
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--speed", type=int, default=200, help="firmware clock speed-up")
+    c.add_argument("--cycles", type=argtypes.int_range(2, argtypes.MAX_CYCLES), default=120,
+                   help="cycles per gait (the paper ran 120; a covariance needs 2)")
+    c.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the simulator's truth model")
+    c.add_argument("--speed", type=argtypes.count, default=200, help="firmware clock speed-up")
     c.add_argument("--primitives", action="append", help="primitives CSV (default data/primitives/terresoro-ns.csv)")
-    c.add_argument("--out", default="gaits/sim.json")
+    c.add_argument("--out", default="sim-characterized.json",
+                   help="gait library to write (never the shipped gaits/sim.json)")
     c.set_defaults(func=cmd_sim_characterize)

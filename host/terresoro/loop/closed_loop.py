@@ -79,6 +79,7 @@ class LoopState:
     frames: int = 0
     reached: bool = False
     failure: str | None = None
+    interrupted: bool = False       # ended by Ctrl-C / SIGTERM (terresoro.interrupt)
     gait: str = "-"
     step: int = 0
     resets: int = 0
@@ -148,6 +149,14 @@ class ClosedLoop:
             self.s.failure = f"planning failed: {exc}"
             self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=self.s.failure)
             self.progress.say(f"FAILED: {self.s.failure}")
+            self._stop_limbs()
+        except KeyboardInterrupt:
+            # Ctrl-C: stop the robot and still summarise what happened (the caller ignores
+            # further Ctrl-Cs meanwhile: terresoro.interrupt).
+            self.s.interrupted = True
+            self.s.failure = "interrupted (Ctrl-C): robot stopped"
+            self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=self.s.failure)
+            self.progress.say(f"INTERRUPTED: {self.s.failure}")
             self._stop_limbs()
         t_end = self.s.est.t_s if self.s.est else 0.0
         self.progress.close()
@@ -528,13 +537,14 @@ class ClosedLoop:
         def length(xy):
             return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
 
-        # Path length from poses 10 frames apart: the localizer's per-frame jitter would
-        # otherwise add up to centimetres over a long run.
+        # Path lengths, true and measured, both through the poses at the gait-cycle ends (as the
+        # planned path): inside a cycle the body rocks back and forth by centimetres that are not
+        # progress, and the localizer's per-frame jitter would add up over a long run.
         out = {
             "world": self.world.name, "library": self.library.name,
             "library_path": str(self.library.path) if self.library.path else None,
             "rig": getattr(self.rig, "kind", "?"),
-            "reached": s.reached, "failure": s.failure,
+            "reached": s.reached, "failure": s.failure, "interrupted": s.interrupted,
             "collisions": s.collisions, "collision_frames": s.collision_frames,
             "replans": s.replans, "replan_reasons": s.replan_reasons, "plans": len(self.plans),
             "firmware_resets": s.resets,
@@ -545,16 +555,14 @@ class ClosedLoop:
             "final_error_cm": (math.hypot(s.last_pose[0] - gx, s.last_pose[1] - gy)
                                if s.last_pose else None),
             "path_length_planned_cm": self.plans[0]["length_cm"] if self.plans else None,
-            "path_length_measured_cm": length(meas[::10]) if len(meas) else 0.0,
+            "path_length_measured_cm": length(_cycle_ends(self.log, "measured", meas)),
             "config": asdict(self.cfg),
         }
         if len(truth):
             out["final_error_true_cm"] = float(math.hypot(truth[-1, 0] - gx, truth[-1, 1] - gy))
             # Sampled at the gait-cycle ends, like the planned path: inside a cycle the body
             # rocks back and forth by centimetres that are not progress.
-            ends = [c["truth"][:2] for c in self.log.of("cycle") if c.get("truth")]
-            out["path_length_actual_cm"] = length(np.array([truth[0]] + ends + [truth[-1]]))
-            out["path_length_true_frames_cm"] = length(truth)
+            out["path_length_true_cm"] = length(_cycle_ends(self.log, "truth", truth))
         for key in ("speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped", "firmware",
                     "clock_resyncs", "clock_correction_ms_max"):
             if hasattr(self.rig, key):
@@ -562,3 +570,12 @@ class ClosedLoop:
         if hasattr(self.rig, "lag_s_sum") and s.frames:
             out["lag_s_mean"] = self.rig.lag_s_sum / s.frames
         return out
+
+
+def _cycle_ends(log, key: str, frames_xy: np.ndarray) -> np.ndarray:
+    """The (x, y) of `key` ("truth" or "measured") at the first frame, every gait-cycle end and the
+    last frame."""
+    if not len(frames_xy):
+        return frames_xy
+    ends = [c[key][:2] for c in log.of("cycle") if c.get(key)]
+    return np.array([frames_xy[0]] + ends + [frames_xy[-1]], dtype=float)

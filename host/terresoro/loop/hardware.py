@@ -50,6 +50,7 @@ class HardwareRig:
         self._cap = cv2.VideoCapture(self.camera_index)
         if not self._cap.isOpened():
             self.link.close()
+            self.link = None        # closed: close() must not send Stop on it
             raise RuntimeError(f"cannot open camera {self.camera_index}")
         self._t0 = time.monotonic()
         threading.Thread(target=self._capture, name="terresoro-capture", daemon=True).start()

@@ -24,8 +24,64 @@ SIM_LIBRARY = REPO / "gaits" / "sim.json"
 DEFAULT_MARGIN_CM = 3.5
 
 
+# The files of one run in its output folder. A folder holding any of the first two holds a run:
+# it is refused unless Options.force, and with force these files are removed first, so the
+# folder never mixes two runs.
+RUN_FILES = ("summary.json", "log.jsonl", "report.png", "video.mp4", "trace.txt")
+# The simulated camera's frame (world image x camera_scale^2) is allocated per frame.
+MAX_FRAME_PIXELS = 40_000_000
+
+
 class SessionError(Exception):
     """The run could not start (bad world, gait library, firmware missing...)."""
+
+
+def prepare_out(out, force: bool = False, create: bool = True) -> Path | None:
+    """The run folder, created; SessionError when it is a file or already holds a run (unless force:
+    then the earlier run's files are removed). create=False only checks."""
+    if out is None:
+        return None
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SessionError(f"--out {out}: is a file, expected a folder for the run")
+    held = [f for f in RUN_FILES[:2] if (out / f).exists()]
+    if held and not force:
+        raise SessionError(f"--out {out}: already holds a run ({', '.join(held)}); choose a new"
+                           f" folder, or give --force to replace that run")
+    if not create:
+        return out
+    if force:
+        for f in RUN_FILES:
+            (out / f).unlink(missing_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SessionError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    return out
+
+
+def _discard_out(out, remove_folder: bool) -> None:
+    if out is None:
+        return
+    for f in RUN_FILES:
+        (Path(out) / f).unlink(missing_ok=True)
+    if remove_folder:
+        try:
+            Path(out).rmdir()
+        except OSError:
+            pass            # something else is in it: leave it
+
+
+def default_out(root: str | Path = "out") -> Path:
+    """A new time-stamped run folder under `root` (out/run-20261215-034512, -2, -3... if taken)."""
+    import time
+    stamp = time.strftime("run-%Y%m%d-%H%M%S")
+    root = Path(root)
+    path, k = root / stamp, 1
+    while path.exists():
+        k += 1
+        path = root / f"{stamp}-{k}"
+    return path
 
 
 @dataclass
@@ -58,9 +114,21 @@ class Options:
     avr: bool = False                   # sim: the emulated uno image instead of the native program
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
+    force: bool = False                 # replace the run an existing `out` folder holds
 
 
 def run(opts: Options) -> dict:
+    """Run the closed loop once; the summary (also written to opts.out/summary.json).
+
+    A first Ctrl-C (or SIGTERM) ends the run: the robot is stopped and the summary and report
+    of what happened are still written (summary["interrupted"] is True); further Ctrl-Cs are
+    ignored until then (terresoro.interrupt)."""
+    from terresoro.interrupt import first_interrupt_only
+    with first_interrupt_only():
+        return _run(opts)
+
+
+def _run(opts: Options) -> dict:
     try:
         world = load_world(opts.world)
         if opts.goal is not None or opts.start is not None:
@@ -84,6 +152,13 @@ def run(opts: Options) -> dict:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed!r}") from None
         if opts.speed < 1:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed}")
+    if opts.sim:
+        w_px, h_px = world.width_px, world.height_px
+        if w_px * h_px * opts.camera_scale ** 2 > MAX_FRAME_PIXELS:
+            raise SessionError(f"--camera-scale {opts.camera_scale:g}: the simulated camera frame"
+                               f" would be {w_px * opts.camera_scale:.0f} x {h_px * opts.camera_scale:.0f}"
+                               f" pixels, over the limit of {MAX_FRAME_PIXELS:,}")
+    prepare_out(opts.out, opts.force, create=False)     # refused before anything is built
     try:
         planner = make_planners(world, library, opts.margin_cm)
     except PlanningError as exc:
@@ -92,6 +167,8 @@ def run(opts: Options) -> dict:
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
     rig = _make_rig(opts, world, library, robot)
+    new_folder = opts.out is not None and not Path(opts.out).exists()
+    prepare_out(opts.out, opts.force)
     log = RunLog(opts.out)
     progress = Progress(enabled=opts.progress)
     video = None
@@ -99,6 +176,8 @@ def run(opts: Options) -> dict:
         try:
             rig.start()
         except Exception as exc:   # firmware binary missing, port busy, handshake refused
+            log.close()
+            _discard_out(opts.out, new_folder)       # no run happened: leave no folder that says one did
             raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot link'}: {exc}") from None
         if opts.video and opts.out:
             from .video import VideoWriter
@@ -158,8 +237,6 @@ def _make_rig(opts: Options, world, library, robot):
     if opts.sim:
         from terresoro.sim.harness import SimRig
         trace = Path(opts.out) / "trace.txt" if opts.out else None
-        if opts.out:
-            Path(opts.out).mkdir(parents=True, exist_ok=True)
         return SimRig(world, library, robot, seed=opts.seed, speed=opts.speed, fps=opts.fps,
                       camera_scale=opts.camera_scale, primitives=opts.primitives,
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,
