@@ -4,33 +4,35 @@ from __future__ import annotations
 import csv
 import math
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 import cv2
 import numpy as np
 import yaml
 
-from terresoro.cli import CommandError
+from terresoro.cli import CommandError, argtypes
+from terresoro.outfile import atomic_path, check_output, refuse_inputs
 
 
 def add_commands(sub):
     p = sub.add_parser("localize", help="robot poses from an overhead camera, a video or frames",
                        description="Track the robot's markers and write one pose per frame.")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--camera", type=int, metavar="N", help="camera index (live)")
+    src.add_argument("--camera", type=argtypes.seed, metavar="N", help="camera index (live)")
     src.add_argument("--video", metavar="F", help="video file")
     src.add_argument("--frames", metavar="DIR", help="folder of frames, read in file-name order")
     p.add_argument("--robot", metavar="R.yaml", help="robot file (default: robots/terresoro.yaml)")
     to = p.add_mutually_exclusive_group(required=True)
     to.add_argument("--calibration", metavar="C.yaml",
                     help="calibration file (plane homography, optional camera intrinsics)")
-    to.add_argument("--px-per-cm", type=float, metavar="S", help="plain scale, pixels per cm")
-    p.add_argument("--fps", type=float, metavar="F",
+    to.add_argument("--px-per-cm", type=argtypes.positive, metavar="S", help="plain scale, pixels per cm")
+    p.add_argument("--fps", type=argtypes.float_range(0.0, argtypes.MAX_FPS, lo_open=True), metavar="F",
                    help="frame rate: timestamps of a frames folder (default 30) or a video "
                         "(default: the file's), or the rate asked of a camera")
     p.add_argument("--out", required=True, metavar="poses.csv", help="CSV of poses, one row per frame")
     p.add_argument("--preview", metavar="out.mp4", help="video of the frames with markers and pose drawn")
-    p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--max-frames", type=argtypes.count, metavar="N", help="stop after N frames")
     p.set_defaults(func=cmd_localize)
 
     c = sub.add_parser("calibrate", help="marker colours, camera intrinsics, floor plane")
@@ -38,23 +40,24 @@ def add_commands(sub):
     csub.required = True
     col = csub.add_parser("colors", help="marker HSV ranges from a sample frame")
     col.add_argument("--frame", required=True, help="a frame showing the markers")
-    col.add_argument("--points", required=True, nargs="+", metavar="U,V",
+    col.add_argument("--points", required=True, nargs="+", type=argtypes.uv, metavar="U,V",
                      help="pixel centres of the markers in the frame")
-    col.add_argument("--radius-px", type=float, default=5.0, help="marker radius in the frame (px)")
+    col.add_argument("--radius-px", type=argtypes.positive, default=5.0, help="marker radius in the frame (px)")
     col.add_argument("--out", metavar="hsv.yaml", help="also write the marker_hsv block to this file")
     col.set_defaults(func=cmd_calibrate_colors)
 
     cam = csub.add_parser("camera", help="intrinsics and distortion from chessboard images")
     cam.add_argument("--images", required=True, metavar="DIR", help="folder of chessboard images")
-    cam.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
-    cam.add_argument("--square-mm", type=float, required=True, help="side of one square")
+    cam.add_argument("--board", required=True, type=_board, metavar="COLSxROWS",
+                     help="inner corners, e.g. 9x6 (each at least 2)")
+    cam.add_argument("--square-mm", type=argtypes.positive, required=True, help="side of one square")
     cam.add_argument("--out", required=True, metavar="C.yaml")
     cam.set_defaults(func=cmd_calibrate_camera)
 
     pl = csub.add_parser("plane", help="floor-plane homography from four or more known points")
-    pl.add_argument("--image-points", required=True, nargs="+", metavar="U,V",
+    pl.add_argument("--image-points", required=True, nargs="+", type=argtypes.uv, metavar="U,V",
                     help="pixel positions of the points (in the raw frame)")
-    pl.add_argument("--world-points", required=True, nargs="+", metavar="X,Y",
+    pl.add_argument("--world-points", required=True, nargs="+", type=argtypes.xy, metavar="X,Y",
                     help="their world positions in cm (x right, y up)")
     pl.add_argument("--camera-calibration", metavar="C.yaml",
                     help="intrinsics: points are undistorted first, and the camera section is kept")
@@ -63,15 +66,34 @@ def add_commands(sub):
 
 
 # ---- helpers ------------------------------------------------------------------------------
-def _pairs(values, what):
-    out = []
-    for v in values:
-        try:
-            a, b = (float(x) for x in v.split(","))
-        except ValueError:
-            raise CommandError(f"{what}: '{v}' is not a pair like 12.5,40") from None
-        out.append((a, b))
-    return np.array(out)
+def _board(text: str) -> tuple[int, int]:
+    import argparse
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS inner corners like 9x6, got {text!r}") from None
+    if cols < 2 or rows < 2:
+        raise argparse.ArgumentTypeError(f"a chessboard needs at least 2x2 inner corners, got {text!r}")
+    return cols, rows
+
+
+def _frame_files(folder) -> list:
+    from terresoro.localize.capture import IMAGE_SUFFIXES
+    folder = Path(folder)
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if folder.is_dir() else []
+
+
+def _check_frame_size(cal_path, cal, frame) -> None:
+    """A calibration made for other frames maps every pixel to the wrong place: refuse it."""
+    from terresoro.localize.plane import ScaleMapping, image_size_of
+    h, w = frame.shape[:2]
+    size = image_size_of(cal)
+    if size is not None and size != (w, h):
+        raise CommandError(f"{cal_path}: made for {size[0]}x{size[1]} frames (camera.image_size), but"
+                           f" the source gives {w}x{h}")
+    if isinstance(cal.plane, ScaleMapping) and cal.plane.image_height != h:
+        raise CommandError(f"{cal_path}: made for frames {cal.plane.image_height} pixels high"
+                           f" (plane.image_size), but the source gives {w}x{h}")
 
 
 def _robot(path):
@@ -96,8 +118,15 @@ def cmd_localize(args):
     from terresoro.localize.capture import LatestFrameGrabber, SourceError, open_source
     from terresoro.localize.preview import draw_estimate
 
+    refuse_inputs({"--out": args.out, "--preview": args.preview},
+                  {"--video": args.video, "--calibration": args.calibration, "--robot": args.robot,
+                   "--frames": _frame_files(args.frames) if args.frames else None})
+    check_output(args.out, "--out")
+    if args.preview:
+        check_output(args.preview, "--preview")
     robot = _robot(args.robot)
     camera = None
+    cal = None
     if args.calibration:
         cal = _calibration(args.calibration)
         if cal.plane is None:
@@ -105,8 +134,6 @@ def cmd_localize(args):
                                f"plane`) and no --px-per-cm given")
         to_world, camera = cal.plane, cal.camera
     else:
-        if not args.px_per_cm > 0:
-            raise CommandError(f"--px-per-cm must be positive, got {args.px_per_cm}")
         to_world = args.px_per_cm
     try:
         source = open_source(camera=args.camera, video=args.video, frames=args.frames, fps=args.fps)
@@ -115,11 +142,15 @@ def cmd_localize(args):
     localizer = Localizer(robot, to_world, camera)
     grabber = LatestFrameGrabber(source) if source.live else None
     out = Path(args.out)
-    writer = None
     counts = {"tracking": 0, "reacquired": 0, "lost": 0}
     n, spent = 0, 0.0
     try:
-        with out.open("w", newline="") as fh:
+        # Both outputs under temporary names, renamed when all frames went well (ExitStack: the
+        # video writer is released before its file is renamed).
+        with ExitStack() as stack:
+            stack.callback(grabber.close if grabber else source.close)
+            fh = stack.enter_context(open(stack.enter_context(atomic_path(out)), "w", newline=""))
+            writer = None
             rows = csv.writer(fh)
             rows.writerow(["frame", "t_s", "x_cm", "y_cm", "theta_deg", "markers_visible", "status"])
             while args.max_frames is None or n < args.max_frames:
@@ -127,6 +158,8 @@ def cmd_localize(args):
                 if item is None:
                     break
                 index, t_s, frame = item
+                if n == 0 and cal is not None:
+                    _check_frame_size(args.calibration, cal, frame)
                 t0 = time.perf_counter()
                 try:
                     est = localizer.update(frame, t_s)
@@ -144,24 +177,19 @@ def cmd_localize(args):
                 if args.preview:
                     if writer is None:
                         fps = args.fps or getattr(source, "fps", None) or 30.0
-                        writer = cv2.VideoWriter(args.preview, cv2.VideoWriter_fourcc(*"mp4v"),
+                        preview_tmp = stack.enter_context(atomic_path(args.preview))
+                        writer = cv2.VideoWriter(str(preview_tmp), cv2.VideoWriter_fourcc(*"mp4v"),
                                                  fps, (frame.shape[1], frame.shape[0]))
+                        stack.callback(writer.release)
                         if not writer.isOpened():
-                            raise CommandError(f"{args.preview}: cannot open for writing")
+                            raise CommandError(f"--preview {args.preview}: cannot open for writing")
                     writer.write(draw_estimate(frame, est))
+            if n == 0:
+                raise CommandError("the source gave no frames")
     except SourceError as exc:
         raise CommandError(str(exc)) from None
     except OSError as exc:
-        raise CommandError(f"{out}: {exc.strerror}") from None
-    finally:
-        if grabber:
-            grabber.close()
-        else:
-            source.close()
-        if writer is not None:
-            writer.release()
-    if n == 0:
-        raise CommandError("the source gave no frames")
+        raise CommandError(f"{exc.filename or out}: {exc.strerror}") from None
     dropped = f", {grabber.dropped} dropped by the capture thread" if grabber else ""
     print(f"{n} frames: {counts['tracking']} tracking, {counts['reacquired']} reacquired, "
           f"{counts['lost']} lost; {1000 * spent / n:.2f} ms per frame{dropped} -> {out}")
@@ -171,11 +199,14 @@ def cmd_localize(args):
 # ---- calibrate ----------------------------------------------------------------------------
 def cmd_calibrate_colors(args):
     from terresoro.localize.calibrate import colours_from_samples
+    if args.out:
+        refuse_inputs({"--out": args.out}, {"--frame": args.frame})
+        check_output(args.out, "--out")
     frame = cv2.imread(args.frame, cv2.IMREAD_COLOR)
     if frame is None:
         raise CommandError(f"{args.frame}: not a readable image")
     try:
-        r = colours_from_samples(frame, _pairs(args.points, "--points"), args.radius_px)
+        r = colours_from_samples(frame, np.array(args.points), args.radius_px)
     except ValueError as exc:
         raise CommandError(f"{args.frame}: {exc}") from None
     block = {"marker_hsv": {"low": list(r.low), "high": list(r.high)}}
@@ -184,20 +215,19 @@ def cmd_calibrate_colors(args):
     print(f"# {r.marker_pixels} marker pixels in range; {r.other_pixels} pixels elsewhere in the "
           f"frame also in range" + (" (check the frame: floor or obstacles match)" if r.other_pixels > 50 else ""))
     if args.out:
-        Path(args.out).write_text(text)
+        from terresoro.outfile import atomic_write
+        atomic_write(args.out, text)
     return 0
 
 
 def cmd_calibrate_camera(args):
     from terresoro.localize.calibrate import camera_from_chessboards
-    from terresoro.localize.capture import IMAGE_SUFFIXES
     from terresoro.localize.plane import save_calibration
-    try:
-        cols, rows = (int(v) for v in args.board.lower().split("x"))
-    except ValueError:
-        raise CommandError(f"--board: '{args.board}' is not like 9x6") from None
+    cols, rows = args.board
     folder = Path(args.images)
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if folder.is_dir() else []
+    files = _frame_files(folder)
+    refuse_inputs({"--out": args.out}, {"--images": files})
+    check_output(args.out, "--out")
     if not files:
         raise CommandError(f"{folder}: no images")
     images = []
@@ -223,8 +253,10 @@ def cmd_calibrate_camera(args):
 def cmd_calibrate_plane(args):
     from terresoro.localize.calibrate import plane_from_points
     from terresoro.localize.plane import save_calibration
-    img = _pairs(args.image_points, "--image-points")
-    world = _pairs(args.world_points, "--world-points")
+    refuse_inputs({"--out": args.out}, {"--camera-calibration": args.camera_calibration})
+    check_output(args.out, "--out")
+    img = np.array(args.image_points)
+    world = np.array(args.world_points)
     camera = None
     if args.camera_calibration:
         camera = _calibration(args.camera_calibration).camera

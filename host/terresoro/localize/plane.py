@@ -20,6 +20,7 @@ Calibration file (YAML), every section optional but at least one mapping for loc
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,6 +131,23 @@ def _matrix(path, raw, key, shape):
     return m
 
 
+def _size(path, raw, key):
+    """[W, H] in pixels, both whole numbers >= 1; None when absent."""
+    if raw is None:
+        return None
+    if (not isinstance(raw, (list, tuple)) or len(raw) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in raw)):
+        raise CalibrationError(f"{path}: '{key}' must be [W, H] in whole pixels >= 1, got {raw!r}")
+    return (int(raw[0]), int(raw[1]))
+
+
+def image_size_of(cal: Calibration):
+    """(W, H) the calibration was made for, or None when it does not say."""
+    if cal.camera is not None and cal.camera.image_size:
+        return tuple(cal.camera.image_size)
+    return None
+
+
 def load_calibration(path) -> Calibration:
     path = Path(path)
     try:
@@ -148,9 +166,14 @@ def load_calibration(path) -> Calibration:
         dist = np.array(c.get("dist", [0, 0, 0, 0, 0]), dtype=float).ravel()
         if dist.size not in (4, 5, 8, 12, 14):
             raise CalibrationError(f"{path}: 'camera.dist' must have 4, 5, 8, 12 or 14 numbers, got {dist.size}")
-        size = c.get("image_size")
-        cal.camera = CameraModel(_matrix(path, c["matrix"], "camera.matrix", (3, 3)), dist,
-                                 tuple(int(v) for v in size) if size else None, c.get("rms_px"))
+        if not np.all(np.isfinite(dist)):
+            raise CalibrationError(f"{path}: 'camera.dist' holds a non-finite number")
+        k = _matrix(path, c["matrix"], "camera.matrix", (3, 3))
+        if not (k[0, 0] > 0 and k[1, 1] > 0 and np.allclose(k[2], [0, 0, 1]) and k[1, 0] == 0):
+            raise CalibrationError(f"{path}: 'camera.matrix' must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]"
+                                   f" with fx, fy > 0, got {k.tolist()}")
+        cal.camera = CameraModel(k, dist, _size(path, c.get("image_size"), "camera.image_size"),
+                                 c.get("rms_px"))
     if "plane" in data:
         p = data["plane"]
         if not isinstance(p, dict):
@@ -165,7 +188,11 @@ def load_calibration(path) -> Calibration:
             size = p.get("image_size") or data.get("camera", {}).get("image_size")
             if not size:
                 raise CalibrationError(f"{path}: 'plane.px_per_cm' needs 'plane.image_size: [W, H]'")
-            cal.plane = ScaleMapping(float(p["px_per_cm"]), int(size[1]))
+            size = _size(path, size, "plane.image_size")
+            scale = p["px_per_cm"]
+            if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < math.inf:
+                raise CalibrationError(f"{path}: 'plane.px_per_cm' must be a positive number, got {scale!r}")
+            cal.plane = ScaleMapping(float(scale), size[1])
         else:
             raise CalibrationError(f"{path}: 'plane' needs 'homography_px_to_cm' or 'px_per_cm'")
     return cal
