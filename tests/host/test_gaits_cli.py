@@ -59,5 +59,5 @@ def test_user_errors_are_one_clear_line(tmp_path, capsys, argv, message):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert message in err and err.startswith("terresoro gaits:")
+    assert message in err and err.startswith("terresoro gaits ")
     assert not (tmp_path / "x.json").exists()

@@ -121,7 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     # --debug counts wherever it stands (after the sub-command too).
     debug = "--debug" in argv or bool(os.environ.get("TERRESORO_DEBUG"))
     argv = [a for a in argv if a != "--debug"]
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:       # --help, --version, or a usage error (already printed)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     name = args.command_prog
     try:
         return int(args.func(args) or 0)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from terresoro.cli import CommandError
+from terresoro.cli import CommandError, argtypes
+from terresoro.outfile import atomic_write, check_output, check_output_dir, refuse_inputs
 
 REPO = Path(__file__).resolve().parents[3]
 GEN_GAIT_TABLE = REPO / "firmware" / "tools" / "gen_gait_table.py"
@@ -24,9 +25,11 @@ def add_commands(subparsers) -> None:
     e = sub.add_parser("euler", help="Eulerian circuits of the 16-state graph; optionally run them",
                        description="Generate randomised Eulerian circuits (240 edges, 241 states). With "
                                    "--model, run them on the primitives model and write the primitives CSV.")
-    e.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial k uses seed+k-1)")
-    e.add_argument("--trials", type=int, default=1, help="number of circuits (the paper ran 5)")
-    e.add_argument("--start", type=int, default=None, help="start state (default: random per trial)")
+    e.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the first trial (trial k uses seed+k-1)")
+    e.add_argument("--trials", type=argtypes.int_range(1, argtypes.MAX_TRIALS), default=1,
+                   help="number of circuits (the paper ran 5)")
+    e.add_argument("--start", type=argtypes.int_range(0, 15), default=None,
+                   help="start state 0..15 (default: random per trial)")
     e.add_argument("--out", help="write the circuits as JSON here (default: print them)")
     _add_runner_args(e, "the tours")
     e.add_argument("--out-primitives", help="primitives CSV of the tours that were run")
@@ -45,18 +48,18 @@ def add_commands(subparsers) -> None:
     s.add_argument("--primitives", nargs="+", required=True, help="primitives CSV file(s) to learn from")
     s.add_argument("--out", required=True, help="gait library JSON to write")
     s.add_argument("--name", default="synthesized", help="library name")
-    s.add_argument("--direction", type=float, default=0.0, help="T1 heading, deg in the body frame (0 = +x)")
-    s.add_argument("--eps-theta", type=float, default=None, help="translation: |total rotation| bound, deg")
-    s.add_argument("--eps-p", type=float, default=None, help="rotation: |total x|, |total y| bound, cm")
-    s.add_argument("--alpha-t", type=float, default=None, help="translation reward per cm along the heading")
-    s.add_argument("--beta-t", type=float, default=None, help="translation variance penalty per cm^2")
-    s.add_argument("--gamma-t", type=float, default=None, help="translation length penalty per edge")
-    s.add_argument("--alpha-r", type=float, default=None, help="rotation reward per rad")
-    s.add_argument("--beta-r", type=float, default=None, help="rotation variance penalty per rad^2")
-    s.add_argument("--gamma-r", type=float, default=None, help="rotation length penalty per edge")
+    s.add_argument("--direction", type=argtypes.finite, default=0.0, help="T1 heading, deg in the body frame (0 = +x)")
+    s.add_argument("--eps-theta", type=argtypes.non_negative, default=None, help="translation: |total rotation| bound, deg")
+    s.add_argument("--eps-p", type=argtypes.non_negative, default=None, help="rotation: |total x|, |total y| bound, cm")
+    s.add_argument("--alpha-t", type=argtypes.finite, default=None, help="translation reward per cm along the heading")
+    s.add_argument("--beta-t", type=argtypes.finite, default=None, help="translation variance penalty per cm^2")
+    s.add_argument("--gamma-t", type=argtypes.finite, default=None, help="translation length penalty per edge")
+    s.add_argument("--alpha-r", type=argtypes.finite, default=None, help="rotation reward per rad")
+    s.add_argument("--beta-r", type=argtypes.finite, default=None, help="rotation variance penalty per rad^2")
+    s.add_argument("--gamma-r", type=argtypes.finite, default=None, help="rotation length penalty per edge")
     s.add_argument("--cw", action="store_true", help="rotation gait turns clockwise (default ccw)")
-    s.add_argument("--max-length", type=int, default=16, help="longest cycle allowed (states)")
-    s.add_argument("--min-length", type=int, default=2, help="shortest cycle allowed (states)")
+    s.add_argument("--max-length", type=argtypes.int_range(2, 16), default=16, help="longest cycle allowed (states)")
+    s.add_argument("--min-length", type=argtypes.int_range(2, 16), default=2, help="shortest cycle allowed (states)")
     s.add_argument("--permutations", choices=("joint", "shift"), default="joint",
                    help="joint: choose T1 so all four limb shifts are best together and each meets "
                         "--eps-theta; shift: the paper's way, T1 alone then shifted")
@@ -72,9 +75,10 @@ def add_commands(subparsers) -> None:
                                    "measured per-cycle mean motion and covariance.")
     c.add_argument("--library", required=True, help="gait library JSON to characterize")
     c.add_argument("--out", required=True, help="characterized gait library JSON to write")
-    c.add_argument("--cycles", type=int, default=120, help="cycles per gait (the paper ran 120)")
+    c.add_argument("--cycles", type=argtypes.int_range(2, argtypes.MAX_CYCLES), default=120,
+                   help="cycles per gait (the paper ran 120; a covariance needs 2)")
     _add_runner_args(c, "the gaits")
-    c.add_argument("--seed", type=int, default=0, help="random seed of the model or the simulator's truth")
+    c.add_argument("--seed", type=argtypes.seed, default=0, help="random seed of the model or the simulator's truth")
     c.add_argument("--no-progress", action="store_true", help="no progress bars")
     c.set_defaults(func=cmd_characterize)
 
@@ -96,7 +100,7 @@ def _add_runner_args(p, what: str) -> None:
                         "into the simulator's truth model (true poses at rest; see --camera-track)")
     g.add_argument("--port", help=f"run {what} on the real robot on this serial port (with --camera N): "
                                   "tracked by the overhead camera")
-    p.add_argument("--camera", type=int, help="with --port: the overhead camera's index")
+    p.add_argument("--camera", type=argtypes.seed, help="with --port: the overhead camera's index")
     p.add_argument("--camera-track", action="store_true",
                    help="with --sim: measure through the simulated overhead camera and the localizer, "
                         "cutting the pose track at the firmware's transition times (as on the robot)")
@@ -218,11 +222,13 @@ def cmd_euler(args) -> int:
     from terresoro.gaits.euler import check_circuit, euler_circuit, primitives_from_poses
     from terresoro.gaits.progress import ProgressBar
     from terresoro.primitives import PrimitivesTable, write_primitives
-    if args.trials < 1:
-        raise CommandError("--trials must be >= 1")
-    if args.start is not None and not 0 <= args.start <= 15:
-        raise CommandError(f"--start must be a state 0..15, got {args.start}")
     run = bool(args.model or args.sim or args.port)
+    out_primitives = (args.out_primitives or "primitives.csv") if run else None
+    refuse_inputs({"--out": args.out, "--out-primitives": out_primitives},
+                  {"--model": args.model, "--truth": args.truth})
+    for option, path in (("--out", args.out), ("--out-primitives", out_primitives)):
+        if path:
+            check_output(path, option)
     if args.out_primitives and not run:
         _runner(args, args.seed)          # raises: which runner to use
     if args.sim and not args.camera_track and args.start == 0:
@@ -241,7 +247,7 @@ def cmd_euler(args) -> int:
     doc = {"format": "terresoro-euler-circuits/1", "seed": args.seed, "trials": [
         {"trial": k + 1, "seed": args.seed + k, "states": c} for k, c in enumerate(circuits)]}
     if args.out:
-        Path(args.out).write_text(json.dumps(doc) + "\n")
+        atomic_write(args.out, json.dumps(doc) + "\n")
         print(f"wrote {args.trials} circuit(s) of 241 states to {args.out}")
     elif not run:
         for t in doc["trials"]:
@@ -263,7 +269,7 @@ def cmd_euler(args) -> int:
                           f"{args.seed}..{args.seed + args.trials - 1}",
                           "units: dx_cm, dy_cm in the body frame of the from-state pose; dtheta_rad "
                           "counter-clockwise positive"]
-        out = args.out_primitives or "primitives.csv"
+        out = out_primitives
         write_primitives(out, table)
         print(f"wrote {len(table)} primitives ({args.trials} trial(s)) to {out}")
     return 0
@@ -271,6 +277,9 @@ def cmd_euler(args) -> int:
 
 def cmd_learn(args) -> int:
     from terresoro.primitives import save_model
+    if args.out:
+        refuse_inputs({"--out": args.out}, {"primitives": args.primitives})
+        check_output(args.out, "--out")
     model = _learn(args.primitives)
     sd = np.sqrt(np.stack([model.cov[:, 0, 0], model.cov[:, 1, 1], model.cov[:, 2, 2]], axis=1))
     print(f"learned 240 edges from {model.source}: trials per edge {model.count.min()}..{model.count.max()}")
@@ -306,6 +315,10 @@ def cmd_synthesize(args) -> int:
     from terresoro.gaitlib import GaitLibraryError, load_library
     from terresoro.gaits.library import compare_with_reference, format_comparison, synthesize_library
     from terresoro.gaits.synthesis import SynthesisError
+    refuse_inputs({"--out": args.out}, {"--primitives": args.primitives, "--compare": args.compare})
+    check_output(args.out, "--out")          # before solving: a result is never computed and lost
+    if args.min_length > args.max_length:
+        raise CommandError(f"--min-length {args.min_length} is above --max-length {args.max_length}")
     model = _learn(args.primitives)
     t, r = _objectives(args)
     try:
@@ -339,8 +352,9 @@ def cmd_synthesize(args) -> int:
 def cmd_characterize(args) -> int:
     from terresoro.gaitlib import GaitLibraryError, load_library
     from terresoro.gaits.characterize import characterize_library
-    if args.cycles < 2:
-        raise CommandError(f"--cycles must be >= 2 (a covariance needs two cycles), got {args.cycles}")
+    refuse_inputs({"--out": args.out}, {"--library": args.library, "--model": args.model,
+                                        "--truth": args.truth, "--world": args.world})
+    check_output(args.out, "--out")
     try:
         lib = load_library(args.library)
     except GaitLibraryError as exc:
@@ -367,6 +381,7 @@ def cmd_export(args) -> int:
         load_library(args.library)
     except GaitLibraryError as exc:
         raise CommandError(str(exc)) from None
+    check_output_dir(args.out_dir, "--out-dir")
     if not GEN_GAIT_TABLE.exists():
         raise CommandError(f"the firmware's gait table generator {GEN_GAIT_TABLE} does not exist yet")
     proc = subprocess.run([sys.executable, str(GEN_GAIT_TABLE), str(args.library), str(args.out_dir)],
