@@ -155,15 +155,16 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
         if len(set(states)) != len(states):
             raise GaitLibraryError(f"{path}: field '{w}states' repeats a state: a gait is a simple cycle")
         period = _number(g.get("period_s", transition_ms * len(states) / 1000.0), w + "period_s", path)
+        if not period > 0:
+            raise GaitLibraryError(f"{path}: field '{w}period_s' must be positive (one cycle's seconds),"
+                                   f" got {period!r}")
         m = _require(g, "motion_per_cycle", w, path)
         dx = _number(_require(m, "dx_cm", w + "motion_per_cycle.", path), w + "motion_per_cycle.dx_cm", path)
         dy = _number(_require(m, "dy_cm", w + "motion_per_cycle.", path), w + "motion_per_cycle.dy_cm", path)
         dth = _number(_require(m, "dtheta_deg", w + "motion_per_cycle.", path), w + "motion_per_cycle.dtheta_deg", path)
         cov = g.get("covariance")
         if cov is not None:
-            cov = np.asarray(cov, dtype=float)
-            if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
-                raise GaitLibraryError(f"{path}: field '{w}covariance' must be a 3x3 matrix of numbers or null")
+            cov = _covariance(cov, w + "covariance", path)
         known = {"name", "kind", "states", "period_s", "motion_per_cycle", "covariance", "bits"}
         extra = {k: v for k, v in g.items() if k not in known}
         gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra))
@@ -171,6 +172,24 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
                        path=Path(path) if not str(path).startswith("<") else None,
                        description=str(doc.get("description", "")),
                        provenance=str(doc.get("provenance", "")))
+
+
+def _covariance(raw, where: str, path) -> np.ndarray:
+    """A 3x3 covariance: finite, symmetric and positive semi-definite (no negative variance)."""
+    try:
+        cov = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        cov = None
+    if cov is None or cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+        raise GaitLibraryError(f"{path}: field '{where}' must be a 3x3 matrix of numbers or null")
+    scale = max(1.0, float(np.abs(cov).max()))
+    if not np.allclose(cov, cov.T, rtol=0.0, atol=1e-9 * scale):
+        raise GaitLibraryError(f"{path}: field '{where}' must be symmetric")
+    low = float(np.linalg.eigvalsh(cov).min())
+    if low < -1e-9 * scale:
+        raise GaitLibraryError(f"{path}: field '{where}' is not positive semi-definite (smallest"
+                               f" eigenvalue {low:.3g}; a variance cannot be negative)")
+    return cov
 
 
 def load_library(path: str | Path | None = None) -> GaitLibrary:
