@@ -52,8 +52,9 @@ class HelpFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if (not action.option_strings or "default" in text.lower()
-                or action.default in (None, False, [], argparse.SUPPRESS)):
+        default = action.default
+        if (not action.option_strings or "default" in text.lower() or default is None
+                or default is False or default == [] or default == argparse.SUPPRESS):
             return text
         return text + " (default: %(default)s)"
 
@@ -122,10 +123,13 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in argv or bool(os.environ.get("TERRESORO_DEBUG"))
     argv = [a for a in argv if a != "--debug"]
     try:
-        args = build_parser().parse_args(argv)
+        args, extra = build_parser().parse_known_args(argv)
     except SystemExit as exc:       # --help, --version, or a usage error (already printed)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     name = args.command_prog
+    if extra:                       # named by the sub-command, not by the top-level parser
+        print(f"{name}: unrecognized arguments: {' '.join(extra)} (see {name} --help)", file=sys.stderr)
+        return EXIT_USAGE
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
