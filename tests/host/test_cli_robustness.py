@@ -320,7 +320,7 @@ def test_a_run_without_out_gets_its_own_folder_and_force_replaces_a_run(inputs, 
 def test_ctrl_c_stops_the_run_and_still_writes_summary_and_report(inputs, tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(CLI + ["plan-and-send", "--sim", "--world", str(inputs / "world1.yaml"),
-                                   "--camera-scale", "0.4", "--speed", "2", "--out", str(out)],
+                                   "--camera-scale", "0.4", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         seen = ""

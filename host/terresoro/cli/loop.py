@@ -60,7 +60,8 @@ def cmd_plan_and_send(args) -> int:
         lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
-        max_resets=args.max_resets, force=args.force)
+        max_resets=args.max_resets, force=args.force, realtime=args.realtime,
+        frame_latency_ms=args.frame_latency_ms, plan_latency_ms=args.plan_latency_ms)
     try:
         summary = session.run(opts)
     except session.SessionError as exc:
@@ -143,8 +144,17 @@ def add_commands(sub) -> None:
                                  " already holds a run (see --force) (default: a new out/run-DATE-TIME)")
     p.add_argument("--force", action="store_true",
                    help="replace the run an existing --out folder holds")
-    p.add_argument("--speed", default="auto", help="firmware clock speed-up in --sim: an integer, "
+    p.add_argument("--realtime", action="store_true",
+                   help="sim: pace the firmware by the wall clock (--speed S times real time) instead of"
+                        " the lockstep clock, e.g. to watch a run or rehearse; results then depend on"
+                        " the machine's load")
+    p.add_argument("--speed", default="auto", help="sim --realtime: firmware clock speed-up, an integer, "
                                                    "or auto (the fastest the renderer sustains)")
+    from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
+    p.add_argument("--frame-latency-ms", type=argtypes.non_negative, default=FRAME_LATENCY_MS,
+                   help="sim lockstep: simulated ms from a frame's exposure to the loop acting on it")
+    p.add_argument("--plan-latency-ms", type=argtypes.non_negative, default=PLAN_LATENCY_MS,
+                   help="sim lockstep: simulated ms a replan takes (the robot walks on meanwhile)")
     p.add_argument("--fps", type=argtypes.float_range(0.0, argtypes.MAX_FPS, lo_open=True), default=30.0,
                    help="camera frames per second of simulated time")
     p.add_argument("--camera-scale", type=argtypes.float_range(0.0, argtypes.MAX_CAMERA_SCALE, lo_open=True),

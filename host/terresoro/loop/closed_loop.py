@@ -286,8 +286,10 @@ class ClosedLoop:
         if not steps:
             raise LoopFailure(f"the planner returned an empty plan from ({pose[0]:.1f}, {pose[1]:.1f})"
                               " cm outside the goal radius")
+        if hasattr(self.rig, "host_delay"):
+            self.rig.host_delay("plan")   # the simulated robot walks on while the host plans
         if hasattr(self.rig, "catch_up"):
-            self.rig.catch_up()    # planning took wall time: drop the frames that went stale
+            self.rig.catch_up()    # planning took time: drop the frames that went stale
         cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(steps)
         if len(steps) > cap:
             # The firmware holds cap steps; the loop replans when they are done ("plan_ended"),
@@ -563,7 +565,7 @@ class ClosedLoop:
             # Sampled at the gait-cycle ends, like the planned path: inside a cycle the body
             # rocks back and forth by centimetres that are not progress.
             out["path_length_true_cm"] = length(_cycle_ends(self.log, "truth", truth))
-        for key in ("speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped", "firmware",
+        for key in ("clock_mode", "speed", "seed", "frame_cost_s", "lag_s_max", "frames_skipped", "firmware",
                     "clock_resyncs", "clock_correction_ms_max"):
             if hasattr(self.rig, key):
                 out[key] = getattr(self.rig, key)
