@@ -53,7 +53,7 @@ def test_start_override_and_bad_inputs(tmp_path, capsys):
                  "--set", "max_translation_cycles=6"]) == 0
     assert load_plan(out).start == (40.0, 40.0, 45.0)
     assert main(["plan", "--world", world, "--start", "40,40", "--out", str(out)]) == 2
-    assert "--start must be 3 comma-separated numbers" in capsys.readouterr().err
+    assert "argument --start: must be X,Y,THETA" in capsys.readouterr().err
     assert main(["plan", "--world", str(tmp_path / "none.yaml"), "--out", str(out)]) == 2
     assert "world file not found" in capsys.readouterr().err
     assert main(["plan", "--world", world, "--start", "3,50,0", "--out", str(out)]) == 1
