@@ -66,6 +66,8 @@ def cmd_plan_and_send(args) -> int:
         summary = session.run(opts)
     except session.SessionError as exc:
         raise CommandError(str(exc)) from None
+    except session.RunInterrupted as exc:       # robot stopped, summary and report written
+        summary = exc.summary
     keys = ("reached", "failure", "collisions", "replans", "firmware_resets", "gait_cycles", "duration_s",
             "duration_wall_s", "realtime_factor", "final_error_cm", "path_length_true_cm",
             "path_length_measured_cm", "path_length_planned_cm", "speed")

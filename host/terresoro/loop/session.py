@@ -38,6 +38,16 @@ class SessionError(Exception):
     """The run could not start (bad world, gait library, firmware missing...)."""
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM) ended the run: raised by run() after the robot was stopped and the
+    summary and report were written. A KeyboardInterrupt, so callers that stop on Ctrl-C (a
+    bench, a sweep) still stop; .summary is the run's summary (interrupted: true)."""
+
+    def __init__(self, summary: dict):
+        super().__init__("interrupted")
+        self.summary = summary
+
+
 def prepare_out(out, force: bool = False, create: bool = True) -> Path | None:
     """The run folder, created; SessionError when it is a file or already holds a run (unless force:
     then the earlier run's files are removed). create=False only checks."""
@@ -125,12 +135,15 @@ class Options:
 def run(opts: Options) -> dict:
     """Run the closed loop once; the summary (also written to opts.out/summary.json).
 
-    A first Ctrl-C (or SIGTERM) ends the run: the robot is stopped and the summary and report
-    of what happened are still written (summary["interrupted"] is True); further Ctrl-Cs are
-    ignored until then (terresoro.interrupt)."""
+    A first Ctrl-C (or SIGTERM) ends the run: the robot is stopped, the summary and report of
+    what happened are still written (summary["interrupted"] is True), then RunInterrupted is
+    raised; further Ctrl-Cs are ignored until then (terresoro.interrupt)."""
     from terresoro.interrupt import first_interrupt_only
     with first_interrupt_only():
-        return _run(opts)
+        summary = _run(opts)
+    if summary.get("interrupted"):
+        raise RunInterrupted(summary)
+    return summary
 
 
 def _run(opts: Options) -> dict:
