@@ -1,6 +1,7 @@
 """`terresoro plan`: plan a gait sequence from a start pose to a world's goal."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from terresoro.cli import CommandError, argtypes
@@ -44,7 +45,7 @@ def cmd_plan(args) -> int:
     from terresoro.plan.world import check_planner_params
 
     from terresoro.outfile import check_output, refuse_inputs
-    from terresoro.plan.world import check_grid_size
+    from terresoro.plan.world import LARGE_GRID_CELLS, check_grid_size
 
     # Outputs first: nothing is computed that could not be written.
     refuse_inputs({"--out": args.out, "--plot": args.plot},
@@ -63,9 +64,12 @@ def cmd_plan(args) -> int:
     overrides = dict(_override(t) for t in args.set)
     try:
         params = check_planner_params({**world.planner, **overrides}, "--set")
-        check_grid_size(world.size_cm, params["cell_cm"], f"--set cell_cm={params['cell_cm']:g}")
+        cells = check_grid_size(world.size_cm, params["cell_cm"], f"--set cell_cm={params['cell_cm']:g}")
     except WorldError as exc:
         raise CommandError(str(exc)) from None
+    if cells > LARGE_GRID_CELLS:
+        print(f"planning on a grid of {cells:,} cells (cell {params['cell_cm']:g} cm): the cost map"
+              f" takes a while...", file=sys.stderr, flush=True)
     try:
         planner = Planner(world, library, **overrides)
         plan = planner.plan(start=start, goal=goal, search=args.search, objective=args.objective)

@@ -525,7 +525,7 @@ class ClosedLoop:
                               " limbs stopped, waiting to find it again")
         if lost_for >= cfg.lost_timeout_s:
             raise LoopFailure(f"robot lost: the localizer found no pose for {lost_for:.1f} s"
-                              f" (limit {cfg.lost_timeout_s:g} s); last pose {s.last_pose}")
+                              f" (limit {cfg.lost_timeout_s:g} s); last pose {_pose_text(s.last_pose)}")
         return False
 
     # ---- the summary ------------------------------------------------------------------------
@@ -581,3 +581,10 @@ def _cycle_ends(log, key: str, frames_xy: np.ndarray) -> np.ndarray:
         return frames_xy
     ends = [c[key][:2] for c in log.of("cycle") if c.get(key)]
     return np.array([frames_xy[0]] + ends + [frames_xy[-1]], dtype=float)
+
+
+def _pose_text(pose) -> str:
+    """A pose for a message: cm to 0.1, degrees to 1 (not 15 digits)."""
+    if pose is None:
+        return "none"
+    return f"({pose[0]:.1f} cm, {pose[1]:.1f} cm, {pose[2]:.0f} deg)"

@@ -5,13 +5,14 @@ Shared by the CLI, the tests and bench/loop_sim.py, so all three run the same co
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from terresoro import gaitlib
 from terresoro.localize.robot import RobotFileError, load_robot
 from terresoro.plan.planner import Planner, PlanningError
-from terresoro.plan.world import WorldError, load_world
+from terresoro.plan.world import LARGE_GRID_CELLS, WorldError, check_grid_size, load_world
 
 from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
 
@@ -180,6 +181,10 @@ def _run(opts: Options) -> dict:
                                f" would be {w_px * opts.camera_scale:.0f} x {h_px * opts.camera_scale:.0f}"
                                f" pixels, over the limit of {MAX_FRAME_PIXELS:,}")
     prepare_out(opts.out, opts.force, create=False)     # refused before anything is built
+    cells = check_grid_size(world.size_cm, world.planner["cell_cm"], f"{opts.world}")
+    if cells > LARGE_GRID_CELLS and opts.progress:
+        print(f"plan-and-send: building the cost maps of a {cells:,}-cell planner grid"
+              f" (one per safety margin): this takes a while...", file=sys.stderr, flush=True)
     try:
         planner = make_planners(world, library, opts.margin_cm)
     except PlanningError as exc:

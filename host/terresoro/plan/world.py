@@ -49,6 +49,9 @@ PLANNER_DEFAULTS = {
 # planner grid beyond these take minutes and gigabytes (a 20000 x 20000 image: 41 s, 7.5 GB).
 MAX_IMAGE_PIXELS = 25_000_000        # the world image (5000 x 5000); World 1 is 1920 x 1080
 MAX_GRID_CELLS = 4_000_000           # planner grid cells (2000 x 2000); World 1 is 305 x 172
+# Above this many cells the cost map takes seconds (4 M cells: 12 s, 1 GB), so the commands say
+# what they are doing before they start.
+LARGE_GRID_CELLS = 500_000
 SEARCHES = ("complete", "greedy")
 OBJECTIVES = ("cycles", "length")
 
