@@ -74,8 +74,8 @@ def refuse_inputs(outputs: dict, inputs: dict) -> None:
     for opt, out in outs:
         for what, src in ins:
             if _same(out, src):
-                raise OutputError(f"{opt} {out}: is the input {what} {src}; refusing to overwrite"
-                                  f" an input (choose another output name)")
+                raise OutputError(f"{opt} {out}: is an input of this command ({what} {src});"
+                                  f" refusing to overwrite it (choose another output name)")
     for i, (opt, out) in enumerate(outs):
         for opt2, out2 in outs[i + 1:]:
             if _same(out, out2):

@@ -43,7 +43,7 @@ def test_an_output_reached_through_a_link_or_dots_is_still_the_input(tmp_path):
     (tmp_path / "sub").mkdir()
     os.symlink(world, tmp_path / "link.yaml")
     for out in (tmp_path / "link.yaml", tmp_path / "sub" / ".." / "world.yaml"):
-        with pytest.raises(OutputError, match="is the input --world"):
+        with pytest.raises(OutputError, match=r"is an input of this command \(--world"):
             refuse_inputs({"--out": out}, {"--world": world})
     refuse_inputs({"--out": tmp_path / "plan.json"}, {"--world": world, "--gaits": None})
 

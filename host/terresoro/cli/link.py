@@ -144,6 +144,9 @@ def _stop(link) -> str:
 
 
 def cmd_firmware_sim(args) -> int:
+    if args.trace:
+        from terresoro.outfile import check_output
+        check_output(args.trace, "--trace")
     try:
         if args.avr:
             fw = AvrEmulator(args.elf, speed=args.speed, trace=args.trace, watchdog_ms=args.watchdog_ms,

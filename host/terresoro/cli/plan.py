@@ -60,6 +60,7 @@ def cmd_plan(args) -> int:
         library = load_library(args.gaits)
     except (WorldError, GaitLibraryError) as exc:
         raise CommandError(str(exc)) from None
+    refuse_inputs({"--out": args.out, "--plot": args.plot}, {"the world's image": world.image_file})
     start, goal = args.start, args.goal
     overrides = dict(_override(t) for t in args.set)
     try:

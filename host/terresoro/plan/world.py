@@ -126,6 +126,7 @@ class World:
     goal_radius_cm: float
     planner: dict = field(default_factory=dict)
     description: str = ""
+    image_file: Path | None = None      # the image file it was read from (None: given in memory)
 
     @property
     def height_px(self) -> int:
@@ -235,6 +236,7 @@ def parse_world(doc, path: str | Path, image: np.ndarray | None = None) -> World
         raise WorldError(f"{path}: field 'planner' must be a mapping of parameters")
     params = check_planner_params(planner_doc, f"{path}: planner")
 
+    image_path = None
     if image is None:
         image_path = path.parent / image_name
         if not image_path.is_file():
@@ -254,7 +256,7 @@ def parse_world(doc, path: str | Path, image: np.ndarray | None = None) -> World
                   obstacle_mask=mask, resolution_cm=res_m * 100.0,
                   origin_cm=(origin[0] * 100.0, origin[1] * 100.0),
                   start=(sx, sy, st), goal=(gx, gy), goal_radius_cm=goal_r, planner=params,
-                  description=str(doc.get("description", "")))
+                  description=str(doc.get("description", "")), image_file=image_path)
     w_cm, h_cm = world.size_cm
     ox, oy = world.origin_cm
     for name, (x, y) in (("start", (sx, sy)), ("goal", (gx, gy))):
