@@ -41,7 +41,7 @@ test-avr: firmware-avr
 	@TERRESORO_TARGET=avr $(PYTEST) -q -rs tests/host/test_link_firmware.py tests/host/test_link_cli.py
 
 run: firmware
-	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT)
+	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT) --force
 
 clean:
 	rm -rf .pio out
