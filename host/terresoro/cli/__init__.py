@@ -26,6 +26,8 @@ _COMMAND_MODULES: list[str] = [
     "localize",
     "plan",
     "loop",
+    "twin",
+    "world",
 ]
 
 EXIT_FAILED = 1        # the command ran and did not succeed (no plan, goal not reached)
