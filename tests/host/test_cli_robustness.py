@@ -189,7 +189,7 @@ CASES = [
      ["resolution", "cells"], ["p.json"]),
     # -- crashes and hangs on main --
     ("localize-camera-negative", ["localize", "--camera", "-1", "--px-per-cm", "5", "--out", "{tmp}/p.csv"], 2,
-     ["--camera"], ["p.csv"]),
+     ["-1", "no such camera"], ["p.csv"]),
     ("pas-fps-negative", SIM + ["--fps", "-1"], 2, ["--fps"], ["run"]),
     ("world-cell-tiny", ["plan", "--world", "{in}/tiny-cells.yaml", "--out", "{tmp}/p.json"], 2,
      ["cell_cm", "cells"], ["p.json"]),
