@@ -346,7 +346,7 @@ def cmd_calibrate_plane(args):
             raise CommandError(f"{args.camera_calibration}: made for {camera.image_size[0]}x"
                                f"{camera.image_size[1]} frames, but {args.frame or args.camera} gives "
                                f"{size[0]}x{size[1]}")
-        raw = _pairs(args.image_points, "--image-points")
+        raw = np.array(args.image_points)
         outside = [f"{u:g},{v:g}" for u, v in raw if not (0 <= u < size[0] and 0 <= v < size[1])]
         if outside:
             raise CommandError(f"--image-points {' '.join(outside)}: outside the {size[0]}x{size[1]} frame")
