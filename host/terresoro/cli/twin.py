@@ -5,7 +5,7 @@ import signal
 import sys
 import threading
 
-from terresoro.cli import CommandError
+from terresoro.cli import CommandError, argtypes
 
 
 def _floats(text: str, n: int, what: str):
@@ -55,7 +55,7 @@ def cmd_twin(args) -> int:
     dist = DEFAULT_DISTORTION if args.distortion is None else _floats(args.distortion, 5, "--distortion")
     if not args.fps > 0:
         raise CommandError(f"--fps must be positive, got {args.fps}")
-    start = _floats(args.start, 3, "--start") if args.start else None
+    start = args.start
     try:
         twin = Twin(world, robot, library.transition_ms, seed=args.seed, avr=args.avr, elf=args.elf,
                     camera=pose, distortion=dist, size=_size(args.camera_size),
@@ -92,7 +92,7 @@ def add_commands(sub) -> None:
     p.add_argument("--world", required=True, help="world file: the arena the camera sees")
     p.add_argument("--avr", action="store_true", help="the uno image under simavr instead of the native program")
     p.add_argument("--elf", help="with --avr: the image (default .pio/build/uno/firmware.elf)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the robot's motion and the camera's noise")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the robot's motion and the camera's noise")
     p.add_argument("--camera-pose", default="oblique", metavar="oblique|square|H,ROLL,PITCH,YAW",
                    help="oblique (default): 180 cm up, tilted (roll -5, pitch 9, yaw 4 deg), distorting "
                         "lens; square: the ideal camera square over the arena at the world image's "
@@ -101,9 +101,9 @@ def add_commands(sub) -> None:
     p.add_argument("--distortion", metavar="K1,K2,P1,P2,K3",
                    help="lens distortion of the oblique camera (OpenCV's model; default -0.12,0.03,0,0,0)")
     p.add_argument("--camera-size", default="1920x1080", metavar="WxH", help="oblique camera's frame size")
-    p.add_argument("--fps", type=float, default=30.0, help="camera frames per second")
-    p.add_argument("--http-port", type=int, default=0, help="camera server port (default: a free one)")
-    p.add_argument("--start", metavar="X,Y,THETA", help="the robot's start pose (default: the world's)")
+    p.add_argument("--fps", type=argtypes.float_range(0.0, argtypes.MAX_FPS, lo_open=True), default=30.0, help="camera frames per second")
+    p.add_argument("--http-port", type=argtypes.int_range(0, 65535), default=0, help="camera server port (default: a free one)")
+    p.add_argument("--start", type=argtypes.pose, metavar="X,Y,THETA", help="the robot's start pose (default: the world's)")
     p.add_argument("--show", choices=("none", "marks", "chessboard"), default="none",
                    help="calibration target shown from the start (or GET /show?target=... later)")
     p.add_argument("--robot", help="robot file (default robots/terresoro.yaml)")

@@ -3,17 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from terresoro.cli import CommandError
-
-
-def _floats(text, n, what):
-    try:
-        v = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        v = ()
-    if len(v) != n:
-        raise CommandError(f"{what}: expected {n} comma-separated numbers, got {text!r}")
-    return v
+from terresoro.cli import CommandError, argtypes
 
 
 def cmd_world_capture(args) -> int:
@@ -59,8 +49,8 @@ def cmd_world_capture(args) -> int:
         raise CommandError(f"{args.camera}: no frames came")
     try:
         s = survey_frames(frames, cal, robot, colours, resolution_cm=args.resolution_cm,
-                          size_cm=_floats(args.size_cm, 2, "--size-cm") if args.size_cm else None,
-                          start=_floats(args.start, 3, "--start") if args.start else None,
+                          size_cm=args.size_cm,
+                          start=args.start,
                           require_obstacles=not args.allow_no_obstacles)
     except SurveyError as exc:
         raise CommandError(f"{args.camera}: {exc}") from None
@@ -91,14 +81,14 @@ def add_commands(sub) -> None:
     c.add_argument("--calibration", required=True, metavar="C.yaml",
                    help="calibration with the floor plane (`terresoro calibrate plane`)")
     c.add_argument("--out", required=True, metavar="W.yaml", help="world file to write (and W.png, W.preview.png)")
-    c.add_argument("--frames", type=int, default=5, help="frames to average (default 5)")
+    c.add_argument("--frames", type=argtypes.int_range(1, 1000), default=5, help="frames to average (default 5)")
     c.add_argument("--colours", metavar="COLOURS.yaml",
                    help="obstacle_hsv / target_hsv ranges (default: pink paper obstacles, green target)")
-    c.add_argument("--resolution-cm", type=float, default=DEFAULT_RESOLUTION_CM,
+    c.add_argument("--resolution-cm", type=argtypes.positive, default=DEFAULT_RESOLUTION_CM,
                    help=f"cm per map pixel (default {DEFAULT_RESOLUTION_CM}, the paper's)")
-    c.add_argument("--size-cm", metavar="W,H", help="the world's extent (default: as far as the camera sees)")
-    c.add_argument("--start", metavar="X,Y,THETA", help="the start pose instead of the localized robot")
-    c.add_argument("--goal-radius-cm", type=float, default=3.0, help="goal radius (default 3)")
+    c.add_argument("--size-cm", type=argtypes.point(2, "W,H"), metavar="W,H", help="the world's extent (default: as far as the camera sees)")
+    c.add_argument("--start", type=argtypes.pose, metavar="X,Y,THETA", help="the start pose instead of the localized robot")
+    c.add_argument("--goal-radius-cm", type=argtypes.positive, default=3.0, help="goal radius (default 3)")
     c.add_argument("--robot", help="robot file (default robots/terresoro.yaml)")
     c.add_argument("--allow-no-obstacles", action="store_true", help="an open arena is not an error")
     c.add_argument("--force", action="store_true", help="replace an existing world file")
