@@ -28,6 +28,7 @@ _COMMAND_MODULES: list[str] = [
     "loop",
     "twin",
     "world",
+    "sweep",
 ]
 
 EXIT_FAILED = 1        # the command ran and did not succeed (no plan, goal not reached)
