@@ -103,6 +103,7 @@ class ClosedLoop:
         self.on_frame = on_frame        # e.g. a video writer: fn(frame, estimate)
         self.s = LoopState()
         self.plans: list[dict] = []     # every plan sent, with the cycles it ran
+        self.catch_interrupt = True     # Ctrl-C ends the run with a summary (False: re-raised)
 
     # ---- the run --------------------------------------------------------------------------
     def run(self) -> dict:
@@ -152,7 +153,10 @@ class ClosedLoop:
             self._stop_limbs()
         except KeyboardInterrupt:
             # Ctrl-C: stop the robot and still summarise what happened (the caller ignores
-            # further Ctrl-Cs meanwhile: terresoro.interrupt).
+            # further Ctrl-Cs meanwhile: terresoro.interrupt), unless the caller wants it raised.
+            if not self.catch_interrupt:
+                self._stop_limbs()
+                raise
             self.s.interrupted = True
             self.s.failure = "interrupted (Ctrl-C): robot stopped"
             self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=self.s.failure)

@@ -129,6 +129,10 @@ class Options:
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
     force: bool = False                 # replace the run an existing `out` folder holds
+    # Ctrl-C: stop the robot, write summary and report, then raise RunInterrupted (the CLI).
+    # False: stop the robot and let the KeyboardInterrupt through at once (a sweep's worker,
+    # whose driver cancels the task and redoes the run).
+    record_interrupt: bool = True
     realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
     frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
     plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
@@ -140,8 +144,10 @@ def run(opts: Options) -> dict:
     A first Ctrl-C (or SIGTERM) ends the run: the robot is stopped, the summary and report of
     what happened are still written (summary["interrupted"] is True), then RunInterrupted is
     raised; further Ctrl-Cs are ignored until then (terresoro.interrupt)."""
+    from contextlib import nullcontext
+
     from terresoro.interrupt import first_interrupt_only
-    with first_interrupt_only():
+    with first_interrupt_only() if opts.record_interrupt else nullcontext():
         summary = _run(opts)
     if summary.get("interrupted"):
         raise RunInterrupted(summary)
@@ -218,6 +224,7 @@ def _run(opts: Options) -> dict:
                           on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{_rig_words(opts, rig)}")
+        loop.catch_interrupt = opts.record_interrupt
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
         summary["plans_detail"] = loop.plans

@@ -25,8 +25,11 @@ def run_one(run, folder: str) -> dict:
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
         kw = dict(run.options_kwargs(), out=str(folder))
-        if "force" in {f.name for f in dataclasses.fields(session.Options)}:
+        fields = {f.name for f in dataclasses.fields(session.Options)}
+        if "force" in fields:
             kw["force"] = True          # we cleared it ourselves; never refuse the redo
+        if "record_interrupt" in fields:
+            kw["record_interrupt"] = False   # Ctrl-C: the robot stops, the task ends at once, redone later
         try:
             session.run(session.Options(**kw))
         except session.SessionError as exc:

@@ -77,6 +77,8 @@ def read_done(folder: Path, run) -> dict | None:
             summary = json.loads(sum_path.read_text())
         except (OSError, ValueError):
             return None
+        if summary.get("interrupted"):
+            return None     # Ctrl-C ended it (session writes its summary anyway): redo it
         record = make_record(run, "done", summary=summary)
         write_record(folder, record)
     want = jsonable(run.options_kwargs())

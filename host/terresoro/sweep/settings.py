@@ -32,6 +32,7 @@ NOT_SWEEPABLE = {
     "progress": "runs are quiet; the sweep shows its own progress",
     "faults": "camera faults are objects, not a --set value",
     "force": "the sweep decides which runs it redoes",
+    "record_interrupt": "the sweep redoes a run Ctrl-C cut off",
 }
 # Ranges the session does not check itself (it would fail deep inside the run, or hang).
 POSITIVE = {"camera_scale", "fps", "lost_timeout_s", "max_duration_s"}
