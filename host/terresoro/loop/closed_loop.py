@@ -155,8 +155,7 @@ class ClosedLoop:
             # Ctrl-C: stop the robot and still summarise what happened (the caller ignores
             # further Ctrl-Cs meanwhile: terresoro.interrupt), unless the caller wants it raised.
             if not self.catch_interrupt:
-                self._stop_limbs()
-                raise
+                raise           # the rig's close() (session.run's finally) sends the Stop
             self.s.interrupted = True
             self.s.failure = "interrupted (Ctrl-C): robot stopped"
             self.log.write("failure", self.s.est.t_s if self.s.est else 0.0, reason=self.s.failure)
