@@ -47,7 +47,7 @@ test-realtime: firmware-avr
 	@$(PYTEST) -q -rs -m realtime tests/host
 
 run: firmware
-	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT)
+	@.venv/bin/terresoro plan-and-send --world $(WORLD) --sim --out $(OUT) --force
 
 clean:
 	rm -rf .pio out

@@ -69,8 +69,8 @@ def main() -> int:
         ok = [rec["summary"] for rec in mine if (rec.get("summary") or {}).get("reached")]
         rts = [_f(timing[rec["run"]]["realtime_factor"]) for rec in mine]
         rts = [v for v in rts if v is not None]
-        ratio = [s["path_length_actual_cm"] / s["path_length_planned_cm"] for s in ok
-                 if s.get("path_length_actual_cm") and s.get("path_length_planned_cm")]
+        ratio = [s["path_length_true_cm"] / s["path_length_planned_cm"] for s in ok
+                 if s.get("path_length_true_cm") and s.get("path_length_planned_cm")]
         print(f"== {world}: path actual/planned (reached) {statistics.mean(ratio) if ratio else float('nan'):.2f}, "
               f"sim speed vs real time {statistics.mean(rts) if rts else float('nan'):.2f}x "
               f"(min {min(rts) if rts else float('nan'):.2f}x) per run")

@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from terresoro.outfile import atomic_path  # noqa: E402
 from terresoro.plan.costmap import build_costmap  # noqa: E402
 from terresoro.plan.world import WorldError, check_planner_params, inflation_cm, load_world  # noqa: E402
 
@@ -117,6 +118,8 @@ def _lost_spans(records, t_end):
     if t0 is not None:
         spans.append((t0, t_end, last))
     return spans
+
+from terresoro.outfile import atomic_path  # noqa: E402
 
 
 def write_report(path, world, records, summary) -> None:
@@ -211,5 +214,6 @@ def write_report(path, world, records, summary) -> None:
             a.legend(fontsize=6.5, loc="upper left", framealpha=0.85, ncol=2)
         else:
             a.set_xlabel("run time (s)")
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(str(tmp), dpi=110)
     plt.close(fig)

@@ -5,6 +5,7 @@ Shared by the CLI, the tests and bench/loop_sim.py, so all three run the same co
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,7 +13,7 @@ from pathlib import Path
 from terresoro import gaitlib
 from terresoro.localize.robot import RobotFileError, load_robot
 from terresoro.plan.planner import Planner, PlanningError
-from terresoro.plan.world import WorldError, load_world
+from terresoro.plan.world import LARGE_GRID_CELLS, WorldError, check_grid_size, load_world
 
 from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
 
@@ -34,8 +35,74 @@ SIM_CAMERA_HZ = 5.0
 SIM_CAMERA_MAX_WIDTH = 960
 
 
+# The files of one run in its output folder. A folder holding any of the first two holds a run:
+# it is refused unless Options.force, and with force these files are removed first, so the
+# folder never mixes two runs.
+RUN_FILES = ("summary.json", "log.jsonl", "report.png", "video.mp4", "trace.txt", "run.mcap")
+# The simulated camera's frame (world image x camera_scale^2) is allocated per frame.
+MAX_FRAME_PIXELS = 40_000_000
+
+
 class SessionError(Exception):
     """The run could not start (bad world, gait library, firmware missing...)."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM) ended the run: raised by run() after the robot was stopped and the
+    summary and report were written. A KeyboardInterrupt, so callers that stop on Ctrl-C (a
+    bench, a sweep) still stop; .summary is the run's summary (interrupted: true)."""
+
+    def __init__(self, summary: dict):
+        super().__init__("interrupted")
+        self.summary = summary
+
+
+def prepare_out(out, force: bool = False, create: bool = True) -> Path | None:
+    """The run folder, created; SessionError when it is a file or already holds a run (unless force:
+    then the earlier run's files are removed). create=False only checks."""
+    if out is None:
+        return None
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SessionError(f"--out {out}: is a file, expected a folder for the run")
+    held = [f for f in RUN_FILES[:2] if (out / f).exists()]
+    if held and not force:
+        raise SessionError(f"--out {out}: already holds a run ({', '.join(held)}); choose a new"
+                           f" folder, or give --force to replace that run")
+    if not create:
+        return out
+    if force:
+        for f in RUN_FILES:
+            (out / f).unlink(missing_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SessionError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    return out
+
+
+def _discard_out(out, remove_folder: bool) -> None:
+    if out is None:
+        return
+    for f in RUN_FILES:
+        (Path(out) / f).unlink(missing_ok=True)
+    if remove_folder:
+        try:
+            Path(out).rmdir()
+        except OSError:
+            pass            # something else is in it: leave it
+
+
+def default_out(root: str | Path = "out") -> Path:
+    """A new time-stamped run folder under `root` (out/run-20261215-034512, -2, -3... if taken)."""
+    import time
+    stamp = time.strftime("run-%Y%m%d-%H%M%S")
+    root = Path(root)
+    path, k = root / stamp, 1
+    while path.exists():
+        k += 1
+        path = root / f"{stamp}-{k}"
+    return path
 
 
 @dataclass
@@ -69,6 +136,11 @@ class Options:
     avr: bool = False                   # sim: the emulated uno image instead of the native program
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
+    force: bool = False                 # replace the run an existing `out` folder holds
+    # Ctrl-C: stop the robot, write summary and report, then raise RunInterrupted (the CLI).
+    # False: stop the robot and let the KeyboardInterrupt through at once (a sweep's worker,
+    # whose driver cancels the task and redoes the run).
+    record_interrupt: bool = True
     realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
     frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
     plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
@@ -80,6 +152,22 @@ class Options:
 
 
 def run(opts: Options) -> dict:
+    """Run the closed loop once; the summary (also written to opts.out/summary.json).
+
+    A first Ctrl-C (or SIGTERM) ends the run: the robot is stopped, the summary and report of
+    what happened are still written (summary["interrupted"] is True), then RunInterrupted is
+    raised; further Ctrl-Cs are ignored until then (terresoro.interrupt)."""
+    from contextlib import nullcontext
+
+    from terresoro.interrupt import first_interrupt_only
+    with first_interrupt_only() if opts.record_interrupt else nullcontext():
+        summary = _run(opts)
+    if summary.get("interrupted"):
+        raise RunInterrupted(summary)
+    return summary
+
+
+def _run(opts: Options) -> dict:
     try:
         world = load_world(opts.world)
         if opts.goal is not None or opts.start is not None:
@@ -106,6 +194,17 @@ def run(opts: Options) -> dict:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed!r}") from None
         if opts.speed < 1:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed}")
+    if opts.sim:
+        w_px, h_px = world.width_px, world.height_px
+        if w_px * h_px * opts.camera_scale ** 2 > MAX_FRAME_PIXELS:
+            raise SessionError(f"--camera-scale {opts.camera_scale:g}: the simulated camera frame"
+                               f" would be {w_px * opts.camera_scale:.0f} x {h_px * opts.camera_scale:.0f}"
+                               f" pixels, over the limit of {MAX_FRAME_PIXELS:,}")
+    prepare_out(opts.out, opts.force, create=False)     # refused before anything is built
+    cells = check_grid_size(world.size_cm, world.planner["cell_cm"], f"{opts.world}")
+    if cells > LARGE_GRID_CELLS and opts.progress:
+        print(f"plan-and-send: building the cost maps of a {cells:,}-cell planner grid"
+              f" (one per safety margin): this takes a while...", file=sys.stderr, flush=True)
     try:
         planner = make_planners(world, library, opts.margin_cm)
     except PlanningError as exc:
@@ -113,12 +212,13 @@ def run(opts: Options) -> dict:
     config = LoopConfig(replan_threshold_cm=opts.replan_threshold_cm, replan_every=opts.replan_every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
-    recorder = _make_recorder(opts, world, planner)    # before the rig: a bad port moves nothing
+    rig = _make_rig(opts, world, library, robot)
+    new_folder = opts.out is not None and not Path(opts.out).exists()
+    prepare_out(opts.out, opts.force)
     try:
-        rig = _make_rig(opts, world, library, robot)
+        recorder = _make_recorder(opts, world, planner)   # before the rig starts: a bad port moves nothing
     except BaseException:
-        if recorder is not None:
-            recorder.discard()        # no recording of a run that did not start
+        _discard_out(opts.out, new_folder)
         raise
     localizer = None
     if not opts.sim:
@@ -135,6 +235,11 @@ def run(opts: Options) -> dict:
         try:
             rig.start()
         except Exception as exc:   # firmware binary missing, port busy, handshake refused
+            log.close()
+            if recorder is not None:
+                recorder.discard()   # no recording of a run that did not start
+                recorder = None
+            _discard_out(opts.out, new_folder)       # no run happened: leave no folder that says one did
             raise SessionError(f"could not start the {'simulator' if opts.sim else 'robot'}: {exc}") from None
         if opts.video and opts.out:
             from .video import VideoWriter
@@ -145,6 +250,7 @@ def run(opts: Options) -> dict:
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{_rig_words(opts, rig)}")
         loop.on_frame = _on_frame(video, recorder, log)     # the video and the recording
+        loop.catch_interrupt = opts.record_interrupt
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
         summary["plans_detail"] = loop.plans
@@ -273,8 +379,6 @@ def _make_rig(opts: Options, world, library, robot):
                 raise SessionError(f"{option} must be a finite number of ms >= 0, got {v}")
         latency = HostLatency(frame_ms=opts.frame_latency_ms, plan_ms=opts.plan_latency_ms)
         trace = Path(opts.out) / "trace.txt" if opts.out else None
-        if opts.out:
-            Path(opts.out).mkdir(parents=True, exist_ok=True)
         return SimRig(world, library, robot, seed=opts.seed, speed=opts.speed, fps=opts.fps,
                       camera_scale=opts.camera_scale, primitives=opts.primitives,
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,

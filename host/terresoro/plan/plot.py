@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from terresoro.outfile import atomic_path
+
 # One colour per translation gait, as in Fig. 5 (cyan, yellow, light green, orange, ...).
 _GAIT_COLOURS = ["#00c8ff", "#ffd700", "#90ee90", "#ff8c00", "#ff69b4", "#9370db"]
 
@@ -61,7 +63,8 @@ def _save(plt, fig, ax, out) -> None:
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=4, fontsize=7, facecolor="0.75",
               framealpha=1.0)   # grey: the white c-space edge shows
     fig.tight_layout()
-    fig.savefig(str(out))
+    with atomic_path(out) as tmp:
+        fig.savefig(str(tmp))
     plt.close(fig)
 
 

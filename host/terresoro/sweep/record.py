@@ -77,6 +77,8 @@ def read_done(folder: Path, run) -> dict | None:
             summary = json.loads(sum_path.read_text())
         except (OSError, ValueError):
             return None
+        if summary.get("interrupted"):
+            return None     # Ctrl-C ended it (session writes its summary anyway): redo it
         record = make_record(run, "done", summary=summary)
         write_record(folder, record)
     want = jsonable(run.options_kwargs())
@@ -97,7 +99,7 @@ def row(record: dict, keys: tuple) -> dict:
     s = record.get("summary") or {}
     out = {"world": record["world"], "seed": record["seed"]}
     out.update({k: record["setting"].get(k, "") for k in keys})
-    path = s.get("path_length_actual_cm", s.get("path_length_measured_cm"))
+    path = s.get("path_length_true_cm", s.get("path_length_measured_cm"))
     values = {"reached": bool(s.get("reached", False)), "collisions": s.get("collisions"),
               "replans": s.get("replans"), "gait_cycles": s.get("gait_cycles"),
               "duration_s": s.get("duration_s"), "final_error_cm": s.get("final_error_cm"),
