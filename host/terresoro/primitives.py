@@ -27,6 +27,9 @@ from terresoro.docfile import read_json
 
 N_STATES = 16
 N_EDGES = N_STATES * (N_STATES - 1)   # 240
+# Each state lasts this long from the start of its transition: the firmware's TSR_TRANSITION_MS
+# (firmware/core/config.h; a test checks they agree). A gait cycle of n states lasts n times this.
+TRANSITION_MS = 450
 COLUMNS = ("trial", "edge", "from_state", "to_state", "from_bits", "to_bits",
            "dx_cm", "dy_cm", "dtheta_rad")
 

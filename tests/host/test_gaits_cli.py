@@ -27,7 +27,8 @@ def test_offline_pipeline_tour_learn_synthesize_characterize_export(tmp_path, ca
     assert "learned 240 edges" in capsys.readouterr().out
 
     lib_path = tmp_path / "gaits.json"
-    assert main(["gaits", "synthesize", "--primitives", NS, "--out", str(lib_path), "--compare"]) == 0
+    assert main(["gaits", "synthesize", "--primitives", NS, "--out", str(lib_path), "--compare",
+                 "--cost", "cycle"]) == 0
     out = capsys.readouterr().out
     assert "exact SE(2)" in out and "lazy cuts" in out and "| T1..T4 total |" in out
     lib = load_library(lib_path)
@@ -47,7 +48,11 @@ def test_offline_pipeline_tour_learn_synthesize_characterize_export(tmp_path, ca
 
 @pytest.mark.parametrize("argv, message", [
     (["gaits", "synthesize", "--primitives", NS, "--out", "{tmp}/x.json", "--eps-theta", "0",
+      "--max-length", "2", "--cost", "cycle"], "infeasible"),
+    (["gaits", "synthesize", "--primitives", NS, "--out", "{tmp}/x.json", "--max-drift", "0",
       "--max-length", "2"], "infeasible"),
+    (["gaits", "synthesize", "--primitives", NS, "--out", "{tmp}/x.json", "--reference", "{tmp}/none.json"],
+     "gait library file not found"),
     (["gaits", "synthesize", "--primitives", "{tmp}/none.csv", "--out", "{tmp}/x.json"], "primitives file not found"),
     (["gaits", "characterize", "--library", "{tmp}/none.json", "--out", "{tmp}/y.json", "--model", NS],
      "gait library file not found"),

@@ -60,9 +60,21 @@ def add_commands(subparsers) -> None:
     s.add_argument("--permutations", choices=("joint", "shift"), default="joint",
                    help="joint: choose T1 so all four limb shifts are best together and each meets "
                         "--eps-theta; shift: the paper's way, T1 alone then shifted")
-    s.add_argument("--cost", choices=("cycle", "rate"), default="cycle",
-                   help="cycle: eq. (2) as written, per cycle; rate: the same reward per transition "
-                        "(Dinkelbach; the length penalty becomes the best rate found)")
+    s.add_argument("--cost", choices=("speed", "cycle", "rate"), default="speed",
+                   help="speed (default): each gait the fastest per second by exact SE(2) composition, "
+                        "within the drift and spread bounds below; cycle: the paper's eq. (2) as written, "
+                        "per cycle; rate: eq. (2)'s reward per transition (Dinkelbach)")
+    s.add_argument("--max-drift", type=float, default=None,
+                   help="speed: translation gaits' |net rotation| per second, deg/s (default 3)")
+    s.add_argument("--max-translation", type=float, default=None,
+                   help="speed: rotation gait's |net translation| per second, cm/s (default 0.5)")
+    s.add_argument("--max-spread-t", type=float, default=None,
+                   help="speed: translation gaits' per-cycle spread tr(Sigma_pp), cm^2 (default: the "
+                        "reference gait of the same name on the same primitives)")
+    s.add_argument("--max-spread-r", type=float, default=None,
+                   help="speed: rotation gait's per-cycle heading variance, deg^2 (default: the reference R's)")
+    s.add_argument("--reference", default=str(REPO / "gaits" / "reference.json"),
+                   help="speed: library whose gaits set the default spread bounds ('none': no spread bound)")
     s.add_argument("--compare", metavar="LIBRARY", nargs="?", const=str(REPO / "gaits" / "reference.json"),
                    help="also score this library's gaits (default: the reference) with the same cost")
     s.set_defaults(func=cmd_synthesize)
@@ -306,7 +318,10 @@ def cmd_synthesize(args) -> int:
     from terresoro.gaitlib import GaitLibraryError, load_library
     from terresoro.gaits.library import compare_with_reference, format_comparison, synthesize_library
     from terresoro.gaits.synthesis import SynthesisError
+    _refuse_overwrite(args.out, args.primitives, "--out")
     model = _learn(args.primitives)
+    if args.cost == "speed":
+        return _synthesize_fastest(args, model)
     t, r = _objectives(args)
     try:
         out = synthesize_library(model, t, r, permutations=args.permutations, name=args.name,
@@ -333,6 +348,77 @@ def cmd_synthesize(args) -> int:
         print(f"\ncomparison with {args.compare} (same cost and constraints; lower cost is better):")
         print(f"  T: {t_used.describe()}\n  R: {r_used.describe()}")
         print(format_comparison(compare_with_reference(model, out.library, ref, t_used, r_used)))
+    return 0
+
+
+def _refuse_overwrite(out, inputs, flag: str) -> None:
+    """CommandError if the output path is one of the inputs (bad input loses nothing)."""
+    o = Path(out).resolve()
+    for i in inputs:
+        if i and Path(i).resolve() == o:
+            raise CommandError(f"{flag} {out} is also an input: refusing to write over it")
+
+
+def synthesis_objectives(args, model):
+    """The speed objectives of R and T1..T4 from the command's flags (shared with `gaits pipeline`)."""
+    from terresoro.gaitlib import GaitLibraryError, load_library
+    from terresoro.gaits.library import fastest_objectives
+    from terresoro.gaits.synthesis import SynthesisError
+    ref = None
+    if args.reference and args.reference != "none":
+        try:
+            ref = load_library(args.reference)
+        except GaitLibraryError as exc:
+            raise CommandError(str(exc)) from None
+    try:
+        return fastest_objectives(model, ref, heading_deg=args.direction, ccw=not args.cw,
+                                  max_drift_deg_s=args.max_drift, max_translation_cm_s=args.max_translation,
+                                  max_spread_t=args.max_spread_t, max_spread_r=args.max_spread_r,
+                                  min_length=args.min_length, max_length=args.max_length), ref
+    except SynthesisError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def synthesize_fastest_cli(model, objectives, name: str, source: str, say=print):
+    """Synthesize the speed library, printing one progress line per gait; CommandError on failure."""
+    from terresoro.gaits.library import synthesize_fastest_library
+    from terresoro.gaits.synthesis import SynthesisError
+    try:
+        return synthesize_fastest_library(model, objectives, name=name, source=source,
+                                          progress=lambda g: say(f"  synthesizing {g}: {objectives[g].describe()}"))
+    except SynthesisError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def print_speed_gaits(out, say=print) -> None:
+    for g in out.library.gaits:
+        r = out.results[g.name]
+        ev = r.evaluation
+        unit, w = ("cm/s", "deg/s drift") if g.kind == "translation" else ("deg/s", "cm/s translation")
+        proof = "proven" if r.band_exhausted else f"gap {100 * r.gap:.1f} % (lengths {r.unproven_lengths} not finished)"
+        say(f"{g.name:3s} {g.kind:11s} states {list(g.states)}  {ev.speed:+.3f} {unit} heading {ev.heading_deg:+.0f} deg, "
+            f"{ev.unwanted:.3f} {w}, spread {ev.spread:.4g}; {r.solves} MILP solves, {r.candidates} measured, "
+            f"{r.solve_s:.1f} s, {proof}")
+        say(f"    exact SE(2):             {_fmt_motion(ev.exact_motion)}")
+        say(f"    linear (small-rotation): {_fmt_motion(ev.linear_motion)}")
+
+
+def _synthesize_fastest(args, model) -> int:
+    from terresoro.gaitlib import GaitLibraryError, load_library
+    from terresoro.gaits.library import compare_speeds, format_speed_comparison
+    objectives, ref = synthesis_objectives(args, model)
+    out = synthesize_fastest_cli(model, objectives, args.name, ", ".join(args.primitives))
+    out.library.save(args.out)
+    load_library(args.out)
+    print_speed_gaits(out)
+    print(f"wrote gait library {args.out!s} (hash 0x{out.library.hash:08x})")
+    if args.compare:
+        try:
+            cmp_ref = load_library(args.compare)
+        except GaitLibraryError as exc:
+            raise CommandError(str(exc)) from None
+        print(f"\ncomparison with {args.compare} (exact SE(2) composition of the mean primitives, per second):")
+        print(format_speed_comparison(compare_speeds(model, out.library, cmp_ref, ccw=not args.cw)))
     return 0
 
 

@@ -13,12 +13,12 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from terresoro.gaitlib import Gait, GaitLibrary
-from terresoro.primitives import EdgeModel
+from terresoro.primitives import TRANSITION_MS, EdgeModel
 
 from .synthesis import (Objective, SynthesisError, SynthesisResult, evaluate, limb_shift_between, permute_gait,
                         shift_symmetric, synthesize, synthesize_best_rate, synthesize_family)
 
-TRANSITION_MS = 450
+
 PERMUTATION_MODES = ("joint", "shift")
 COST_MODES = ("cycle", "rate")
 
@@ -205,3 +205,147 @@ def covariance_deg(samples: np.ndarray) -> np.ndarray:
     s = np.asarray(samples, dtype=float).copy()
     s[:, 2] = np.degrees(s[:, 2])
     return np.cov(s, rowvar=False, ddof=1)
+
+
+# ---- the default: fastest gaits per second (gaits/speed.py) -------------------------------
+
+@dataclass
+class FastestLibrary:
+    library: GaitLibrary
+    results: dict            # gait name -> speed.SpeedResult
+    objectives: dict         # gait name -> speed.SpeedObjective (with the spread bound used)
+
+
+def reference_spreads(model: EdgeModel, reference: GaitLibrary) -> dict[str, float]:
+    """Per-cycle spread of each reference gait on ``model``: tr Sigma_pp (cm^2) for T, Sigma_thetatheta (deg^2) for R.
+
+    The default spread bound of a synthesized gait is the spread of the reference gait of the same
+    name on the same primitives: the authors' gaits are cycles of the same 16-state graph, so this
+    is defined for any robot's data ("no more random per cycle than their gait would be here").
+    """
+    from .speed import SpeedObjective, measure
+    out = {}
+    for g in reference.gaits:
+        out[g.name] = measure(model, SpeedObjective(g.kind), list(g.states)).spread
+    return out
+
+
+def fastest_objectives(model: EdgeModel, reference: GaitLibrary | None = None, heading_deg: float = 0.0,
+                       ccw: bool = True, max_drift_deg_s: float | None = None,
+                       max_translation_cm_s: float | None = None, max_spread_t: float | None = None,
+                       max_spread_r: float | None = None, min_length: int = 2,
+                       max_length: int = 16) -> dict:
+    """The objectives of R and T1..T4 (T_{k+1} in the sector centred on heading_deg + 90 k).
+
+    A spread bound given here (absolute) wins over the reference's; with neither there is none.
+    """
+    from .speed import MAX_DRIFT_DEG_S, MAX_TRANSLATION_CM_S, SpeedObjective
+    spreads = reference_spreads(model, reference) if reference is not None else {}
+    drift = MAX_DRIFT_DEG_S if max_drift_deg_s is None else max_drift_deg_s
+    trans = MAX_TRANSLATION_CM_S if max_translation_cm_s is None else max_translation_cm_s
+    objs = {"R": SpeedObjective("rotation", ccw=ccw, max_translation_cm_s=trans,
+                                max_spread=max_spread_r if max_spread_r is not None else spreads.get("R"),
+                                min_length=min_length, max_length=max_length)}
+    for k in range(4):
+        name = f"T{k + 1}"
+        objs[name] = SpeedObjective("translation", heading_deg=heading_deg + 90.0 * k, max_drift_deg_s=drift,
+                                    max_spread=max_spread_t if max_spread_t is not None else spreads.get(name),
+                                    min_length=min_length, max_length=max_length)
+    return objs
+
+
+def synthesize_fastest_library(model: EdgeModel, objectives: dict, name: str = "synthesized",
+                               source: str = "", progress=None) -> FastestLibrary:
+    """R and T1..T4, each the fastest simple cycle per second for its objective (gaits/speed.py).
+
+    ``progress(name)`` is called before each gait is synthesized (for the CLI's progress lines).
+    """
+    from .speed import synthesize_fastest
+    results, gaits = {}, []
+    for gname, obj in objectives.items():
+        if progress is not None:
+            progress(gname)
+        res = synthesize_fastest(model, obj)
+        for other, prev in results.items():       # four sectors give four cycles; say so if not
+            if prev.states == res.states:
+                raise SynthesisError(f"{gname} and {other} are the same cycle {res.states}")
+        results[gname] = res
+        gaits.append(gait_from_states(gname, obj.kind, res.states, model, {"synthesis": res.to_json()}))
+    lib = GaitLibrary(
+        name=name, transition_ms=TRANSITION_MS, gaits=tuple(gaits),
+        description=("Gaits synthesized by `terresoro gaits synthesize` (default: fastest per second by exact SE(2) "
+                     "composition, BILP with Dinkelbach iterations, HiGHS): rotation gait R and translation gaits "
+                     "T1..T4, T_k fastest within +-45 deg of its heading."),
+        provenance=(f"PREDICTED from the primitives model {source or '(in memory)'}: motion_per_cycle is the exact "
+                    "SE(2) composition of the per-edge mean motions; not yet characterized on a robot "
+                    "(run `terresoro gaits characterize`)."))
+    return FastestLibrary(lib, results, objectives)
+
+
+@dataclass
+class SpeedRow:
+    gait: str
+    kind: str
+    states: list[int]
+    speed: float           # T: cm/s along its own heading; R: deg/s in the wanted sense
+    heading_deg: float
+    unwanted: float        # T: drift deg/s; R: translation cm/s
+    spread: float          # T: tr Sigma_pp cm^2; R: Sigma_thetatheta deg^2 (per cycle)
+    reference_states: list[int] | None
+    reference_speed: float | None
+    reference_unwanted: float | None
+    reference_spread: float | None
+
+
+def compare_speeds(model: EdgeModel, synthesized: GaitLibrary, reference: GaitLibrary,
+                   ccw: bool = True) -> list[SpeedRow]:
+    """Each gait and the reference gait of the same name, measured the same way (exact SE(2), per second).
+
+    A reference T_k's speed is taken along its nominal heading 90 (k-1) deg (what it is for: the
+    reference T1..T4 are one gait and its limb shifts, meant to move along +x, +y, -x, -y).
+    """
+    from .speed import SpeedObjective, measure
+    rows = []
+    for g in synthesized.gaits:
+        obj = SpeedObjective(g.kind, ccw=ccw)
+        ev = measure(model, obj, list(g.states))
+        ref = reference[g.name] if g.name in reference.names() else None
+        rs = ru = rsp = None
+        if ref is not None:
+            rev = measure(model, obj, list(ref.states))
+            rs, ru, rsp = rev.speed, rev.unwanted, rev.spread
+            if g.kind == "translation" and g.name[1:].isdigit():
+                a = math.radians(90.0 * (int(g.name[1:]) - 1))
+                rs = (rev.exact_motion[0] * math.cos(a) + rev.exact_motion[1] * math.sin(a)) / rev.period_s
+        rows.append(SpeedRow(g.name, g.kind, list(g.states), ev.speed, ev.heading_deg, ev.unwanted, ev.spread,
+                             None if ref is None else list(ref.states), rs, ru, rsp))
+    return rows
+
+
+def best_ratios(rows: list[SpeedRow]) -> dict[str, float]:
+    """Fastest synthesized gait over fastest reference gait, per kind (the acceptance figure)."""
+    out = {}
+    for kind in ("translation", "rotation"):
+        ours = [r.speed for r in rows if r.kind == kind]
+        theirs = [r.reference_speed for r in rows if r.kind == kind and r.reference_speed is not None]
+        if ours and theirs and max(theirs) > 0:
+            out[kind] = max(ours) / max(theirs)
+    return out
+
+
+def format_speed_comparison(rows: list[SpeedRow]) -> str:
+    """A Markdown table: speed per second, unwanted motion per second, spread per cycle, ours vs reference."""
+    out = ["| gait | states | speed | heading | unwanted /s | spread | ref. states | ref. speed | ref. unwanted /s "
+           "| ref. spread | speed ratio |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        u, w, sp = ("cm/s", "deg/s", "cm^2") if r.kind == "translation" else ("deg/s", "cm/s", "deg^2")
+        ratio = (f"{r.speed / r.reference_speed:.2f}x" if r.reference_speed and r.reference_speed > 0 else "-")
+        ref = ("| - | - | - | - " if r.reference_states is None else
+               f"| {r.reference_states} | {r.reference_speed:+.3f} {u} | {r.reference_unwanted:.3f} {w} | "
+               f"{r.reference_spread:.4g} {sp} ")
+        out.append(f"| {r.gait} | {r.states} | {r.speed:+.3f} {u} | {r.heading_deg:+.0f} deg | {r.unwanted:.3f} {w} | "
+                   f"{r.spread:.4g} {sp} {ref}| {ratio} |")
+    ratios = best_ratios(rows)
+    out.append("")
+    out.append("fastest synthesized / fastest reference: " + ", ".join(f"{k} {v:.2f}x" for k, v in ratios.items()))
+    return "\n".join(out)
