@@ -96,6 +96,9 @@ def add_commands(subparsers) -> None:
     x.add_argument("--out-dir", required=True, help="directory for the generated table")
     x.set_defaults(func=cmd_export)
 
+    from .gaits_pipeline import add_parser as add_pipeline
+    add_pipeline(sub)
+
 
 # ---- helpers -------------------------------------------------------------------------------
 

@@ -219,6 +219,7 @@ class _Bilp:
         self.no_good_ub: list[float] = []
         self.solves = 0
         self.mip_gap = 0.0
+        self.timeouts: list[tuple[int, float]] = []     # (length, dual bound) of solves that hit the time limit
         self.deadline = time.perf_counter() + time_limit_s
         self.what = obj.describe()
 
@@ -263,6 +264,7 @@ class _Bilp:
             if res.status == 1:     # time limit: keep what is known, report the gap
                 bound = getattr(res, "mip_dual_bound", None)
                 bound = math.inf if bound is None or not math.isfinite(bound) else -float(bound)
+                self.timeouts.append((n, bound))
                 if res.x is None:
                     return "unproven", bound
                 self.mip_gap = max(self.mip_gap, float(getattr(res, "mip_gap", 0.0) or 0.0))
@@ -340,7 +342,6 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
         rewards = [(1.0 if obj.ccw else -1.0) * np.degrees(model.mean[:, 2]) / TRANSITION_S]  # deg/s, exact
         keep = 1.0
     band_exhausted = True
-    unproven: list[tuple[int, float]] = []      # (length, upper bound of the linear rate) where HiGHS timed out
     # Enumeration by cycle length: at length n the rate is r z / n, linear, so each length is one
     # BILP (no Dinkelbach needed). Short cycles first: they are quick and give a strong incumbent.
     for n in range(obj.min_length, obj.max_length + 1):
@@ -358,8 +359,6 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
                 if got is None:
                     break                     # the BILP proves it
                 if got[0] == "unproven":
-                    unproven.append((n, min(bound, got[1]) / n))
-                    band_exhausted = False
                     break
                 measure_and_exclude(got[0])
     best = best_feasible()
@@ -370,9 +369,11 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
                              f"{bilp.solves} MILP solves): infeasible; loosen {hint}")
     # The gap: how much faster (linear model, widened by the band) a cycle of a length HiGHS did
     # not finish could still be, relative to the answer.
+    unproven = [(n, ub / n) for n, ub in bilp.timeouts]
+    band_exhausted = band_exhausted and not unproven
     gap = max([0.0] + [ub / keep / best.speed - 1.0 for _, ub in unproven]) if best.speed > 0 else 0.0
     return SpeedResult(best, obj, solves=bilp.solves, cuts=len(bilp.cuts), no_goods=len(bilp.no_goods),
-                       candidates=len(measured), unproven_lengths=[n for n, _ in unproven], gap=gap,
+                       candidates=len(measured), unproven_lengths=sorted({n for n, _ in unproven}), gap=gap,
                        band_exhausted=band_exhausted, mip_gap=bilp.mip_gap,
                        solve_s=time.perf_counter() - t0)
 
