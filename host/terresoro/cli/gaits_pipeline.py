@@ -210,6 +210,8 @@ def cmd_pipeline(args) -> int:
             raise CommandError(f"{GEN_GAIT_TABLE.name}: {proc.stderr.strip() or proc.stdout.strip()}")
         kept.append(table_dir)
         print(f"  wrote {table_dir}/gait_table.h, gait_table.c")
+        upload_conf = write_project_conf(library_path, out / "platformio-upload.ini")
+        kept.append(upload_conf)
         native = None
         if args.sim and not args.no_build:
             native = build_native(library_path, out / "firmware-native")
@@ -229,7 +231,8 @@ def cmd_pipeline(args) -> int:
     lib_abs = library_path.resolve()
     print(f"\ndone: gait library {library_path} (hash 0x{lib.hash:08x})")
     print("upload it to the robot (the firmware's gait table is generated from it at build time):")
-    print(f"  scripts/pio run -e uno -t upload -O \"custom_gait_library = {lib_abs}\"")
+    print(f"  PLATFORMIO_BUILD_DIR={(out / 'firmware-uno').resolve()} scripts/pio run -e uno -t upload "
+          f"-c {upload_conf.resolve()}" + (f" --upload-port {args.port}" if args.port else ""))
     print("then plan with it:")
     if native is not None:
         print(f"  TERRESORO_FIRMWARE={native.resolve()} terresoro plan-and-send --sim --gaits {lib_abs} "
@@ -260,17 +263,23 @@ def _write_synthesis_note(path: Path, model, library, reference) -> None:
     path.write_text("\n".join(text) + "\n")
 
 
+def write_project_conf(library: Path, conf: Path) -> Path:
+    """A copy of the repo's platformio.ini whose gait library is ``library`` (run it from the repo with -c)."""
+    text = (REPO / "platformio.ini").read_text()
+    text = re.sub(r"(?m)^custom_gait_library\s*=.*$", f"custom_gait_library = {library.resolve()}", text)
+    # extra_configs is resolved beside the config file: point it back at the repo's overlay.
+    text = re.sub(r"(?m)^extra_configs\s*=\s*(\S+)$", lambda m: f"extra_configs = {REPO / m.group(1)}", text)
+    conf.write_text(text)
+    return conf
+
+
 def build_native(library: Path, build_dir: Path) -> Path:
     """The native firmware built with ``library`` as its gait table, in its own build folder."""
     build_dir.mkdir(parents=True, exist_ok=True)
     # The repo's own project (run from the repo, so its sources and library deps are used), with a
     # copy of platformio.ini whose gait library is the new one, built into a folder of its own (the
     # shared .pio/build is not touched). Paths the copy resolves relative to itself are made absolute.
-    conf = build_dir.with_name(build_dir.name + ".ini")      # beside it: PlatformIO empties its build folder
-    text = (REPO / "platformio.ini").read_text()
-    text = re.sub(r"(?m)^custom_gait_library\s*=.*$", f"custom_gait_library = {library.resolve()}", text)
-    text = re.sub(r"(?m)^extra_configs\s*=\s*(\S+)$", lambda m: f"extra_configs = {REPO / m.group(1)}", text)
-    conf.write_text(text)
+    conf = write_project_conf(library, build_dir.with_name(build_dir.name + ".ini"))  # beside: PlatformIO empties its build folder
     env = dict(os.environ, PLATFORMIO_BUILD_DIR=str(build_dir.resolve()))
     pio = REPO / "scripts" / "pio"
     if not pio.exists():

@@ -246,11 +246,13 @@ class _Bilp:
         res = milp(-c, integrality=np.zeros(N_EDGES), bounds=(0, 1), constraints=self._rows(n, c, None))
         return None if res.x is None else float(-res.fun)
 
-    def best(self, c: np.ndarray, n: int, floor: float | None = None, time_limit_s: float = 10.0):
+    def best(self, c: np.ndarray, n: int, floor: float | None = None, time_limit_s: float = 10.0,
+             upper: float = math.inf):
         """argmax c z over single simple cycles of n states not excluded, with c z >= floor.
 
         Returns (states, value); None if there is none; ("unproven", bound) if HiGHS hit the time
-        limit before finding one (bound: its dual bound on c z).
+        limit before finding one (bound: its dual bound on c z, or ``upper`` -- e.g. the LP
+        relaxation's -- if that is lower or HiGHS gave none).
         """
         while True:
             remaining = self.deadline - time.perf_counter()
@@ -264,6 +266,7 @@ class _Bilp:
             if res.status == 1:     # time limit: keep what is known, report the gap
                 bound = getattr(res, "mip_dual_bound", None)
                 bound = math.inf if bound is None or not math.isfinite(bound) else -float(bound)
+                bound = min(bound, upper)
                 self.timeouts.append((n, bound))
                 if res.x is None:
                     return "unproven", bound
@@ -355,7 +358,7 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
                 bound = bilp.lp_bound(r, n)
                 if bound is None or (thr is not None and bound < thr * n):
                     break                     # the LP relaxation proves no length-n cycle is in the band
-                got = bilp.best(r, n, None if thr is None else thr * n, per_solve_s)
+                got = bilp.best(r, n, None if thr is None else thr * n, per_solve_s, upper=bound)
                 if got is None:
                     break                     # the BILP proves it
                 if got[0] == "unproven":
