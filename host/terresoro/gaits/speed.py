@@ -68,6 +68,7 @@ RELAX_SPREAD = 1.25
 RELAX_TRANSLATION = 2.0
 BAND = 0.05
 MAX_CANDIDATES = 400
+SCOUT_PER_LENGTH = 2           # cycles measured per length and heading while no feasible one is known
 
 
 @dataclass(frozen=True)
@@ -347,23 +348,30 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
     band_exhausted = True
     # Enumeration by cycle length: at length n the rate is r z / n, linear, so each length is one
     # BILP (no Dinkelbach needed). Short cycles first: they are quick and give a strong incumbent.
-    for n in range(obj.min_length, obj.max_length + 1):
-        for r in rewards:
-            while True:
-                best = best_feasible()
-                thr = best.speed * keep if best is not None else None
-                if len(measured) >= MAX_CANDIDATES:
-                    band_exhausted = False
-                    break
-                bound = bilp.lp_bound(r, n)
-                if bound is None or (thr is not None and bound < thr * n):
-                    break                     # the LP relaxation proves no length-n cycle is in the band
-                got = bilp.best(r, n, None if thr is None else thr * n, per_solve_s, upper=bound)
-                if got is None:
-                    break                     # the BILP proves it
-                if got[0] == "unproven":
-                    break
-                measure_and_exclude(got[0])
+    # Pass 1 looks at a few cycles per length to find a feasible incumbent early; pass 2 is the
+    # complete band search (cycles measured in pass 1 stay cut off).
+    for scout in (SCOUT_PER_LENGTH, None):
+        if scout is None:
+            bilp.timeouts.clear()                 # pass 2 asks every length again
+        for n in range(obj.min_length, obj.max_length + 1):
+            for r in rewards:
+                looked = 0
+                while scout is None or looked < scout:
+                    best = best_feasible()
+                    if scout is not None and best is not None:
+                        break                     # pass 1 is over once there is an incumbent
+                    thr = best.speed * keep if best is not None else None
+                    if len(measured) >= MAX_CANDIDATES:
+                        band_exhausted = False
+                        break
+                    bound = bilp.lp_bound(r, n)
+                    if bound is None or (thr is not None and bound < thr * n):
+                        break                     # the LP relaxation proves no length-n cycle is in the band
+                    got = bilp.best(r, n, None if thr is None else thr * n, per_solve_s, upper=bound)
+                    if got is None or got[0] == "unproven":
+                        break                     # the BILP proves none is left (or ran out of time: gap)
+                    measure_and_exclude(got[0])
+                    looked += 1
     best = best_feasible()
     if best is None:
         hint = ("--max-drift, --max-spread-t or the length range" if obj.kind == "translation"
