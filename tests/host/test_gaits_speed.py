@@ -259,10 +259,12 @@ def test_bad_speed_objectives_name_the_field():
             SpeedObjective(**kwargs)
 
 
-def test_long_cycles_report_their_gap_when_highs_runs_out_of_time():
-    model = learn(read_primitives(DATA / "terresoro-exp2.csv"))
-    obj = SpeedObjective("translation", heading_deg=0, max_length=10, min_length=9)
-    res = synthesize_fastest(model, obj, per_solve_s=0.001)
+def test_long_cycles_report_their_gap_when_highs_stops_at_its_limit():
+    # A branch-and-bound node limit (deterministic, unlike a time limit) stands in for the
+    # per-solve time limit of a long search: lengths HiGHS does not finish are reported with a gap.
+    model = learn(read_primitives(DATA / "terresoro-ns.csv"))
+    obj = SpeedObjective("translation", heading_deg=0, max_length=10)
+    res = synthesize_fastest(model, obj, time_limit_s=1e6, per_solve_s=1e6, node_limit=1)
     assert res.unproven_lengths and res.gap > 0 and not res.band_exhausted
-    obj = replace(obj, min_length=2, max_length=3)
-    assert synthesize_fastest(model, obj, time_limit_s=1e6, per_solve_s=1e6).gap == 0.0
+    proven = synthesize_fastest(model, replace(obj, max_length=3), time_limit_s=1e6, per_solve_s=1e6)
+    assert proven.gap == 0.0 and proven.band_exhausted and not proven.unproven_lengths

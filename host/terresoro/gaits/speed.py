@@ -222,6 +222,7 @@ class _Bilp:
         self.mip_gap = 0.0
         self.timeouts: list[tuple[int, float]] = []     # (length, dual bound) of solves that hit the time limit
         self.deadline = time.perf_counter() + time_limit_s
+        self.node_limit: int | None = None     # branch-and-bound nodes per solve (a limit that does not depend on load)
         self.what = obj.describe()
 
     def exclude(self, states) -> None:
@@ -259,12 +260,17 @@ class _Bilp:
             remaining = self.deadline - time.perf_counter()
             if remaining <= 0:
                 raise SynthesisError(f"{self.what}: not solved within the time limit ({self.solves} MILP solves)")
+            options = {"time_limit": min(remaining, time_limit_s)}
+            if self.node_limit is not None:
+                options["node_limit"] = self.node_limit
             res = milp(-c, integrality=np.ones(N_EDGES), bounds=(0, 1), constraints=self._rows(n, c, floor),
-                       options={"time_limit": min(remaining, time_limit_s)})
+                       options=options)
             self.solves += 1
             if res.status == 2:
                 return None
-            if res.status == 1:     # time limit: keep what is known, report the gap
+            # time or node limit (scipy reports HiGHS's node limit as an unrecognised status 16):
+            # keep what is known, report the gap
+            if res.status == 1 or (res.status not in (0, 2) and "limit" in str(res.message).lower()):
                 bound = getattr(res, "mip_dual_bound", None)
                 bound = math.inf if bound is None or not math.isfinite(bound) else -float(bound)
                 bound = min(bound, upper)
@@ -317,7 +323,7 @@ def _linear_rows(model: EdgeModel, obj: SpeedObjective):
 
 
 def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: float = 600.0,
-                       per_solve_s: float = 10.0) -> SpeedResult:
+                       per_solve_s: float = 10.0, node_limit: int | None = None) -> SpeedResult:
     """The simple cycle of greatest exact speed per second meeting ``obj``'s exact constraints.
 
     Raises SynthesisError (one line naming the bound to loosen) if no cycle meets them.
@@ -325,6 +331,7 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
     t0 = time.perf_counter()
     rows = _linear_rows(model, obj)
     bilp = _Bilp(*rows, obj, time_limit_s)
+    bilp.node_limit = node_limit
     measured: dict[tuple, SpeedEvaluation] = {}
 
     def measure_and_exclude(states):
@@ -373,6 +380,9 @@ def synthesize_fastest(model: EdgeModel, obj: SpeedObjective, time_limit_s: floa
                     measure_and_exclude(got[0])
                     looked += 1
     best = best_feasible()
+    if best is None and bilp.timeouts:
+        raise SynthesisError(f"{obj.describe()}: HiGHS stopped at its per-solve limit before finding a feasible "
+                             f"cycle (lengths {sorted({n for n, _ in bilp.timeouts})}); allow it more time")
     if best is None:
         hint = ("--max-drift, --max-spread-t or the length range" if obj.kind == "translation"
                 else "--max-translation, --max-spread-r or the length range")
