@@ -25,6 +25,7 @@ sys.path.insert(0, str(REPO / "host"))
 from terresoro.gaitlib import load_library  # noqa: E402
 from terresoro.gaits.library import (best_ratios, compare_speeds, fastest_objectives,  # noqa: E402
                                      synthesize_fastest_library, synthesize_library)
+from terresoro.gaits.synthesis import SynthesisError  # noqa: E402
 from terresoro.primitives import PrimitivesTable, learn, read_primitives  # noqa: E402
 
 
@@ -57,7 +58,10 @@ def main() -> int:
         out = synthesize_fastest_library(model, fastest_objectives(model, ref, max_length=args.max_length))
         cpu = time.process_time() - c0
         c0 = time.process_time()
-        synthesize_library(model)                 # baseline: the paper's eq. (2) defaults
+        try:
+            synthesize_library(model)             # baseline: the paper's eq. (2) defaults
+        except SynthesisError:
+            pass                                  # (infeasible on exp2 at its eps: its time still counts)
         cpu_paper = time.process_time() - c0
         rows = compare_speeds(model, out.library, ref)
         for r in rows:
@@ -66,14 +70,14 @@ def main() -> int:
             print(f"| {label} | {r.gait} | {r.states} | {r.speed:.3f} {u} | {r.unwanted:.2f} | {r.spread:.4g} | "
                   f"{r.reference_speed:.3f} | {r.reference_spread:.4g} | {r.speed / r.reference_speed:.2f}x | "
                   f"{res.solves} | {res.candidates} | {res.solve_s:.1f} | "
-                  f"{'yes' if res.band_exhausted else f'gap {100 * res.gap:.0f} %'} |")
+                  f"{'yes' if res.band_exhausted else f'gap {100 * res.gap:.0f} %'} |", flush=True)
         ratios = best_ratios(rows)
         summary.append((label, ratios, cpu, cpu_paper))
     print("\n| primitives | fastest T / fastest ref. T | R / ref. R | synthesis CPU s | paper eq. (2) CPU s | ratio |")
     print("|---|---|---|---|---|---|")
     for label, ratios, cpu, cpu_paper in summary:
         print(f"| {label} | {ratios['translation']:.2f}x | {ratios['rotation']:.2f}x | {cpu:.1f} | {cpu_paper:.1f} | "
-              f"{cpu / cpu_paper:.1f}x |")
+              f"{cpu / max(cpu_paper, 1e-9):.1f}x |", flush=True)
     return 0
 
 
