@@ -115,14 +115,12 @@ def _check_args(args) -> Path:
 
 def _pipeline_runner(args):
     """(runner, what, close) for --sim or --port, through the same runners as `gaits euler/characterize`."""
-    from .gaits import _runner
+    from argparse import Namespace
 
-    class _A:      # the fields _runner reads
-        pass
-    a = _A()
-    a.model, a.sim, a.port, a.truth, a.speed, a.world = None, args.sim, args.port, args.truth, args.speed, args.world
-    a.camera_track = False
-    a.camera = args.camera if not (args.camera and args.camera.isdigit()) else int(args.camera)
+    from .gaits import _runner
+    camera = int(args.camera) if args.camera and args.camera.isdigit() else args.camera
+    a = Namespace(model=None, sim=args.sim, port=args.port, truth=args.truth, speed=args.speed,
+                  world=args.world, camera_track=False, camera=camera)
     return _runner(a, args.seed)
 
 

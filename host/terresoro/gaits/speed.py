@@ -15,10 +15,10 @@ cycle (``plan.gait_covariance.cycle_covariance``). With period T = n * tau:
         s.t.      |(dx, dy)| / T <= max_translation_cm_s  unwanted translation, per second
                   Sigma_thetatheta (per cycle) <= max_spread  (deg^2)
 
-Both objectives are ratios (reward of the cycle over its length). They are solved as a BILP on
-the edge vector z (the simple-cycle rows and lazy subtour cuts of ``synthesis.py``) with
-Dinkelbach's method: for lambda, maximise (r - lambda 1) z; lambda <- the rate of the answer; stop
-when no cycle beats lambda. The BILP sees a *linear* model of the cycle:
+Both objectives are ratios (reward of the cycle over its length n). With n fixed a ratio is
+linear, so they are solved by enumeration over the cycle length: for each n, a BILP on the edge
+vector z (the simple-cycle rows and lazy subtour cuts of ``synthesis.py``, plus 1 z = n) solved
+with HiGHS. The BILP sees a *linear* model of the cycle:
 
 * rotation: net dtheta = Theta z and Sigma_thetatheta = sum of the edges' theta variances are
   exact (headings add in SE(2); the theta row of the propagation Jacobians is [0 0 1]), so the R
@@ -30,14 +30,13 @@ when no cycle beats lambda. The BILP sees a *linear* model of the cycle:
   exact; the heading sector (widened to +-SECTOR_RELAX_DEG) and the spread
   (sum tr Sigma_pp,e <= RELAX_SPREAD * bound) are relaxations of the exact ones.
 
-Every cycle the BILP proposes is evaluated exactly (:func:`measure`); one that breaks an exact
-constraint is cut off with a no-good row (it may use at most n-1 of its edges) and the iteration
-goes on, so Dinkelbach converges to the best linear rate among exactly feasible cycles. For T the
-exact speed differs from the linear one, so the final choice is a ranking by exact speed: every
-cycle whose linear rate is within a band of the best exact speed found (linear >=
-best * cos 15 deg / (1 + BAND)) is enumerated (no-good rows again) and measured; the band is
-exhausted or the candidate cap is reported. For R the objective is exact and Dinkelbach's answer is
-the exact optimum within the relaxed box.
+Every cycle the BILP proposes is evaluated exactly (:func:`measure`) and then cut off with a
+no-good row (it may use at most n-1 of its edges). For each length and grid heading the BILP is
+asked, with the row r z >= thr n, for a cycle whose linear rate could still beat the best exact
+speed found (thr = best * cos 15 deg / (1 + BAND) for T, thr = best for R whose objective is
+exact) until it proves there is none; a length whose LP relaxation is below thr is skipped. The
+answer is the exactly feasible cycle of greatest exact speed. A solve that hits HiGHS's per-solve
+limit leaves its length unproven, and the result reports the gap to HiGHS's bound there.
 """
 from __future__ import annotations
 
