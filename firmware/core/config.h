@@ -46,7 +46,7 @@
 #define TSR_BAUD 115200
 #endif
 #ifndef TSR_WATCHDOG_MS
-#define TSR_WATCHDOG_MS 0           /* host watchdog at power-up; 0 = off (Configure sets it) */
+#define TSR_WATCHDOG_MS 0           /* host watchdog at power-up; 0 = off. Boards: 3000 (platformio.ini) */
 #endif
 
 /* Capacities (reported in Info). */
@@ -65,6 +65,14 @@
 #else
 #define TSR_RX_BUF 1024
 #endif
+#endif
+
+/* Keeps a function with a large frame out of its callers, so its stack is given back before
+ * they go deeper (the Uno has 2 KB of RAM). */
+#if defined(__GNUC__)
+#define FW_NOINLINE __attribute__((noinline))
+#else
+#define FW_NOINLINE
 #endif
 
 #endif
