@@ -118,9 +118,10 @@ def _pipeline_runner(args):
     from argparse import Namespace
 
     from .gaits import _runner
-    camera = int(args.camera) if args.camera and args.camera.isdigit() else args.camera
+    # --camera SRC and --calibration C go through as given: the hardware rig opens the source and
+    # loads the calibration (`terresoro calibrate plane`) as `gaits euler --port` does.
     a = Namespace(model=None, sim=args.sim, port=args.port, truth=args.truth, speed=args.speed,
-                  world=args.world, camera_track=False, camera=camera)
+                  world=args.world, camera_track=False, camera=args.camera, calibration=args.calibration)
     return _runner(a, args.seed)
 
 
