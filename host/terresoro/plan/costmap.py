@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import skfmm
 from scipy.ndimage import distance_transform_edt
 from scipy.sparse.csgraph import dijkstra
 
@@ -27,9 +28,18 @@ class CostMap:
     obstacle: np.ndarray      # bool [iy, ix]: the cell holds an obstacle pixel
     distance_cm: np.ndarray   # distance from the cell to the nearest obstacle (or the border)
     cost: np.ndarray          # C = exp(-d / decay), 1 on obstacles
-    occupied: np.ndarray      # bool: C > threshold, the c-space for a point robot
-    graph: sp.csr_matrix      # 8-connected free cells, edge weight length * (1 + w * C)
+    occupied: np.ndarray      # bool: the c-space for a point robot (see build_costmap)
     touching: np.ndarray      # bool: the body may touch an obstacle (d < robot radius + 1 cell)
+    cost_weight: float        # cost-to-go speed 1 / (1 + cost_weight * C)
+    gradient: np.ndarray      # [iy, ix, 2] unit gradient of distance_cm (0 on a ridge / inside)
+    _graph: sp.csr_matrix | None = None
+
+    @property
+    def graph(self) -> sp.csr_matrix:
+        """8-connected free cells, edge weight length * (1 + w * C): the Dijkstra reference."""
+        if self._graph is None:
+            self._graph = _free_space_graph(self.occupied, self.cost, self.cell_cm, self.cost_weight)
+        return self._graph
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -56,6 +66,16 @@ class CostMap:
         inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
         flat = np.where(inside, iy * w + ix, 0)
         return ~inside | self.touching.ravel()[flat]
+
+    def distance_at(self, x_cm, y_cm):
+        """(clearance d in cm, unit gradient (..., 2)) at points; 0 and (0, 0) off the grid."""
+        iy, ix = self.cell_of(x_cm, y_cm)
+        h, w = self.shape
+        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+        flat = np.where(inside, iy * w + ix, 0)
+        d = np.where(inside, self.distance_cm.ravel()[flat], 0.0)
+        g = self.gradient.reshape(-1, 2)[flat] * inside[..., None]
+        return d, g
 
     def centres(self):
         """World coordinates of the cell centres, as two [iy, ix] arrays."""
@@ -99,12 +119,23 @@ def build_costmap(world: World, params: dict) -> CostMap:
     distance_cm = np.maximum(dist * cell - 0.5 * cell, 0.0)
     distance_cm[obstacle] = 0.0
     cost = np.exp(-distance_cm / params["cost_decay_cm"])
-    occupied = obstacle | (distance_cm < inflation_cm(params))
-    graph = _free_space_graph(occupied, cost, cell, params["cost_weight"])
     # A point anywhere in a cell is within ~0.91 cell of the cell's distance_cm (half a diagonal
     # to the centre, plus the centre-to-edge approximation), so d >= radius + 1 cell is clear.
     touching = obstacle | (distance_cm < params["robot_radius_cm"] + cell)
-    return CostMap(cell, world.origin_cm, obstacle, distance_cm, cost, occupied, graph, touching)
+    if params["collision_check"] == "chance":
+        # The chance constraint decides how close a plan may pass; the cost-to-go only needs
+        # the cells the hub may be in at all.
+        occupied = touching
+    else:
+        occupied = obstacle | (distance_cm < inflation_cm(params))
+    gy, gx = np.gradient(distance_cm, cell)
+    norm = np.hypot(gx, gy)
+    unit = norm > 0.5           # on a medial ridge or inside an obstacle the gradient is no direction
+    grad = np.zeros(distance_cm.shape + (2,))
+    grad[unit, 0] = gx[unit] / norm[unit]
+    grad[unit, 1] = gy[unit] / norm[unit]
+    return CostMap(cell, world.origin_cm, obstacle, distance_cm, cost, occupied, touching,
+                   params["cost_weight"], grad)
 
 
 def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weight: float):
@@ -127,11 +158,15 @@ def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weigh
                          shape=(h * w, h * w))
 
 
-def cost_to_go(costmap: CostMap, goal_xy) -> np.ndarray:
-    """Dijkstra wavefront from the goal over free cells; inf where unreachable or occupied.
+def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
+    """Cost-weighted distance (cm) from every free cell to the goal; inf where unreachable or
+    occupied. Raises ValueError when the goal is off the map or its cell is occupied.
 
-    Values are cost-weighted path lengths in cm (equal to the geodesic distance when
-    cost_weight is 0). Raises ValueError when the goal cell itself is occupied.
+    ``fmm`` (default): the eikonal equation |grad T| = 1 + cost_weight * C solved by fast
+    marching (scikit-fmm, second order) from a circle of half a cell around the goal. Its error
+    against the exact geodesic is in docs/planner.md; the 8-connected Dijkstra (``dijkstra``,
+    kept as the reference of the timing bench) overestimates by its metrication error (5-8 %
+    median: it can only move in 45-degree steps).
     """
     iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
     h, w = costmap.shape
@@ -140,7 +175,19 @@ def cost_to_go(costmap: CostMap, goal_xy) -> np.ndarray:
     if costmap.occupied[iy, ix]:
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in the c-space"
                          f" obstacle (closer than the inflation distance to an obstacle)")
-    d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix))
-    d = d.reshape(h, w)
-    d[costmap.occupied] = np.inf
+    if method == "dijkstra":
+        d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix)).reshape(h, w)
+    elif method == "fmm":
+        xs, ys = costmap.centres()
+        r0 = 0.5 * costmap.cell_cm
+        phi = np.hypot(xs - goal_xy[0], ys - goal_xy[1]) - r0
+        phi[iy, ix] = min(phi[iy, ix], -1e-6)       # the goal's own cell is always inside
+        speed = 1.0 / (1.0 + costmap.cost_weight * costmap.cost)
+        t = skfmm.travel_time(np.ma.MaskedArray(phi, costmap.occupied), speed,
+                              dx=costmap.cell_cm, order=2)
+        d = np.ma.filled(t, np.inf).astype(float) + r0
+        d[phi <= 0] = np.maximum(phi[phi <= 0] + r0, 0.0)
+    else:
+        raise ValueError(f"unknown cost-to-go method {method!r} (fmm or dijkstra)")
+    d[costmap.occupied | ~np.isfinite(d)] = np.inf
     return d

@@ -15,6 +15,8 @@ import numpy as np
 from terresoro import se2
 from terresoro.gaitlib import Gait, GaitLibrary
 
+from .spread import compose_cov, directional_var, to_rad_cov
+
 
 class LatticeError(ValueError):
     """A gait library the lattice cannot be built from."""
@@ -51,6 +53,11 @@ class Lattice:
     duration_s: np.ndarray      # (N_R+1, d, N_T)
     length_cm: np.ndarray       # (N_R+1, d, N_T) path length (sum of per-cycle chords)
     max_step_cm: float          # most displacement of any single cycle
+    # Spread (cm, rad) in the expansion's body frame, from the gaits' per-cycle covariances:
+    end_cov: np.ndarray         # (N_R+1, d, N_T, 3, 3) of each successor's end pose
+    rot_cov: np.ndarray         # (N_R, 3, 3) after each rotation cycle (its samples use it)
+    trans_cov: np.ndarray       # (N_R+1, d, N_T, 3, 3) after each translation cycle
+    switches: np.ndarray        # (N_R+1, d, N_T) gait switches inside the successor (R -> T)
 
     @property
     def flat_samples(self) -> np.ndarray:
@@ -95,9 +102,24 @@ def build_lattice(library: GaitLibrary, n_t: int, sample_cm: float) -> Lattice:
     rot_len = math.hypot(rot.dx_cm, rot.dy_cm)
     t_len = np.array([math.hypot(g.dx_cm, g.dy_cm) for g in trans])[None, :, None]
     length = k * rot_len + m * t_len
+
+    # Spread: R's cycles chained, then each T's cycles after every rotation prefix.
+    def q(g):
+        return np.zeros((3, 3)) if g.covariance is None else to_rad_cov(g.covariance)
+    rot_cov = np.zeros((n_r + 1, 3, 3))
+    for j in range(n_r):
+        _, rot_cov[j + 1] = compose_cov(rot_poses[j], rot_cov[j], rot.motion, q(rot))
+    trans_cov = np.zeros((n_r + 1, d, n_t, 3, 3))
+    for i, g in enumerate(trans):
+        cov = rot_cov.copy()
+        for j in range(n_t):
+            _, cov = compose_cov(full[:, i, j, :], cov, np.asarray(g.motion), q(g))
+            trans_cov[:, i, j] = cov
+    switches = np.broadcast_to((k > 0).astype(float), cycles.shape).copy()
     return Lattice(rot, trans, n_r, n_t, end, rot_samples, trans_samples, cycles,
                    np.broadcast_to(duration, cycles.shape).copy(),
-                   np.broadcast_to(length, cycles.shape).copy(), max_step)
+                   np.broadcast_to(length, cycles.shape).copy(), max_step,
+                   trans_cov.copy(), rot_cov[1:], trans_cov, switches)
 
 
 def successors(lattice: Lattice, pose, occupied_at):
@@ -115,6 +137,68 @@ def successors(lattice: Lattice, pose, occupied_at):
     t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)
     rot_ok = np.concatenate([[True], np.cumprod(~rot_hit).astype(bool)])          # (K+1,)
     t_ok = np.cumprod(~t_hit, axis=-1).astype(bool)                               # (K+1, d, N_T)
+    ok = t_ok & rot_ok[:, None, None]
+    e = lattice.end
+    end = np.empty_like(e)
+    end[..., 0] = pose[0] + c * e[..., 0] - s * e[..., 1]
+    end[..., 1] = pose[1] + s * e[..., 0] + c * e[..., 1]
+    end[..., 2] = se2.wrap_angle(pose[2] + e[..., 2])
+    return end, ok
+
+
+def _world_xy_cov(pose, cov, offsets, body_cov):
+    """xy block of the world-frame covariance at points ``offsets`` (body frame of ``pose``,
+    (..., 2)) reached with body-frame spread ``body_cov`` (..., 3, 3) from ``pose`` with ``cov``.
+
+    First order: S = J cov J^T + R body_cov R^T with J = [[1, 0, -vy], [0, 1, vx], [0, 0, 1]],
+    v the offset in the world frame (spread.compose_cov, written out for the xy block only)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    vx = c * offsets[..., 0] - s * offsets[..., 1]
+    vy = s * offsets[..., 0] + c * offsets[..., 1]
+    ux, uy = -vy, vx
+    a = cov[0, 0] + 2 * ux * cov[0, 2] + ux * ux * cov[2, 2]
+    b = cov[0, 1] + ux * cov[1, 2] + uy * cov[0, 2] + ux * uy * cov[2, 2]
+    d = cov[1, 1] + 2 * uy * cov[1, 2] + uy * uy * cov[2, 2]
+    r = np.array([[c, -s], [s, c]])
+    bw = r @ body_cov[..., :2, :2] @ r.T
+    out = np.empty(np.broadcast_shapes(np.shape(a), bw.shape[:-2]) + (2, 2))
+    out[..., 0, 0] = a + bw[..., 0, 0]
+    out[..., 0, 1] = out[..., 1, 0] = b + bw[..., 0, 1]
+    out[..., 1, 1] = d + bw[..., 1, 1]
+    return out
+
+
+def successors_chance(lattice: Lattice, pose, cov, grows: bool, clearance_at, z: float,
+                      floor_cm=None):
+    """End poses, which successors satisfy the chance constraint, and their end covariances.
+
+    clearance_at(x, y) -> (d - r, unit gradient): the footprint's clearance at the points.
+    A sample passes when its clearance is at least z sigma, sigma the spread towards the
+    obstacle (spread.directional_var); a successor passes when every sample of its rotation
+    prefix and its translation run up to its end passes. ``grows`` False: the spread holds at
+    ``cov`` (the plan is past its spread horizon). ``floor_cm``: the escape of a start that
+    is already closer than that: a sample also passes when its clearance is at least floor_cm.
+    """
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    pts = lattice.flat_samples
+    n_s = lattice.rot_samples.shape[1]
+    if grows:
+        body = np.concatenate([np.repeat(lattice.rot_cov, n_s, axis=0),
+                               np.repeat(lattice.trans_cov.reshape(-1, 3, 3), n_s, axis=0)])
+        sxy = _world_xy_cov(pose, cov, pts, body)
+    else:
+        sxy = np.broadcast_to(cov[:2, :2], (len(pts), 2, 2))
+    clear, grad = clearance_at(pose[0] + c * pts[:, 0] - s * pts[:, 1],
+                               pose[1] + s * pts[:, 0] + c * pts[:, 1])
+    var = directional_var(sxy, grad)
+    hit = clear * np.abs(clear) < (z * z) * var
+    if floor_cm is not None:
+        hit &= clear < floor_cm
+    n_rot = lattice.rot_samples.shape[0] * n_s
+    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)
+    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)
+    rot_ok = np.concatenate([[True], np.cumprod(~rot_hit).astype(bool)])
+    t_ok = np.cumprod(~t_hit, axis=-1).astype(bool)
     ok = t_ok & rot_ok[:, None, None]
     e = lattice.end
     end = np.empty_like(e)

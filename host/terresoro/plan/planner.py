@@ -2,14 +2,19 @@
 
 ``Planner(world, library, **overrides)`` builds the cost map and the successor table once and
 the cost-to-go once per goal; ``plan(start, search)`` then only searches, so a replan from a new
-pose is cheap.
+pose is cheap. Two collision checks (``collision_check``): ``margin``, the hub stays in the
+inflated c-space; ``chance``, at every cycle the footprint clears the obstacles with probability
+at least 1 - epsilon under the pose spread the gaits' covariances give (spread.py).
+
+What the closed loop uses: ``plan``, ``risk`` (the chance check of a step sequence from a
+measured pose), ``clearance_cm``, ``in_cspace``, ``with_library`` and ``Plan.head``.
 """
 from __future__ import annotations
 
 import heapq
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -17,12 +22,25 @@ from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
 from .costmap import CostMap, build_costmap, cost_to_go
-from .lattice import Lattice, LatticeError, build_lattice, successors
+from .lattice import Lattice, LatticeError, build_lattice, successors, successors_chance
+from .spread import collision_probability, compose_cov, directional_var, propagate, to_rad_cov, z_of
 from .world import World, WorldError, check_planner_params
 
 
 class PlanningError(Exception):
     """No plan: the message says why (start or goal blocked, unreachable, greedy stuck...)."""
+
+
+class StartBlocked(PlanningError):
+    """The start pose is in the obstacle (or the robot's body would touch one there)."""
+
+
+class GoalUnreachable(PlanningError):
+    """The goal is blocked, off the map, or no free corridor connects it to the start."""
+
+
+class SearchExhausted(PlanningError):
+    """The search ran out of successors (greedy stuck, lattice exhausted) or of expansions."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +78,25 @@ class Plan:
     explored: np.ndarray = field(repr=False)   # (M, 3) free successor ends x_cm, y_cm, T index
     timings_s: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)    # the planner parameters it was made with
+    # The predicted spread after each cycle: (N, 3, 3) over (x_cm, y_cm, theta_rad), and the
+    # footprint's collision probability at each cycle end under it (chance check only; else
+    # empty).
+    covariances: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)), repr=False)
+    collision_prob: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    gait_periods_s: dict = field(default_factory=dict)   # gait name -> period (s)
+
+    @property
+    def expected_time_s(self) -> float:
+        """The plan's duration: each cycle takes its gait's period (the firmware adds nothing
+        at a gait switch)."""
+        return sum(self.gait_periods_s.get(st.gait, 0.0) * st.cycles for st in self.steps)
+
+    def head(self, n_steps: int) -> "Plan":
+        """A copy holding only the first n_steps steps (what fits the firmware's queue)."""
+        keep = [i for i, p in enumerate(self.poses) if p.step < n_steps]
+        return replace(self, steps=self.steps[:n_steps], poses=[self.poses[i] for i in keep],
+                       covariances=self.covariances[keep] if len(self.covariances) else self.covariances,
+                       collision_prob=self.collision_prob[keep] if len(self.collision_prob) else self.collision_prob)
 
     @property
     def n_cycles(self) -> int:
@@ -92,7 +129,8 @@ class Planner:
 
     CTG_CACHE = 4   # goals whose cost-to-go is kept
 
-    def __init__(self, world: World, library: GaitLibrary, **overrides):
+    def __init__(self, world: World, library: GaitLibrary, *, costmap: CostMap | None = None,
+                 ctg_cache: dict | None = None, **overrides):
         where = f"{world.path or world.name}: planner overrides"
         try:
             self.params = check_planner_params({**world.planner, **overrides}, where)
@@ -100,19 +138,28 @@ class Planner:
             raise PlanningError(str(exc)) from None
         self.world = world
         self.library = library
+        self.chance = self.params["collision_check"] == "chance"
         t0 = time.perf_counter()
-        self.costmap: CostMap = build_costmap(world, self.params)
+        self.costmap: CostMap = costmap or build_costmap(world, self.params)
         self.costmap_time_s = time.perf_counter() - t0
         try:
             self.lattice: Lattice = build_lattice(library, self.params["max_translation_cycles"],
                                                   sample_cm=0.5 * self.params["cell_cm"])
         except LatticeError as exc:
             raise PlanningError(str(exc)) from None
-        self._ctg: dict[tuple[float, float], tuple[np.ndarray, float]] = {}
+        # the footprint may touch when the hub is closer than this (the grid's error included)
+        self.touch_cm = self.params["robot_radius_cm"] + self.params["cell_cm"]
+        self._z = z_of(self.params["epsilon"])
+        self._ctg: dict = ctg_cache if ctg_cache is not None else {}
         try:
             self.cost_to_go(world.goal)
         except PlanningError:
             pass    # a blocked world goal is reported by plan(), which may be given another goal
+
+    def with_library(self, library: GaitLibrary) -> "Planner":
+        """The same world, cost map and cost-to-go with other gait motions (learned online)."""
+        return Planner(self.world, library, costmap=self.costmap, ctg_cache=self._ctg,
+                       **{k: v for k, v in self.params.items() if self.world.planner.get(k) != v})
 
     # -- maps ---------------------------------------------------------------------------------
     def cost_to_go(self, goal=None) -> np.ndarray:
@@ -123,7 +170,7 @@ class Planner:
             try:
                 ctg = cost_to_go(self.costmap, goal)
             except ValueError as exc:
-                raise PlanningError(f"world {self.world.name}: {exc}") from None
+                raise GoalUnreachable(f"world {self.world.name}: {exc}") from None
             self._ctg[goal] = (ctg, time.perf_counter() - t0)
             while len(self._ctg) > self.CTG_CACHE:            # forget the oldest goal
                 self._ctg.pop(next(iter(self._ctg)))
@@ -134,6 +181,10 @@ class Planner:
         self.cost_to_go(goal)
         return self._ctg[goal][1]
 
+    def cost_to_go_at(self, x_cm: float, y_cm: float, goal=None) -> float:
+        """The cost-to-go (cm) at one point; inf in the c-space or where unreachable."""
+        return float(self._ctg_at(self.cost_to_go(goal), np.array([x_cm]), np.array([y_cm]))[0])
+
     def _ctg_at(self, ctg: np.ndarray, x, y):
         iy, ix = self.costmap.cell_of(x, y)
         h, w = ctg.shape
@@ -142,10 +193,54 @@ class Planner:
         out[inside] = ctg[iy[inside], ix[inside]]
         return out
 
+    # -- what the loop asks ------------------------------------------------------------------
+    def clearance_cm(self, x_cm: float, y_cm: float) -> float:
+        """Distance (cm) from a point to the nearest obstacle or border (the planner's grid)."""
+        d, _ = self.costmap.distance_at(np.array([x_cm]), np.array([y_cm]))
+        return float(d[0])
+
+    def in_cspace(self, x_cm, y_cm):
+        """True where the hub is in this planner's c-space obstacle (vectorised)."""
+        return self.costmap.occupied_at(np.asarray(x_cm, dtype=float), np.asarray(y_cm, dtype=float))
+
+    def start_cov(self) -> np.ndarray:
+        """The spread of a measured start pose (cm, rad): the planner's start_sigma_* params."""
+        sc, sd = self.params["start_sigma_cm"], math.radians(self.params["start_sigma_deg"])
+        return np.diag([sc * sc, sc * sc, sd * sd])
+
+    def _clearance_at(self, x, y):
+        """(clearance of the footprint = d - touch distance, unit gradient) at points."""
+        d, g = self.costmap.distance_at(x, y)
+        return d - self.touch_cm, g
+
+    def risk(self, start, steps, start_cov=None):
+        """The chance check of a step sequence [(gait, cycles)] from a pose (x, y, theta_deg).
+
+        Returns (poses (N, 3) x, y, theta_rad; covariances (N, 3, 3); the collision probability
+        at each cycle's end). The spread grows for spread_horizon_cycles cycles, then holds."""
+        deltas, qs = [], []
+        for name, n in steps:
+            g = self.library[name]
+            q = np.zeros((3, 3)) if g.covariance is None else to_rad_cov(g.covariance)
+            deltas += [g.motion] * int(n)
+            qs += [q] * int(n)
+        pose0 = np.array([start[0], start[1], math.radians(start[2])])
+        cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
+        poses, covs = propagate(pose0, cov0, deltas, qs, horizon=self.params["spread_horizon_cycles"])
+        if not len(poses):
+            return poses, covs, np.zeros(0)
+        clear, grad = self._clearance_at(poses[:, 0], poses[:, 1])
+        sigma = np.sqrt(directional_var(covs[:, :2, :2], grad))
+        return poses, covs, collision_probability(clear, sigma)
+
     # -- search -------------------------------------------------------------------------------
     def plan(self, start=None, search: str | None = None, goal=None,
-             objective: str | None = None, goal_radius_cm: float | None = None) -> Plan:
-        """Plan from start (x_cm, y_cm, theta_deg) to the goal; raises PlanningError."""
+             objective: str | None = None, goal_radius_cm: float | None = None,
+             start_cov=None) -> Plan:
+        """Plan from start (x_cm, y_cm, theta_deg) to the goal.
+
+        Raises StartBlocked, GoalUnreachable or SearchExhausted (all PlanningError)."""
+        # 1. The task: start, goal, search and objective.
         start = tuple(float(v) for v in (start if start is not None else self.world.start))
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
         search = search or self.params["search"]
@@ -153,36 +248,36 @@ class Planner:
         radius = float(goal_radius_cm if goal_radius_cm is not None else self.world.goal_radius_cm)
         if search not in ("greedy", "complete"):
             raise PlanningError(f"unknown search {search!r} (greedy or complete)")
-        if objective not in ("cycles", "length"):
-            raise PlanningError(f"unknown objective {objective!r} (cycles or length)")
+        if objective not in ("cycles", "length", "time"):
+            raise PlanningError(f"unknown objective {objective!r} (cycles, length or time)")
+        cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
+        # 2. The goal: its cost-to-go (GoalUnreachable when the goal itself is blocked).
         ctg = self.cost_to_go(goal)
+        # 3. The start: not in the obstacle; may it escape a thin margin?
         x0, y0 = start[0], start[1]
-        # A start inside the c-space's inflation margin (after a tracking error, say) where the
-        # body still clears every obstacle may escape: its first rotate-translate pair is checked
-        # against the thinner "body may touch" grid and must end in free c-space.
-        escape = bool(self.costmap.occupied_at(np.array([x0]), np.array([y0]))[0])
-        if escape and self.costmap.touching_at(np.array([x0]), np.array([y0]))[0]:
-            raise PlanningError(
-                f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
-                f" (radius {self.params['robot_radius_cm']} cm) would touch an obstacle or the border")
-        c0 = float(self._ctg_at(ctg, np.array([x0]), np.array([y0]))[0])
-        if escape:
-            c0 = self._escape_ctg(ctg, x0, y0)
+        self._escape = self._start_escapes(x0, y0)
+        # 4. Connected: a finite cost-to-go at the start.
+        c0 = self._escape_ctg(ctg, x0, y0) if self._escape else self.cost_to_go_at(x0, y0, goal)
         if not math.isfinite(c0):
-            raise PlanningError(f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from"
-                                f" the start ({x0:.1f}, {y0:.1f}) cm: no free corridor wide enough"
-                                " for the robot connects them")
+            raise GoalUnreachable(f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from"
+                                  f" the start ({x0:.1f}, {y0:.1f}) cm: no free corridor wide enough"
+                                  " for the robot connects them")
+        # 5. Search the lattice (SearchExhausted when it fails).
         pose0 = np.array([x0, y0, math.radians(start[2])])
         t0 = time.perf_counter()
-        self._escape = escape
         if search == "greedy":
-            chain, expanded, explored = self._greedy(pose0, goal, radius, ctg)
+            chain, expanded, explored = self._greedy(pose0, cov0, goal, radius, ctg)
         else:
-            chain, expanded, explored = self._complete(pose0, goal, radius, ctg, objective)
+            chain, expanded, explored = self._complete(pose0, cov0, goal, radius, ctg, objective)
         t_search = time.perf_counter() - t0
+        # 6. The plan: steps, the predicted pose and spread after every cycle.
         steps, poses = self._unroll(pose0, chain)
         end_xy = (poses[-1].x_cm, poses[-1].y_cm) if poses else (x0, y0)
-        c_end = float(self._ctg_at(ctg, np.array([end_xy[0]]), np.array([end_xy[1]]))[0])
+        c_end = self.cost_to_go_at(end_xy[0], end_xy[1], goal)
+        if self.chance:
+            _, covs, prob = self.risk(start, [(st.gait, st.cycles) for st in steps], cov0)
+        else:
+            covs, prob = np.zeros((0, 3, 3)), np.zeros(0)
         return Plan(world=self.world.name, start=start, goal=goal, goal_radius_cm=radius,
                     library_name=self.library.name, library_hash=self.library.hash,
                     search=search, objective=objective, steps=steps, poses=poses,
@@ -191,7 +286,24 @@ class Planner:
                     explored=np.concatenate(explored) if explored else np.zeros((0, 3)),
                     timings_s={"costmap": self.costmap_time_s,
                                "cost_to_go": self.cost_to_go_time_s(goal), "search": t_search},
-                    params=dict(self.params))
+                    params=dict(self.params), covariances=covs, collision_prob=prob,
+                    gait_periods_s={g.name: g.period_s for g in self.library.gaits})
+
+    def _start_escapes(self, x0: float, y0: float) -> bool:
+        """Whether the start is inside the margin but clear (it escapes); StartBlocked if the
+        body would touch an obstacle there.
+
+        Margin check: a start inside the c-space's inflation margin (after a tracking error, say)
+        where the body still clears every obstacle may escape: its first rotate-translate pair
+        is checked against the thinner "body may touch" grid and must end in free c-space.
+        Chance check: the c-space is the "body may touch" grid itself; a start whose own spread
+        breaks the chance constraint is let out by successors that do not come closer."""
+        xy = (np.array([x0]), np.array([y0]))
+        if self.costmap.touching_at(*xy)[0]:
+            raise StartBlocked(
+                f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
+                f" (radius {self.params['robot_radius_cm']} cm) would touch an obstacle or the border")
+        return (not self.chance) and bool(self.costmap.occupied_at(*xy)[0])
 
     def _escape_ctg(self, ctg, x0, y0) -> float:
         """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
@@ -201,41 +313,66 @@ class Planner:
         window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         return float(window.min()) if window.size else math.inf
 
-    def _expand(self, pose, ctg, root: bool = False):
-        # the root of an escaping start is checked against the "body may touch" grid
-        test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
-        end, ok = successors(self.lattice, pose, test)
+    def _expand(self, pose, cov, grows, ctg, root: bool = False):
+        """Successor ends, which are free, their cost-to-go, and (chance) their end spread."""
+        if self.chance:
+            clear, grad = self._clearance_at(np.array([pose[0]]), np.array([pose[1]]))
+            own = math.sqrt(float(directional_var(cov[None, :2, :2], grad)[0]))
+            floor = None
+            if clear[0] < self._z * own:
+                # the node itself breaks the constraint (a measured start, or a plan's escape
+                # from one): let it out by successors that come no closer than it is
+                floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
+            end, ok = successors_chance(self.lattice, pose, cov, grows, self._clearance_at,
+                                        self._z, floor)
+        else:
+            # the root of an escaping start is checked against the "body may touch" grid
+            test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
+            end, ok = successors(self.lattice, pose, test)
         c = self._ctg_at(ctg, end[..., 0], end[..., 1])
         ok &= np.isfinite(c)
         return end, ok, c
+
+    def _child_cov(self, pose, cov, grows, idx):
+        """World-frame spread at the ends of the successors idx = (k, i, m) arrays."""
+        if not self.chance:
+            return np.broadcast_to(cov, (len(idx[0]), 3, 3))
+        if not grows:
+            return np.broadcast_to(cov, (len(idx[0]), 3, 3))
+        _, out = compose_cov(pose, cov, self.lattice.end[idx], self.lattice.end_cov[idx])
+        return out
 
     @staticmethod
     def _explored_rows(end, ok):
         k, i, m = np.nonzero(ok)
         return np.column_stack([end[k, i, m, 0], end[k, i, m, 1], i]).astype(np.float32)
 
-    def _greedy(self, pose, goal, radius, ctg):
+    def _greedy(self, pose, cov, goal, radius, ctg):
         """The paper's search: always take the free successor of least cost-to-go."""
         chain, expanded, explored = [], [], []
+        horizon, age = self.params["spread_horizon_cycles"], 0
         current = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
         if self._escape:
             current = math.inf       # any step into free c-space is progress
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
-            end, ok, c = self._expand(pose, ctg, root=not expanded)
+            grows = age < horizon
+            end, ok, c = self._expand(pose, cov, grows, ctg, root=not expanded)
             expanded.append(pose)
             explored.append(self._explored_rows(end, ok))
             if not ok.any():
-                raise PlanningError(self._stuck(pose, "no rotate-translate pair is collision-free"))
+                raise SearchExhausted(self._stuck(pose, "no rotate-translate pair is collision-free"))
             c = np.where(ok, c, np.inf)
             best = np.unravel_index(np.argmin(c), c.shape)
             # Strict progress on the cost-to-go: the search can never revisit a value, so it
             # can never loop; when no successor improves it is stuck in a dead end.
             if not c[best] < current - 1e-9:
-                raise PlanningError(self._stuck(
+                raise SearchExhausted(self._stuck(
                     pose, f"no collision-free successor lowers the cost-to-go below"
                           f" {current:.1f} (greedy descent is trapped; try --search complete)"))
             current = float(c[best])
             chain.append(tuple(int(v) for v in best))
+            cov = self._child_cov(pose, cov, grows, tuple(np.array([v]) for v in best))[0]
+            age += int(self.lattice.cycles[best])
             pose = end[best]
         return chain, expanded, explored
 
@@ -243,18 +380,30 @@ class Planner:
         return (f"greedy search stuck at ({pose[0]:.1f}, {pose[1]:.1f}) cm,"
                 f" {math.degrees(pose[2]):.0f} deg: {why}")
 
-    def _complete(self, pose, goal, radius, ctg, objective):
+    def _step_costs(self, objective):
+        """(cost of each successor in the objective's unit, the cost-to-go's cm -> that unit)."""
+        lat = self.lattice
+        if objective == "cycles":
+            # cost-to-go (cm) -> cycles: the most cm any cycle can cover
+            return lat.cycles.astype(float), 1.0 / lat.max_step_cm
+        if objective == "length":
+            return lat.length_cm, 1.0
+        speed = max(math.hypot(g.dx_cm, g.dy_cm) / g.period_s for g in [lat.rot, *lat.trans])
+        return lat.duration_s + self.params["gait_switch_s"] * lat.switches, 1.0 / speed
+
+    def _complete(self, pose, cov, goal, radius, ctg, objective):
         """A* over the lattice with a closed set on an (x, y, theta) grid.
 
-        g counts gait cycles or path length; h is the cost-to-go at the node (a cost-weighted
-        geodesic distance) converted to the same unit, times heuristic_weight. The cost-to-go
-        weighting makes h inflated near obstacles, so the result is near-optimal, not proven
-        optimal; it is complete on the closed-set grid (every bin is expanded at most once).
+        g counts gait cycles, path length or expected time (gait periods plus gait_switch_s at
+        every switch); h is the cost-to-go at the node (a cost-weighted geodesic distance)
+        converted to the same unit, times heuristic_weight. The cost-to-go weighting makes h
+        inflated near obstacles, so the result is near-optimal, not proven optimal; it is
+        complete on the closed-set grid (every bin is expanded at most once).
         """
         lat, p = self.lattice, self.params
-        step_cost = lat.cycles.astype(float) if objective == "cycles" else lat.length_cm
-        # cost-to-go (cm) -> objective units: cycles need the most cm any cycle can cover
-        to_units = 1.0 / lat.max_step_cm if objective == "cycles" else 1.0
+        step_cost, to_units = self._step_costs(objective)
+        switch_s = p["gait_switch_s"] if objective == "time" else 0.0
+        horizon = p["spread_horizon_cycles"]
         hw = p["heuristic_weight"] * to_units
         # Closed set and best g on a dense (y, x, theta) bin grid: vectorised look-ups.
         bxy, bth = p["closed_xy_cm"], math.radians(p["closed_theta_deg"])
@@ -274,11 +423,14 @@ class Planner:
         c0 = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
         if not math.isfinite(c0):
             c0 = 0.0                 # an escaping start: it is expanded first anyway
-        # Node store: growable arrays (pose, bin, parent, move (k, i, m)), id = row.
+        # Node store: growable arrays (pose, spread, cycles from the start, bin, parent,
+        # move (k, i, m)), id = row.
         cap = 4096
         poses, bins = np.empty((cap, 3)), np.empty(cap, dtype=np.intp)
+        covs, ages = np.empty((cap, 3, 3)), np.empty(cap, dtype=np.intp)
         parents, moves = np.empty(cap, dtype=np.intp), np.empty((cap, 3), dtype=np.intp)
         poses[0], bins[0], parents[0], count = pose, keys(np.asarray(pose)), -1, 1
+        covs[0], ages[0], moves[0] = cov, 0, (-1, -1, -1)
         best_g[bins[0]] = 0.0
         heap = [(hw * c0, 0.0, 0)]
         expanded, explored = [], []
@@ -295,15 +447,19 @@ class Planner:
                     n = parents[n]
                 return chain[::-1], expanded, explored
             if len(expanded) >= p["max_expansions"]:
-                raise PlanningError(
+                raise SearchExhausted(
                     f"complete search gave up after {len(expanded)} expansions"
                     f" (max_expansions) without reaching the goal")
-            end, ok, c = self._expand(q, ctg, root=not expanded)
+            grows = ages[n] < horizon
+            end, ok, c = self._expand(q, covs[n], grows, ctg, root=not expanded)
             expanded.append(q)
             explored.append(self._explored_rows(end, ok))
             k, i, m = np.nonzero(ok)
             kb = keys(end[k, i, m])
             g2 = g + step_cost[k, i, m]
+            if switch_s and moves[n][1] >= 0:
+                # a switch into the successor's first gait (R, or a different T)
+                g2 = g2 + switch_s * ((k > 0) | (i != moves[n][1]))
             sel = np.flatnonzero(~closed[kb] & (g2 < best_g[kb]))
             if not len(sel):
                 continue
@@ -316,18 +472,21 @@ class Planner:
             if count + new > cap:
                 cap = 2 * (count + new)
                 poses, bins = np.resize(poses, (cap, 3)), np.resize(bins, cap)
+                covs, ages = np.resize(covs, (cap, 3, 3)), np.resize(ages, cap)
                 parents, moves = np.resize(parents, cap), np.resize(moves, (cap, 3))
             ids = np.arange(count, count + new)
             ks, is_, ms = k[sel], i[sel], m[sel]
             poses[ids] = end[ks, is_, ms]
+            covs[ids] = self._child_cov(q, covs[n], grows, (ks, is_, ms))
+            ages[ids] = ages[n] + lat.cycles[ks, is_, ms]
             bins[ids], parents[ids] = kb[sel], n
             moves[ids] = np.column_stack([ks, is_, ms])
             count += new
             f = g2[sel] + hw * c[ks, is_, ms]
             for item in zip(f.tolist(), g2[sel].tolist(), ids.tolist()):
                 heapq.heappush(heap, item)
-        raise PlanningError(f"complete search exhausted the gait lattice ({len(expanded)}"
-                            " expansions): no sequence of gaits reaches the goal")
+        raise SearchExhausted(f"complete search exhausted the gait lattice ({len(expanded)}"
+                              " expansions): no sequence of gaits reaches the goal")
 
     def _unroll(self, pose0, chain):
         """Steps [(gait, cycles)] and the predicted pose after every cycle (exact SE(2))."""
@@ -352,4 +511,3 @@ class Planner:
                       for c, (x, y, t) in enumerate(run.tolist())]
             pose = run[-1]
         return steps, poses
-

@@ -38,14 +38,27 @@ PLANNER_DEFAULTS = {
     "max_translation_cycles": 10,    # N_T: most consecutive cycles of one translation gait
     "border_is_obstacle": True,      # the robot must stay inside the camera's view
     "search": "complete",            # default search: "complete" or "greedy"
-    "objective": "cycles",           # complete search minimises "cycles" or "length"
+    "objective": "cycles",           # complete search minimises "cycles", "length" or "time"
+    # How a successor is checked against obstacles: "margin" = the hub stays in the inflated
+    # c-space above (a fixed margin); "chance" = at every cycle the footprint (a disc of
+    # robot_radius_cm) clears the obstacles with probability >= 1 - epsilon under the pose
+    # spread propagated from the gaits' covariances (spread.py, docs/planner.md).
+    "collision_check": "margin",
+    "epsilon": 0.01,                 # chance check: most collision probability per cycle
+    "spread_horizon_cycles": 10,     # chance check: the spread grows for this many cycles, then holds
+    "start_sigma_cm": 0.5,           # chance check: spread of the start pose (the localizer's)
+    "start_sigma_deg": 2.0,
+    "gait_switch_s": 0.45,           # time objective: what a switch between two gaits costs
     "heuristic_weight": 3.0,         # weighted A*: f = g + w * h (speed over optimality)
     "closed_xy_cm": 2.0,             # closed-set bins of the complete search
     "closed_theta_deg": 15.0,
     "max_expansions": 20000,         # the complete search gives up after this many expansions
 }
 SEARCHES = ("complete", "greedy")
-OBJECTIVES = ("cycles", "length")
+OBJECTIVES = ("cycles", "length", "time")
+COLLISION_CHECKS = ("margin", "chance")
+_CHOICES = {"search": SEARCHES, "objective": OBJECTIVES, "collision_check": COLLISION_CHECKS}
+_MAY_BE_ZERO = ("gait_switch_s", "start_sigma_cm", "start_sigma_deg")
 
 
 def check_planner_params(params: dict, where: str) -> dict:
@@ -60,7 +73,7 @@ def check_planner_params(params: dict, where: str) -> dict:
             if not isinstance(value, bool):
                 raise WorldError(f"{where}: field '{key}' must be true or false, got {value!r}")
         elif isinstance(default, str):
-            allowed = SEARCHES if key == "search" else OBJECTIVES
+            allowed = _CHOICES[key]
             if value not in allowed:
                 raise WorldError(f"{where}: field '{key}' must be one of {allowed}, got {value!r}")
         elif isinstance(default, int):
@@ -68,10 +81,13 @@ def check_planner_params(params: dict, where: str) -> dict:
                 raise WorldError(f"{where}: field '{key}' must be a positive integer, got {value!r}")
         else:
             if (isinstance(value, bool) or not isinstance(value, (int, float))
-                    or not math.isfinite(value) or value <= 0):
+                    or not math.isfinite(value) or value < 0 or (value == 0 and key not in _MAY_BE_ZERO)):
                 raise WorldError(f"{where}: field '{key}' must be a positive number, got {value!r}")
             value = float(value)
         out[key] = value
+    if not out["epsilon"] < 0.5:
+        raise WorldError(f"{where}: field 'epsilon' must be below 0.5 (a collision probability"
+                         f" per cycle), got {out['epsilon']}")
     if not out["occupancy_threshold"] < 1.0:
         raise WorldError(f"{where}: field 'occupancy_threshold' must be below 1 (cost is 1 on an"
                          f" obstacle), got {out['occupancy_threshold']}")
