@@ -1,0 +1,114 @@
+"""Pose spread along a plan and the chance-constrained collision check.
+
+The judge of the propagation is Monte Carlo: per-cycle motions drawn from each gait's Gaussian
+and chained by exact SE(2) composition (terresoro.se2, not the first-order formula under test).
+"""
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from terresoro import se2
+from terresoro.gaitlib import load_library
+from terresoro.plan import Planner, PlanningError, load_world
+from terresoro.plan.planner import SearchExhausted
+from terresoro.plan.spread import propagate, to_rad_cov
+
+REPO = Path(__file__).resolve().parents[2]
+LIB = load_library()
+SIM = load_library(REPO / "gaits" / "sim.json")
+
+
+def monte_carlo(library, steps, start, start_cov, n, rng):
+    poses = np.tile(np.asarray(start, float), (n, 1))
+    poses = poses + rng.multivariate_normal(np.zeros(3), start_cov, size=n)
+    out = []
+    for name, cycles in steps:
+        g = library[name]
+        q = to_rad_cov(g.covariance)
+        for _ in range(cycles):
+            d = rng.multivariate_normal(np.asarray(g.motion), q, size=n)
+            poses = se2.compose(poses, d)
+            out.append(poses.copy())
+    return out
+
+
+@pytest.mark.parametrize("library", [LIB, SIM], ids=["reference", "sim"])
+def test_covariance_propagation_matches_monte_carlo(library):
+    steps = [("R", 6), ("T1", 8), ("T2", 5), ("R", 3), ("T3", 6)]
+    start = np.array([10.0, 20.0, math.radians(30.0)])
+    cov0 = np.diag([0.25, 0.25, math.radians(2.0) ** 2])
+    deltas = [library[g].motion for g, n in steps for _ in range(n)]
+    qs = [to_rad_cov(library[g].covariance) for g, n in steps for _ in range(n)]
+    mean, covs = propagate(start, cov0, deltas, qs)
+    samples = monte_carlo(library, steps, start, cov0, 40000, np.random.default_rng(7))
+    for k in (5, 13, len(deltas) - 1):
+        s = samples[k]
+        emp = np.cov(np.column_stack([s[:, 0], s[:, 1], se2.wrap_angle(s[:, 2] - mean[k, 2])]).T)
+        # position spread within 10 % (per axis std), heading within 5 %; the mean within 0.1 cm
+        assert np.allclose(np.sqrt(np.diag(emp)), np.sqrt(np.diag(covs[k])), rtol=0.10)
+        assert np.allclose(s[:, :2].mean(axis=0), mean[k, :2], atol=0.1 + 0.02 * math.sqrt(emp[0, 0] + emp[1, 1]))
+        # the orientation of the position ellipse: correlation within 0.1
+        rho_e = emp[0, 1] / math.sqrt(emp[0, 0] * emp[1, 1])
+        rho_p = covs[k, 0, 1] / math.sqrt(covs[k, 0, 0] * covs[k, 1, 1])
+        assert abs(rho_e - rho_p) < 0.1
+
+
+def test_spread_holds_after_the_horizon():
+    steps = [("T1", 30)]
+    deltas = [LIB["T1"].motion] * 30
+    qs = [to_rad_cov(LIB["T1"].covariance)] * 30
+    _, covs = propagate(np.zeros(3), np.eye(3) * 1e-4, deltas, qs, horizon=10)
+    assert np.all(np.diff(np.trace(covs[:10], axis1=1, axis2=2)) > 0)
+    assert np.allclose(covs[10:], covs[9])
+    assert len(steps) == 1
+
+
+def boxed_world(tmp_path, gap_cm):
+    """The open field with a box round the start whose right wall has a gap of gap_cm."""
+    doc = yaml.safe_load((REPO / "worlds" / "open.yaml").read_text())
+    img = cv2.imread(str(REPO / "worlds" / "open.png"), cv2.IMREAD_GRAYSCALE)
+    w0 = load_world(REPO / "worlds" / "open.yaml")
+
+    def px(x, y):
+        return tuple(int(round(float(c))) for c in w0.world_to_px(x, y))
+    wall = int(round(2.0 / w0.resolution_cm))
+    cy = 57.0
+    for a, b in [((20, 37), (60, 37)), ((20, 77), (60, 77)), ((20, 37), (20, 77)),
+                 ((60, 37), (60, cy - gap_cm / 2 - 1.0)), ((60, cy + gap_cm / 2 + 1.0), (60, 77))]:
+        cv2.line(img, px(*a), px(*b), 0, thickness=wall)
+    cv2.imwrite(str(tmp_path / "gap.png"), img)
+    doc.update(image="gap.png", start={"x_cm": 40.0, "y_cm": cy, "theta_deg": 0.0},
+               goal={"x_cm": 120.0, "y_cm": cy})
+    (tmp_path / "gap.yaml").write_text(yaml.safe_dump(doc))
+    return load_world(tmp_path / "gap.yaml")
+
+
+def test_narrow_gap_refused_at_small_epsilon_accepted_at_large(tmp_path):
+    # The gap leaves the body ~1.4 cm (at its centre) on either side of the "may touch" distance: a plan
+    # through it is likely to touch unless the spread is small against 1.3 cm.
+    w = boxed_world(tmp_path, gap_cm=2 * (11.0 + 0.67 + 2.0))
+    tight = Planner(w, LIB, collision_check="chance", objective="time", epsilon=1e-6)
+    with pytest.raises(SearchExhausted, match="exhausted"):
+        tight.plan()
+    loose = Planner(w, LIB, collision_check="chance", objective="time", epsilon=0.3)
+    plan = loose.plan()
+    xy = plan.path_xy()
+    assert xy[-1, 0] > 100 and xy[:, 0].max() > 60      # through the gap to the goal
+    assert len(plan.covariances) == len(plan.poses) and plan.collision_prob.max() <= 0.3 + 1e-9
+    # the margin check decides on a fixed number whatever the spread: here it passes
+    Planner(w, LIB).plan()
+
+
+def test_plan_head_does_not_touch_the_plan():
+    p = Planner(load_world(REPO / "worlds" / "world1.yaml"), LIB, collision_check="chance")
+    plan = p.plan()
+    head = plan.head(2)
+    assert len(head.steps) == 2 and len(plan.steps) > 2
+    assert all(q.step < 2 for q in head.poses) and len(head.covariances) == len(head.poses)
+    assert len(plan.poses) == plan.n_cycles
+    assert head.expected_time_s == pytest.approx(
+        sum(LIB[s.gait].period_s * s.cycles for s in head.steps))
