@@ -37,7 +37,8 @@ def cmd_plan_and_send(args) -> int:
         search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm, lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
-        max_resets=args.max_resets)
+        max_resets=args.max_resets, loop=args.loop, epsilon=args.epsilon,
+        learn=not args.no_learn, learn_out=args.learn_out)
     try:
         summary = session.run(opts)
     except session.SessionError as exc:
@@ -110,9 +111,20 @@ def add_commands(sub) -> None:
                    help="simulated camera resolution relative to the world image (1 = 1920x1080)")
     p.add_argument("--primitives", action="append",
                    help="primitives CSV of the simulator's truth model (default data/primitives/terresoro-ns.csv)")
-    p.add_argument("--replan-threshold-cm", type=float, default=3.0,
-                   help="replan at a gait switch when the position error exceeds this (inf: never)")
-    p.add_argument("--replan-every", type=int, default=10, help="also replan every N gait cycles (0: off)")
+    p.add_argument("--loop", choices=("classic", "uncertainty"), default="classic",
+                   help="classic: graded margins, clearance guard, stop and replan on a threshold and"
+                        " every N cycles; uncertainty: chance-constrained plans, replans on evidence"
+                        " without stopping, gaits learned while walking (docs/closed-loop.md)")
+    p.add_argument("--epsilon", type=float, help="--loop uncertainty: collision probability allowed"
+                   " per gait cycle (default: the world's planner epsilon, 0.01)")
+    p.add_argument("--no-learn", action="store_true", help="--loop uncertainty: do not learn the gaits")
+    p.add_argument("--learn-out", metavar="L.json", help="--loop uncertainty: write the learned gait"
+                   " library here (same gaits and hash, learned motions and covariances)")
+    p.add_argument("--replan-threshold-cm", type=float, default=None,
+                   help="replan at a gait switch when the position error exceeds this (inf: never;"
+                        " default 3 classic, inf uncertainty)")
+    p.add_argument("--replan-every", type=int, default=None, help="also replan every N gait cycles"
+                   " (0: off; default 10 classic, 0 uncertainty)")
     p.add_argument("--margin-cm", type=float, default=None,
                    help="extra clearance from obstacles the loop plans with (default: the replan"
                         " threshold 3 cm + localisation noise 0.5 cm; 0: the world's c-space as is)")

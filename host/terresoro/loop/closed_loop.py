@@ -44,7 +44,12 @@ class LoopConfig:
     replan_threshold_cm: float = 3.0     # at a gait switch; inf: never for error
     replan_every: int = 10               # gait cycles; 0: off
     search: str | None = None            # planner search (None: the world's)
-    max_replans: int = 60
+    # No progress: the run fails when the cost-to-go at the measured pose has not fallen by
+    # progress_min_cm within progress_window_cycles gait cycles (a robot that cannot move, or
+    # one that circles). 40 cycles: the longest non-progress stretch of a plan is a turn on the
+    # spot, N_R = 9 cycles of the reference R per pair, a U-turn two to four pairs.
+    progress_window_cycles: int = 40
+    progress_min_cm: float = 1.0
     lost_stop_s: float = 0.5             # no pose this long: stop the limbs
     lost_timeout_s: float = 20.0         # no pose this long: give up
     acquire_timeout_s: float = 3.0       # the robot must be found this soon at the start
@@ -83,6 +88,8 @@ class LoopState:
     step: int = 0
     resets: int = 0
     plan_clearance_cm: float = math.inf  # measured centre's obstacle distance where the plan began
+    best_ctg_cm: float = math.inf        # least cost-to-go measured so far (no-progress check)
+    cycles_without_progress: int = 0
 
 
 class ClosedLoop:
@@ -250,8 +257,6 @@ class ClosedLoop:
         if self._at_goal(t_s):
             return     # the robot came inside the goal radius while it was being stopped
         if self.s.plan is not None:
-            if self.s.replans >= self.cfg.max_replans:
-                raise LoopFailure(f"gave up after {self.s.replans} replans without reaching the goal")
             self.s.replans += 1
             self.s.replan_reasons[reason] = self.s.replan_reasons.get(reason, 0) + 1
             self.plans[-1]["abandoned_at_cycle"] = self.s.cycles_since_plan
@@ -285,8 +290,7 @@ class ClosedLoop:
             # so only the steps that fit are sent (and tracked).
             self.log.write("plan_truncated", t_s, steps=len(steps), sent=cap)
             steps = steps[:cap]
-            plan.steps = plan.steps[:cap]
-            plan.poses = [p for p in plan.poses if p.step < cap]
+            plan = plan.head(cap)
         self.s.plan_id = self.rig.link.send_plan(steps, mode="now")
         self.s.plan_clearance_cm = self._clearance(self.s.last_pose)
         self.s.plan, self.s.plan_t0, self.s.plan_no = plan, t_s, self.s.plan_no + 1
@@ -295,6 +299,7 @@ class ClosedLoop:
         entry = {"plan_no": self.s.plan_no, "plan_id": self.s.plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": used > 0,
+                 "expected_time_s": plan.expected_time_s,
                  "margin_cm": self._margin_of(plan),
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]}
@@ -318,8 +323,7 @@ class ClosedLoop:
         thin "body may touch" grid, so that pair may run along an obstacle (what made World 2's
         corner contacts). Last, from the nearest free point (``_free_start``): the robot is not
         there, so the plan runs offset by up to the projection distance towards the obstacle."""
-        xy = (np.array([pose[0]]), np.array([pose[1]]))
-        inside = [bool(p.costmap.occupied_at(*xy)[0]) for p in self.planners]
+        inside = [bool(p.in_cspace(pose[0], pose[1])) for p in self.planners]
         for planner, occ in zip(self.planners, inside):
             if not occ:
                 yield planner, tuple(pose)
@@ -335,17 +339,11 @@ class ClosedLoop:
         """Distance (cm) from the pose's centre to the nearest obstacle or border (world grid)."""
         if pose is None:
             return math.inf
-        cm = self.planners[-1].costmap
-        iy, ix = cm.cell_of(pose[0], pose[1])
-        h, w = cm.shape
-        if not (0 <= iy < h and 0 <= ix < w):
-            return 0.0
-        return float(cm.distance_cm[iy, ix])
+        return self.planners[-1].clearance_cm(pose[0], pose[1])
 
     def _guard_tripped(self) -> float | None:
         """The measured clearance if the clearance guard trips (see LoopConfig.guard_cm)."""
-        p = self.planners[-1].params
-        limit = p["robot_radius_cm"] + p["cell_cm"] + self.cfg.guard_cm
+        limit = self.planners[-1].touch_cm + self.cfg.guard_cm
         d = self._clearance(self.s.last_pose)
         if d < limit and d < self.s.plan_clearance_cm - self.cfg.guard_drop_cm:
             return d
@@ -374,7 +372,7 @@ class ClosedLoop:
         keep = d <= reach_cm
         px, py = px[keep], py[keep]
         for planner in self.planners:
-            occ = planner.costmap.occupied_at(px, py)
+            occ = planner.in_cspace(px, py)
             if not occ[0]:
                 return tuple(pose)
             free = np.flatnonzero(~occ)
@@ -432,6 +430,7 @@ class ClosedLoop:
                 rec["pos_err_cm"] = self.s.last_err_cm
                 rec["heading_err_deg"] = (meas[2] - exp[2] + 180.0) % 360.0 - 180.0
             self.log.write("cycle", t, **rec)
+            self._check_progress(t)
             if self.cfg.replan_every and self.s.cycles_since_plan >= self.cfg.replan_every:
                 self._new_plan(frame.t_s, "every_n_cycles", running=True)
         elif ev.kind == "STEP_DONE":
@@ -444,6 +443,21 @@ class ClosedLoop:
             self._new_plan(frame.t_s, "plan_ended", settle_from=t)
         elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
             raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
+
+    def _check_progress(self, t: float) -> None:
+        """Fail when the cost-to-go at the measured pose has not improved for a window of cycles."""
+        s, cfg = self.s, self.cfg
+        pose = s.est.pose if s.est is not None and s.est.ok else None
+        c = self.planners[-1].cost_to_go_at(pose[0], pose[1]) if pose else math.inf
+        if c < s.best_ctg_cm - cfg.progress_min_cm:
+            s.best_ctg_cm, s.cycles_without_progress = c, 0
+            return
+        s.cycles_without_progress += 1
+        if s.cycles_without_progress >= cfg.progress_window_cycles:
+            raise LoopFailure(
+                f"no progress: the cost-to-go to the goal has not fallen below "
+                f"{s.best_ctg_cm:.1f} cm (by {cfg.progress_min_cm:g} cm) in the last "
+                f"{s.cycles_without_progress} gait cycles")
 
     # ---- firmware resets ------------------------------------------------------------------------
     def _check_boot(self, ev) -> None:
@@ -545,6 +559,8 @@ class ClosedLoop:
             "final_error_cm": (math.hypot(s.last_pose[0] - gx, s.last_pose[1] - gy)
                                if s.last_pose else None),
             "path_length_planned_cm": self.plans[0]["length_cm"] if self.plans else None,
+            # the first plan's own prediction of the time to the goal (its gaits' periods)
+            "predicted_time_s": self.plans[0].get("expected_time_s") if self.plans else None,
             "path_length_measured_cm": length(meas[::10]) if len(meas) else 0.0,
             "config": asdict(self.cfg),
         }

@@ -14,6 +14,7 @@ from terresoro.plan.planner import Planner, PlanningError
 from terresoro.plan.world import WorldError, load_world
 
 from .closed_loop import ClosedLoop, LoopConfig
+from .uncertain import UncertaintyLoop
 from .progress import Progress
 from .runlog import RunLog
 
@@ -42,8 +43,8 @@ class Options:
     fps: float = 30.0
     camera_scale: float = 1.0
     primitives: list | None = None
-    replan_threshold_cm: float = 3.0
-    replan_every: int = 10
+    replan_threshold_cm: float | None = None   # None: the loop's default (classic 3, uncertainty inf)
+    replan_every: int | None = None            # None: the loop's default (classic 10, uncertainty 0)
     search: str | None = None
     lost_timeout_s: float = 20.0
     max_duration_s: float = 1800.0
@@ -58,6 +59,12 @@ class Options:
     avr: bool = False                   # sim: the emulated uno image instead of the native program
     elf: str | None = None              # sim --avr: the image (default .pio/build/uno/firmware.elf)
     max_resets: int = 3                 # firmware resets the loop survives
+    loop: str = "classic"               # "classic" (graded margins, guard, stop to replan) or
+                                        # "uncertainty" (loop/uncertain.py)
+    epsilon: float | None = None        # uncertainty: collision probability per cycle (None: the world's)
+    learn: bool = True                  # uncertainty: learn the gaits while walking
+    learn_out: str | None = None        # uncertainty: write the learned library here
+    primitives_model: object = None     # sim: a primitives.EdgeModel as the truth (tests)
 
 
 def run(opts: Options) -> dict:
@@ -84,11 +91,27 @@ def run(opts: Options) -> dict:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed!r}") from None
         if opts.speed < 1:
             raise SessionError(f"--speed must be an integer >= 1 or 'auto', got {opts.speed}")
+    if opts.loop not in LOOPS:
+        raise SessionError(f"--loop must be one of {', '.join(LOOPS)}, got {opts.loop!r}")
+    if opts.learn_out is not None:
+        if opts.loop != "uncertainty":
+            raise SessionError("--learn-out needs --loop uncertainty (the classic loop does not learn)")
+        if Path(opts.learn_out).resolve() == Path(lib_path).resolve():
+            raise SessionError(f"--learn-out {opts.learn_out}: that is the gait library the run"
+                               " plans with; write the learned one to another file")
+    uncertain = opts.loop == "uncertainty"
+    threshold = opts.replan_threshold_cm if opts.replan_threshold_cm is not None else (
+        math.inf if uncertain else 3.0)
+    every = opts.replan_every if opts.replan_every is not None else (0 if uncertain else 10)
     try:
-        planner = make_planners(world, library, opts.margin_cm)
+        if uncertain:
+            extra = {} if opts.epsilon is None else {"epsilon": opts.epsilon}
+            planner = Planner(world, library, collision_check="chance", objective="time", **extra)
+        else:
+            planner = make_planners(world, library, opts.margin_cm)
     except PlanningError as exc:
         raise SessionError(str(exc)) from None
-    config = LoopConfig(replan_threshold_cm=opts.replan_threshold_cm, replan_every=opts.replan_every,
+    config = LoopConfig(replan_threshold_cm=threshold, replan_every=every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
     rig = _make_rig(opts, world, library, robot)
@@ -103,12 +126,22 @@ def run(opts: Options) -> dict:
         if opts.video and opts.out:
             from .video import VideoWriter
             video = VideoWriter(Path(opts.out) / "video.mp4", rig.fps)
-        loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
-                          planner=planner, on_frame=video.write if video else None)
+        if uncertain:
+            config.guard_cm = -math.inf            # the chance check subsumes the guard
+            loop = UncertaintyLoop(rig, world, library, robot, config=config, log=log,
+                                   progress=progress, planner=planner, learn=opts.learn,
+                                   on_frame=video.write if video else None)
+        else:
+            loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
+                              planner=planner, on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{'sim seed ' + str(opts.seed) + ', firmware x' + str(rig.speed) if opts.sim else 'port ' + str(opts.port)}")
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
+        summary["loop"] = opts.loop
+        if uncertain and opts.learn_out:
+            loop.estimator.library().save(opts.learn_out)
+            summary["learn_out"] = str(opts.learn_out)
         summary["plans_detail"] = loop.plans
         log.write_summary({k: v for k, v in summary.items() if k != "plans_detail"})
     finally:
@@ -123,6 +156,7 @@ def run(opts: Options) -> dict:
 
 
 MARGIN_STEP_CM = 0.5
+LOOPS = ("classic", "uncertainty")
 
 
 def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP_CM) -> list:
@@ -161,7 +195,8 @@ def _make_rig(opts: Options, world, library, robot):
         if opts.out:
             Path(opts.out).mkdir(parents=True, exist_ok=True)
         return SimRig(world, library, robot, seed=opts.seed, speed=opts.speed, fps=opts.fps,
-                      camera_scale=opts.camera_scale, primitives=opts.primitives,
+                      camera_scale=opts.camera_scale,
+                      primitives=opts.primitives_model if opts.primitives_model is not None else opts.primitives,
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,
                       firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf)
     from .hardware import HardwareRig

@@ -1,0 +1,304 @@
+"""The closed loop under uncertainty (``--loop uncertainty``): plans that know their spread,
+replans on evidence without stopping, and gaits learned while walking.
+
+Differences from the classic loop (closed_loop.ClosedLoop, kept as ``--loop classic``):
+
+- One planner with the chance-constrained collision check (``collision_check: chance``) and the
+  expected-time objective; no graded margins, no clearance guard, no projected starts.
+- Tracking: at each CYCLE_DONE the measured pose is compared with the plan's predicted
+  distribution for that cycle (mean and first-order covariance from the gaits' covariances,
+  grown over the whole plan, plus the localizer's spread): Mahalanobis distance squared.
+- Replan on evidence: when that distance exceeds ``mahalanobis_d2`` (chi-square, 3 degrees of
+  freedom) or when the rest of the plan, re-evaluated from the measured pose, breaks the chance
+  constraint (a cycle's collision probability above epsilon, and above what the plan itself
+  predicted there). The fixed triggers (error over a threshold at a gait switch, every N
+  cycles) remain as options, off by default.
+- Replan without stopping: the new plan starts from the predicted pose at the end of the cycle
+  that is running (measured pose (+) that cycle's learned motion, its spread added) and is sent
+  with replace mode ``after_cycle``: the firmware switches at that cycle's end.
+- Learning: each completed cycle's measured twist (between the measured poses at its two
+  ends) updates that gait's estimate (plan.gait_estimate, NIW with forgetting); replans use the
+  learned library. The log's ``cycle`` records carry the estimate; session writes it with
+  ``--learn-out``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from terresoro import se2
+from terresoro.plan.gait_estimate import GaitEstimator
+from terresoro.plan.planner import Planner, PlanningError
+from terresoro.plan.spread import compose_cov, propagate, to_rad_cov
+
+from .closed_loop import ClosedLoop, LoopFailure
+
+CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every ~1000 cycles
+
+
+class UncertaintyLoop(ClosedLoop):
+    """``ClosedLoop`` with evidence-driven, non-stopping replans and online gait learning."""
+
+    def __init__(self, rig, world, library, robot, *, planner: Planner, learn: bool = True,
+                 mahalanobis_d2: float = CHI2_3_999, **kw):
+        super().__init__(rig, world, library, robot, planner=planner, **kw)
+        self.cfg = replace(self.cfg, guard_cm=-math.inf)     # the chance check subsumes the guard
+        if not planner.chance:
+            raise ValueError("the uncertainty loop needs a planner with collision_check 'chance'")
+        self.base_planner = planner
+        self.estimator = GaitEstimator(library)
+        self.learn = learn
+        self.mahalanobis_d2 = float(mahalanobis_d2)
+        self.plans_by_id: dict[int, dict] = {}      # plan_id -> {"plan", "track_cov"}
+        self.pending_id: int | None = None          # a plan sent after_cycle, not running yet
+        self.cycle_start: dict | None = None        # measured pose where the running cycle began
+        self.evidence: dict = {}
+
+    # ---- planning -------------------------------------------------------------------------
+    def _current_planner(self) -> Planner:
+        if not self.learn or not any(p.n for p in self.estimator.post.values()):
+            return self.base_planner
+        return self.base_planner.with_library(self.estimator.library())
+
+    def _new_plan(self, t_s: float, reason: str, running: bool = False, settle_from=None) -> None:
+        """Plan from the measured pose of a robot standing still (start, plan end, reacquired,
+        firmware reset); ``running`` replans go through _replan_ahead instead."""
+        if running:
+            self._replan_ahead(t_s, reason)
+            return
+        if settle_from is not None:
+            self._settle(settle_from)
+            t_s = self.s.est.t_s
+        if self._at_goal(t_s):
+            return
+        pose = self.s.last_pose
+        cov = self.planner.start_cov()
+        self._send(t_s, reason, tuple(pose), cov, mode="now", predicted_from=None)
+
+    def _replan_ahead(self, t_s: float, reason: str) -> None:
+        """Plan from the predicted pose at the end of the running cycle; switch there."""
+        s = self.s
+        if self.pending_id is not None or s.est is None or not s.est.ok:
+            return
+        nxt = self._next_cycle()
+        if nxt is None:
+            return            # the plan's last cycle runs: plan_ended replans from rest
+        planner = self._current_planner()
+        g = planner.library[nxt]
+        meas = np.array([s.est.pose[0], s.est.pose[1], math.radians(s.est.pose[2])])
+        q = np.zeros((3, 3)) if g.covariance is None else to_rad_cov(g.covariance)
+        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(g.motion), q)
+        start = (float(pred[0]), float(pred[1]), math.degrees(float(pred[2])))
+        self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
+                   planner=planner)
+
+    def _send(self, t_s, reason, start, cov, mode, predicted_from, planner=None) -> None:
+        s = self.s
+        if s.plan is not None:
+            s.replans += 1
+            s.replan_reasons[reason] = s.replan_reasons.get(reason, 0) + 1
+            self.plans[-1]["abandoned_at_cycle"] = s.cycles_since_plan
+            self.plans[-1]["end_reason"] = reason
+        planner = planner or self._current_planner()
+        t0 = time.perf_counter()
+        try:
+            plan = planner.plan(start=start, search=self.cfg.search, start_cov=cov)
+        except PlanningError as exc:
+            if mode != "now":
+                # Planning from a predicted pose failed (it may lie closer to an obstacle than
+                # the robot will be): keep walking the running plan; the next cycle decides.
+                self.log.write("plan_fallback", t_s, error=str(exc), start=list(start))
+                s.replans -= 1
+                s.replan_reasons[reason] -= 1
+                return
+            raise PlanningError(f"from the measured pose ({start[0]:.1f}, {start[1]:.1f}) cm, "
+                                f"{start[2]:.0f} deg ({reason}): {exc}") from None
+        plan_s = time.perf_counter() - t0
+        if not plan.steps:
+            if mode == "now":
+                raise LoopFailure(f"the planner returned an empty plan from ({start[0]:.1f},"
+                                  f" {start[1]:.1f}) cm outside the goal radius")
+            return            # the running cycle ends inside the goal radius
+        if hasattr(self.rig, "catch_up"):
+            self.rig.catch_up()
+        cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(plan.steps)
+        if mode != "now":
+            cap -= 1          # the running step stays in the firmware's queue
+        if len(plan.steps) > cap:
+            self.log.write("plan_truncated", t_s, steps=len(plan.steps), sent=cap)
+            plan = plan.head(cap)
+        steps = [(st.gait, st.cycles) for st in plan.steps]
+        plan_id = self.rig.link.send_plan(steps, mode=mode)
+        # The tracking spread grows over the whole plan (the chance check's holds after its
+        # horizon): a pose outside it is evidence that the model is wrong.
+        _, track_cov = propagate(
+            np.array([start[0], start[1], math.radians(start[2])]), cov,
+            [planner.library[g].motion for g, n in steps for _ in range(n)],
+            [to_rad_cov(planner.library[g].covariance) if planner.library[g].covariance is not None
+             else np.zeros((3, 3)) for g, n in steps for _ in range(n)])
+        self.plans_by_id[plan_id] = {"plan": plan, "track_cov": track_cov}
+        s.plan_no += 1
+        entry = {"plan_no": s.plan_no, "plan_id": plan_id, "reason": reason, "t": t_s,
+                 "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
+                 "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": False,
+                 "margin_cm": None, "mode": mode, "predicted_from": predicted_from,
+                 "expected_time_s": plan.expected_time_s,
+                 "path": plan.path_xy().tolist(),
+                 "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses],
+                 "pose_cov": np.round(plan.covariances, 5).tolist(),
+                 "collision_prob": np.round(plan.collision_prob, 6).tolist(),
+                 "learned_library": planner.library is not self.library}
+        self.plans.append(entry)
+        self.log.write("plan", t_s, **entry)
+        if mode == "now":
+            self._activate(plan_id, t_s)
+            self.cycle_start = {"pose": s.last_pose}
+        else:
+            self.pending_id = plan_id
+        label = f"replan #{s.replans} ({reason}, {mode})" if reason != "start" else "plan"
+        self.progress.say(f"t={t_s:.1f}s {label}: {' '.join(f'{g}x{n}' for g, n in steps)} "
+                          f"({plan.n_cycles} cycles, {plan.expected_time_s:.0f} s)")
+
+    def _activate(self, plan_id: int, t_s: float) -> None:
+        s = self.s
+        s.plan_id, s.plan, s.plan_t0 = plan_id, self.plans_by_id[plan_id]["plan"], t_s
+        s.cycles_since_plan = 0
+        s.step, s.gait = 0, s.plan.steps[0].gait
+        self.pending_id = None
+        for old in [k for k in self.plans_by_id if k != plan_id]:
+            del self.plans_by_id[old]
+
+    def _next_cycle(self) -> str | None:
+        """The gait of the plan's cycle after the last one completed (running now)."""
+        s = self.s
+        k = s.cycles_since_plan      # cycles of this plan done; poses[k] is the running one
+        if s.plan is None or k >= len(s.plan.poses):
+            return None
+        return s.plan.steps[s.plan.poses[k].step].gait
+
+    # ---- events ---------------------------------------------------------------------------
+    def _on_event(self, ev, frame) -> None:
+        t = self.rig.event_time_s(ev)
+        if ev.kind != "STATE_ENTERED":
+            self.log.write("event", t, kind=ev.kind, plan_id=ev.plan_id, step=ev.step_index,
+                           cycle=ev.cycle_index, reason=ev.reason, current=ev.plan_id == self.s.plan_id)
+        self._check_boot(ev)
+        if self.pending_id is not None and ev.plan_id == self.pending_id:
+            self._activate(self.pending_id, t)     # the firmware switched at the cycle's end
+        if ev.plan_id != self.s.plan_id or self.s.stopped_for_lost or self.s.reached:
+            return
+        s = self.s
+        if ev.kind == "STATE_ENTERED":
+            if ev.step_index < len(s.plan.steps):
+                s.step, s.gait = ev.step_index, s.plan.steps[ev.step_index].gait
+        elif ev.kind == "CYCLE_DONE":
+            self._on_cycle(ev, frame, t)
+        elif ev.kind == "STEP_DONE":
+            last = ev.step_index + 1 >= len(s.plan.steps)
+            self.log.write("gait_switch", t, step=ev.step_index, pos_err_cm=s.last_err_cm,
+                           measured=s.last_pose, last_step=last)
+            if not last and s.last_err_cm > self.cfg.replan_threshold_cm:
+                self._replan_ahead(frame.t_s, "threshold")
+        elif ev.kind == "PLAN_DONE":
+            self.cycle_start = None
+            self._new_plan(frame.t_s, "plan_ended", settle_from=t)
+        elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
+            raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
+
+    def _on_cycle(self, ev, frame, t) -> None:
+        s = self.s
+        s.cycles += 1
+        s.cycles_since_plan += 1
+        k = s.cycles_since_plan - 1
+        plan = s.plan
+        pp = plan.poses[k] if k < len(plan.poses) else None
+        gait = plan.steps[ev.step_index].gait if ev.step_index < len(plan.steps) else s.gait
+        meas = s.est.pose if s.est.ok else None
+        rec = {"cycle": s.cycles, "plan_no": s.plan_no, "step": ev.step_index,
+               "step_cycle": ev.cycle_index, "gait": gait,
+               "expected": [pp.x_cm, pp.y_cm, pp.theta_deg] if pp else None,
+               "measured": meas, "truth": list(frame.truth) if frame.truth else None}
+        trigger = None
+        if pp is not None and meas is not None:
+            e = np.array([meas[0] - pp.x_cm, meas[1] - pp.y_cm,
+                          math.radians((meas[2] - pp.theta_deg + 180.0) % 360.0 - 180.0)])
+            s.last_err_cm = math.hypot(e[0], e[1])
+            cov = self.plans_by_id[s.plan_id]["track_cov"][k] + self.planner.start_cov()
+            d2 = float(e @ np.linalg.solve(cov, e))
+            rec.update(pos_err_cm=s.last_err_cm, heading_err_deg=math.degrees(e[2]),
+                       mahalanobis_d2=d2, pred_cov=np.round(cov, 5).tolist())
+            if d2 > self.mahalanobis_d2:
+                trigger = "mahalanobis"
+            # the rest of the plan from the measured pose: the running cycle and after
+            rest = self._rest_steps(k + 1)
+            if rest:
+                planner = self._current_planner()
+                _, _, prob = planner.risk(meas, rest)
+                worst = float(prob.max())
+                planned = plan.collision_prob[k + 1:]
+                allowed = max(planner.params["epsilon"], float(planned.max()) if len(planned) else 0.0)
+                rec.update(collision_prob_rest=worst)
+                if trigger is None and worst > allowed * 1.0001:
+                    trigger = "collision_risk"
+        # learning: the twist of the cycle that just ended, from its two measured ends
+        if self.learn and meas is not None and self.cycle_start and self.cycle_start.get("pose"):
+            if self._pure_cycle(ev, plan):
+                a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
+                b = np.array([meas[0], meas[1], math.radians(meas[2])])
+                tw = se2.between(a, b)
+                ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])))
+                rec["learned"] = {**self.estimator.snapshot(gait), "accepted": ok,
+                                  "twist": [round(float(tw[0]), 4), round(float(tw[1]), 4),
+                                            round(math.degrees(float(tw[2])), 3)]}
+        self.cycle_start = {"pose": meas}
+        self.log.write("cycle", t, **rec)
+        self._check_progress(t)
+        if trigger is None and self.cfg.replan_every and s.cycles_since_plan >= self.cfg.replan_every:
+            trigger = "every_n_cycles"
+        if trigger is not None:
+            self._replan_ahead(frame.t_s, trigger)
+
+    def _rest_steps(self, k: int):
+        """[(gait, cycles)] of the plan from its k-th cycle (0-based) on."""
+        plan = self.s.plan
+        if k >= len(plan.poses):
+            return []
+        first = plan.poses[k]
+        out = [(plan.steps[first.step].gait, plan.steps[first.step].cycles - first.cycle + 1)]
+        out += [(st.gait, st.cycles) for st in plan.steps[first.step + 1:]]
+        return out
+
+    def _pure_cycle(self, ev, plan) -> bool:
+        """Whether the completed cycle was its gait's own cycle: its first transition came
+        from the gait's last state (not from rest or another gait's, unless they agree)."""
+        if ev.cycle_index > 0:
+            return True
+        g = self.library[plan.steps[ev.step_index].gait]
+        if ev.step_index > 0:
+            prev = self.library[plan.steps[ev.step_index - 1].gait]
+            return prev.states[-1] == g.states[-1]
+        return False       # the first cycle of a plan: the previous plan's gait or rest
+
+    def _check_frame(self, frame) -> bool:
+        est, s = self.s.est, self.s
+        if est.ok and s.lost_since is None and s.plan is not None:
+            if self._at_goal(frame.t_s):
+                return True
+            gx, gy = self.world.goal
+            self.progress.update(f"t={frame.t_s:6.1f}s  plan {s.plan_no} gait {s.gait:<3} "
+                                 f"step {s.step + 1}/{len(s.plan.steps)}  cycle {s.cycles:4d}  "
+                                 f"goal {math.hypot(est.pose[0] - gx, est.pose[1] - gy):5.1f} cm  "
+                                 f"err {s.last_err_cm:4.1f} cm  replans {s.replans}")
+            return False
+        if est.ok:
+            self.cycle_start = None       # lost in between: the next cycle has no clean start
+        return super()._check_frame(frame)
+
+    def _summary(self, t0: float, t1: float, wall_s: float) -> dict:
+        out = super()._summary(t0, t1, wall_s)
+        out["loop"] = "uncertainty"
+        out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
+        return out
