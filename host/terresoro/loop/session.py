@@ -13,6 +13,8 @@ from terresoro.localize.robot import RobotFileError, load_robot
 from terresoro.plan.planner import Planner, PlanningError
 from terresoro.plan.world import WorldError, load_world
 
+from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
+
 from .closed_loop import ClosedLoop, LoopConfig
 from .uncertain import UncertaintyLoop
 from .progress import Progress
@@ -65,6 +67,9 @@ class Options:
     learn: bool = True                  # uncertainty: learn the gaits while walking
     learn_out: str | None = None        # uncertainty: write the learned library here
     primitives_model: object = None     # sim: a primitives.EdgeModel as the truth (tests)
+    realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
+    frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
+    plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
 
 
 def run(opts: Options) -> dict:
@@ -84,6 +89,9 @@ def run(opts: Options) -> dict:
         raise SessionError("--avr and --firmware-reset are simulator options (give --sim)")
     if opts.avr and opts.firmware_resets_s:
         raise SessionError("--firmware-reset needs the native firmware: it cannot be combined with --avr")
+    if opts.speed not in (None, "auto") and opts.sim and not (opts.realtime or opts.avr):
+        raise SessionError("--speed is the free-running clock's: give it with --realtime "
+                           "(the default lockstep clock runs as fast as the CPU allows)")
     if opts.speed not in (None, "auto"):
         try:
             opts.speed = int(opts.speed)
@@ -135,7 +143,7 @@ def run(opts: Options) -> dict:
             loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
                               planner=planner, on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
-                     f"{'sim seed ' + str(opts.seed) + ', firmware x' + str(rig.speed) if opts.sim else 'port ' + str(opts.port)}")
+                     f"{_rig_words(opts, rig)}")
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
         summary["loop"] = opts.loop
@@ -153,6 +161,13 @@ def run(opts: Options) -> dict:
         from .report import write_report
         write_report(Path(opts.out) / "report.png", world, log.records, summary)
     return summary
+
+
+def _rig_words(opts, rig) -> str:
+    if not opts.sim:
+        return f"port {opts.port}"
+    clock = f"firmware x{rig.speed} (real time)" if rig.realtime else "lockstep clock"
+    return f"sim seed {opts.seed}, {clock}"
 
 
 MARGIN_STEP_CM = 0.5
@@ -190,7 +205,13 @@ def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP
 
 def _make_rig(opts: Options, world, library, robot):
     if opts.sim:
+        from terresoro.sim.clock import HostLatency
         from terresoro.sim.harness import SimRig
+        for option, v in (("--frame-latency-ms", opts.frame_latency_ms),
+                          ("--plan-latency-ms", opts.plan_latency_ms)):
+            if not (math.isfinite(v) and v >= 0):
+                raise SessionError(f"{option} must be a finite number of ms >= 0, got {v}")
+        latency = HostLatency(frame_ms=opts.frame_latency_ms, plan_ms=opts.plan_latency_ms)
         trace = Path(opts.out) / "trace.txt" if opts.out else None
         if opts.out:
             Path(opts.out).mkdir(parents=True, exist_ok=True)
@@ -198,6 +219,7 @@ def _make_rig(opts: Options, world, library, robot):
                       camera_scale=opts.camera_scale,
                       primitives=opts.primitives_model if opts.primitives_model is not None else opts.primitives,
                       faults=opts.faults, trace_path=trace, start_pose=opts.start,
-                      firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf)
+                      firmware_resets_s=opts.firmware_resets_s, avr=opts.avr, elf=opts.elf,
+                      realtime=opts.realtime, latency=latency)
     from .hardware import HardwareRig
     return HardwareRig(opts.port, opts.camera, library, world)

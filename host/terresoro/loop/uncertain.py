@@ -139,7 +139,7 @@ class UncertaintyLoop(ClosedLoop):
             [planner.library[g].motion for g, n in steps for _ in range(n)],
             [to_rad_cov(planner.library[g].covariance) if planner.library[g].covariance is not None
              else np.zeros((3, 3)) for g, n in steps for _ in range(n)])
-        self.plans_by_id[plan_id] = {"plan": plan, "track_cov": track_cov}
+        self.plans_by_id[plan_id] = {"plan": plan, "track_cov": track_cov, "planner": planner}
         s.plan_no += 1
         entry = {"plan_no": s.plan_no, "plan_id": plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
@@ -235,7 +235,7 @@ class UncertaintyLoop(ClosedLoop):
             # the rest of the plan from the measured pose: the running cycle and after
             rest = self._rest_steps(k + 1)
             if rest:
-                planner = self._current_planner()
+                planner = self.plans_by_id[s.plan_id]["planner"]
                 _, _, prob = planner.risk(meas, rest)
                 worst = float(prob.max())
                 planned = plan.collision_prob[k + 1:]
