@@ -7,7 +7,7 @@ Differences from the classic loop (closed_loop.ClosedLoop, kept as ``--loop clas
   expected-time objective; no graded margins, no clearance guard, no projected starts.
 - Tracking: at each CYCLE_DONE the measured pose is compared with the plan's predicted
   distribution for that cycle (mean and first-order covariance from the gaits' covariances,
-  grown over the whole plan, plus the localizer's spread): Mahalanobis distance squared.
+  the one the chance check used, plus the localizer's spread): Mahalanobis distance squared.
 - Replan on evidence: when that distance exceeds ``mahalanobis_d2`` (chi-square, 3 degrees of
   freedom) or when the rest of the plan, re-evaluated from the measured pose, breaks the chance
   constraint (a cycle's collision probability above epsilon, and above what the plan itself
@@ -32,11 +32,17 @@ import numpy as np
 from terresoro import se2
 from terresoro.plan.gait_estimate import GaitEstimator
 from terresoro.plan.planner import Planner, PlanningError
-from terresoro.plan.spread import compose_cov, propagate, to_rad_cov
+from terresoro.plan.spread import compose_cov, to_rad_cov
 
 from .closed_loop import ClosedLoop, LoopFailure
 
 CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every ~1000 cycles
+# A plan is made to pass obstacles at collision probability epsilon, and one standard deviation
+# of ordinary tracking noise moves the rest of it across that line about half the time: with
+# the trigger at epsilon itself, world1 seed 100 replanned 16 times for risk in its first 80 s
+# while every Mahalanobis distance stayed below 2.5. The trigger is therefore RISK_FACTOR x
+# epsilon (z 2.33 -> 1.64 sigma at epsilon 0.01: 0.7 sigma of slack).
+RISK_FACTOR = 5.0
 
 
 class UncertaintyLoop(ClosedLoop):
@@ -132,13 +138,11 @@ class UncertaintyLoop(ClosedLoop):
             plan = plan.head(cap)
         steps = [(st.gait, st.cycles) for st in plan.steps]
         plan_id = self.rig.link.send_plan(steps, mode=mode)
-        # The tracking spread grows over the whole plan (the chance check's holds after its
-        # horizon): a pose outside it is evidence that the model is wrong.
-        _, track_cov = propagate(
-            np.array([start[0], start[1], math.radians(start[2])]), cov,
-            [planner.library[g].motion for g, n in steps for _ in range(n)],
-            [to_rad_cov(planner.library[g].covariance) if planner.library[g].covariance is not None
-             else np.zeros((3, 3)) for g, n in steps for _ in range(n)])
+        # Tracking compares with the plan's own spread, the one its chance check used: it grows
+        # for spread_horizon_cycles and then holds, so a robot that keeps drifting is replanned
+        # from where it is (with the spread grown over the whole plan, world1 seed 100 drifted
+        # for 116 s without a replan and took 1.3x its predicted time).
+        track_cov = plan.covariances
         self.plans_by_id[plan_id] = {"plan": plan, "track_cov": track_cov, "planner": planner}
         s.plan_no += 1
         entry = {"plan_no": s.plan_no, "plan_id": plan_id, "reason": reason, "t": t_s,
@@ -233,13 +237,15 @@ class UncertaintyLoop(ClosedLoop):
             if d2 > self.mahalanobis_d2:
                 trigger = "mahalanobis"
             # the rest of the plan from the measured pose: the running cycle and after
-            rest = self._rest_steps(k + 1)
+            # the next two spread horizons: beyond them the loop will have looked again
+            rest = self._rest_steps(k + 1, 2 * self.planner.params["spread_horizon_cycles"])
             if rest:
                 planner = self.plans_by_id[s.plan_id]["planner"]
                 _, _, prob = planner.risk(meas, rest)
                 worst = float(prob.max())
-                planned = plan.collision_prob[k + 1:]
-                allowed = max(planner.params["epsilon"], float(planned.max()) if len(planned) else 0.0)
+                planned = plan.collision_prob[k + 1:k + 1 + sum(n for _, n in rest)]
+                allowed = RISK_FACTOR * max(planner.params["epsilon"],
+                                            float(planned.max()) if len(planned) else 0.0)
                 rec.update(collision_prob_rest=worst)
                 if trigger is None and worst > allowed * 1.0001:
                     trigger = "collision_risk"
@@ -261,15 +267,21 @@ class UncertaintyLoop(ClosedLoop):
         if trigger is not None:
             self._replan_ahead(frame.t_s, trigger)
 
-    def _rest_steps(self, k: int):
-        """[(gait, cycles)] of the plan from its k-th cycle (0-based) on."""
+    def _rest_steps(self, k: int, most: int):
+        """[(gait, cycles)] of the plan from its k-th cycle (0-based) on, at most ``most`` cycles."""
         plan = self.s.plan
         if k >= len(plan.poses):
             return []
         first = plan.poses[k]
         out = [(plan.steps[first.step].gait, plan.steps[first.step].cycles - first.cycle + 1)]
         out += [(st.gait, st.cycles) for st in plan.steps[first.step + 1:]]
-        return out
+        cut, left = [], most
+        for g, n in out:
+            if left <= 0:
+                break
+            cut.append((g, min(n, left)))
+            left -= n
+        return cut
 
     def _pure_cycle(self, ev, plan) -> bool:
         """Whether the completed cycle was its gait's own cycle: its first transition came

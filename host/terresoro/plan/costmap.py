@@ -69,13 +69,19 @@ class CostMap:
 
     def distance_at(self, x_cm, y_cm):
         """(clearance d in cm, unit gradient (..., 2)) at points; 0 and (0, 0) off the grid."""
+        if not hasattr(self, "_flat"):
+            # one padded flat table (d, gx, gy): off-grid points read the pad's zeros
+            h, w = self.shape
+            table = np.zeros((h * w + 1, 3))
+            table[:-1, 0] = self.distance_cm.ravel()
+            table[:-1, 1:] = self.gradient.reshape(-1, 2)
+            self._flat = table
         iy, ix = self.cell_of(x_cm, y_cm)
         h, w = self.shape
         inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        flat = np.where(inside, iy * w + ix, 0)
-        d = np.where(inside, self.distance_cm.ravel()[flat], 0.0)
-        g = self.gradient.reshape(-1, 2)[flat] * inside[..., None]
-        return d, g
+        flat = np.where(inside, iy * w + ix, h * w)
+        rows = self._flat[flat]
+        return rows[..., 0], rows[..., 1:]
 
     def centres(self):
         """World coordinates of the cell centres, as two [iy, ix] arrays."""

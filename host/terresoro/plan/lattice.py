@@ -187,7 +187,7 @@ def successors_chance(lattice: Lattice, pose, cov, grows: bool, clearance_at, z:
                                np.repeat(lattice.trans_cov.reshape(-1, 3, 3), n_s, axis=0)])
         sxy = _world_xy_cov(pose, cov, pts, body)
     else:
-        sxy = np.broadcast_to(cov[:2, :2], (len(pts), 2, 2))
+        sxy = cov[:2, :2]          # the same at every sample (broadcasts in directional_var)
     clear, grad = clearance_at(pose[0] + c * pts[:, 0] - s * pts[:, 1],
                                pose[1] + s * pts[:, 0] + c * pts[:, 1])
     var = directional_var(sxy, grad)

@@ -1,0 +1,70 @@
+"""The uncertainty loop (``--loop uncertainty``) end to end on the simulator, and the
+no-progress failure of both loops.
+
+Short tasks at 0.4 camera scale, like test_loop_sim.py; seeds fixed (the lockstep clock makes
+a seed fix the run).
+"""
+import json
+
+import numpy as np
+import pytest
+
+from terresoro import gaitlib
+from terresoro.loop import session
+from terresoro.primitives import N_EDGES, EdgeModel
+
+SCALE = 0.4
+
+
+def run(tmp_path, world="world1", **kw):
+    opts = session.Options(world=f"worlds/{world}.yaml", sim=True, seed=kw.pop("seed", 3),
+                           out=str(tmp_path / world), camera_scale=SCALE, progress=False,
+                           report=False, **kw)
+    return session.run(opts), tmp_path / world
+
+
+def records(out, kind):
+    return [r for r in map(json.loads, (out / "log.jsonl").read_text().splitlines())
+            if r["type"] == kind]
+
+
+def test_reaches_a_goal_learns_and_writes_the_library(tmp_path):
+    learned = tmp_path / "learned.json"
+    summary, out = run(tmp_path, "world1", goal=(30.0, 90.0), loop="uncertainty",
+                       learn_out=str(learned))
+    assert summary["reached"], summary["failure"]
+    assert summary["collisions"] == 0
+    assert summary["loop"] == "uncertainty"
+    cycles = records(out, "cycle")
+    # the log carries the loop's numbers: Mahalanobis distance, the rest's collision risk,
+    # the predicted covariance, and the learned estimate
+    assert any("mahalanobis_d2" in c and "pred_cov" in c for c in cycles)
+    assert any("collision_prob_rest" in c for c in cycles)
+    assert any(c.get("learned", {}).get("cycles", 0) > 0 for c in cycles)
+    plans = records(out, "plan")
+    assert plans[0]["pose_cov"] and len(plans[0]["pose_cov"]) == plans[0]["n_cycles"]
+    # replans while walking replace the plan after the running cycle: no stop for them
+    stops = [e for e in records(out, "event") if e["kind"] == "STOPPED"]
+    assert all(p["mode"] == "after_cycle" for p in plans[1:] if p["reason"] not in
+               ("plan_ended", "reacquired", "firmware_reset"))
+    assert not [e for e in stops if e["reason"] not in ("REPLACED", "HOST")]
+    lib = gaitlib.load_library(learned)
+    base = gaitlib.load_library(session.SIM_LIBRARY)
+    assert lib.hash == base.hash and lib.names() == base.names()
+    assert lib != base      # something was learned
+
+
+def test_learn_out_over_the_input_library_is_refused(tmp_path):
+    with pytest.raises(session.SessionError, match="learn-out"):
+        run(tmp_path, loop="uncertainty", learn_out=str(session.SIM_LIBRARY))
+
+
+@pytest.mark.parametrize("loop", ["classic", "uncertainty"])
+def test_no_progress_fails_on_a_robot_that_cannot_move(tmp_path, loop):
+    # every transition of the truth model moves the robot by nothing
+    still = EdgeModel(np.zeros((N_EDGES, 3)), np.zeros((N_EDGES, 3, 3)), np.full(N_EDGES, 5),
+                      source="all-zero motion")
+    summary, out = run(tmp_path, "world1", loop=loop, primitives_model=still)
+    assert not summary["reached"]
+    assert summary["failure"].startswith("no progress: the cost-to-go"), summary["failure"]
+    assert 40 <= summary["gait_cycles"] <= 60

@@ -1,0 +1,90 @@
+"""The online gait estimate (NIW with forgetting) against the simulator's truth model.
+
+The judge is the simulator's own truth (sim.motion.TruthModel: per-transition draws from the
+measured primitives, chained by exact SE(2) composition): the estimator, seeded with the
+reference library (R turns 9.5 deg a cycle there, 2.6 on the simulated robot), must come to
+the truth's mean cycle within N cycles.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from terresoro import se2
+from terresoro.gaitlib import load_library
+from terresoro.plan.gait_estimate import GaitEstimator
+from terresoro.primitives import cycle_edges
+from terresoro.sim.motion import TruthModel
+
+REPO = Path(__file__).resolve().parents[2]
+REF = load_library()
+N_CYCLES = 60
+
+
+def measured_cycles(truth, states, n, rng, noise_cm=0.15, noise_deg=0.5):
+    """n cycles' twists as the loop measures them: truth draws chained, localizer noise on
+    both ends (the noise of one pose fix, independent per end)."""
+    out = []
+    for _ in range(n):
+        pose = np.zeros(3)
+        for a, b in zip(states, list(states[1:]) + [states[0]]):
+            pose = se2.compose(pose, truth.draw(a, b))
+        end = pose + rng.normal(0, [noise_cm, noise_cm, math.radians(noise_deg)])
+        start = rng.normal(0, [noise_cm, noise_cm, math.radians(noise_deg)])
+        tw = se2.between(start, end)
+        out.append((tw[0], tw[1], math.degrees(tw[2])))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("gait", ["R", "T1", "T3"])
+def test_estimate_converges_to_the_simulators_true_twist(gait):
+    truth = TruthModel(seed=11)
+    g = REF[gait]
+    true = truth.mean_cycle(g.states)                      # (dx_cm, dy_cm, dtheta_rad)
+    true = np.array([true[0], true[1], math.degrees(true[2])])
+    est = GaitEstimator(REF)
+    prior_err = np.abs(est.mean(gait) - true)
+    twists = measured_cycles(truth, g.states, N_CYCLES, np.random.default_rng(5))
+    for tw in twists:
+        est.update(gait, tw)
+    err = np.abs(est.mean(gait) - true)
+    # within 0.25 cm and 1.5 deg of the truth after N cycles (about 3 standard errors of a
+    # memory of 1 / (1 - 0.98) = 50 cycles)
+    assert err[0] < 0.25 and err[1] < 0.25 and err[2] < 1.5, (err, prior_err)
+    # the spread, too: the per-cycle std of what was measured, within 40 %
+    emp = np.std(twists[-40:], axis=0, ddof=1)
+    assert np.allclose(np.sqrt(np.diag(est.cov(gait))), emp, rtol=0.4)
+    if gait == "R":
+        assert prior_err[2] > 5.0      # the prior was far off: this is learning, not the prior
+
+
+def test_learned_library_keeps_the_gaits_and_the_hash(tmp_path):
+    est = GaitEstimator(REF)
+    truth = TruthModel(seed=2)
+    for tw in measured_cycles(truth, REF["R"].states, 30, np.random.default_rng(1)):
+        est.update("R", tw)
+    lib = est.library()
+    assert lib.hash == REF.hash and lib.names() == REF.names()
+    assert lib["R"].dtheta_deg < 6.0 and lib["T1"] == REF["T1"]
+    lib.save(tmp_path / "learned.json")
+    again = load_library(tmp_path / "learned.json")
+    assert again.hash == REF.hash and again["R"].dtheta_deg == pytest.approx(lib["R"].dtheta_deg)
+
+
+def test_forgetting_follows_a_change_of_substrate():
+    est = GaitEstimator(REF, forgetting=0.95)
+    rng = np.random.default_rng(3)
+    for _ in range(80):
+        est.update("T1", rng.normal([0.5, 0.0, 2.0], [0.2, 0.2, 1.4]))
+    for _ in range(80):
+        est.update("T1", rng.normal([0.9, -0.3, -0.5], [0.2, 0.2, 1.4]))
+    assert np.allclose(est.mean("T1"), [0.9, -0.3, -0.5], atol=[0.1, 0.1, 0.6])
+
+
+def test_a_glitch_is_gated_out():
+    est = GaitEstimator(REF)
+    before = est.mean("T2")
+    assert not est.update("T2", (25.0, -30.0, 90.0))
+    assert np.allclose(est.mean("T2"), before)
+    assert cycle_edges(REF["T2"].states)      # (the gait is a real cycle of the model)
