@@ -40,9 +40,13 @@ CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every
 # A plan is made to pass obstacles at collision probability epsilon, and one standard deviation
 # of ordinary tracking noise moves the rest of it across that line about half the time: with
 # the trigger at epsilon itself, world1 seed 100 replanned 16 times for risk in its first 80 s
-# while every Mahalanobis distance stayed below 2.5. The trigger is therefore RISK_FACTOR x
-# epsilon (z 2.33 -> 1.64 sigma at epsilon 0.01: 0.7 sigma of slack).
-RISK_FACTOR = 5.0
+# while every Mahalanobis distance stayed below 2.5 (and at 5 epsilon world2 seed 100 still
+# replanned 10 times). Two tiers therefore: the cycles a new plan can no longer change (the
+# running one, the one a replan made now waits for, and one more) must keep the plan's own
+# bound, epsilon; the later ones, which the loop will look at again with a smaller spread,
+# trigger at RISK_FACTOR x epsilon (z 2.33 -> 1.28 sigma at epsilon 0.01).
+IMMINENT_CYCLES = 3
+RISK_FACTOR = 10.0
 
 
 class UncertaintyLoop(ClosedLoop):
@@ -243,11 +247,11 @@ class UncertaintyLoop(ClosedLoop):
                 planner = self.plans_by_id[s.plan_id]["planner"]
                 _, _, prob = planner.risk(meas, rest)
                 worst = float(prob.max())
-                planned = plan.collision_prob[k + 1:k + 1 + sum(n for _, n in rest)]
-                allowed = RISK_FACTOR * max(planner.params["epsilon"],
-                                            float(planned.max()) if len(planned) else 0.0)
+                planned = plan.collision_prob[k + 1:k + 1 + len(prob)]
+                bound = np.maximum(planner.params["epsilon"], planned)   # what the plan promised
+                bound[IMMINENT_CYCLES:] *= RISK_FACTOR
                 rec.update(collision_prob_rest=worst)
-                if trigger is None and worst > allowed * 1.0001:
+                if trigger is None and np.any(prob > bound * 1.0001):
                     trigger = "collision_risk"
         # learning: the twist of the cycle that just ended, from its two measured ends
         if self.learn and meas is not None and self.cycle_start and self.cycle_start.get("pose"):

@@ -1,0 +1,130 @@
+"""The classic loop against the uncertainty loop on the simulator, over seeds, in one run.
+
+    .venv/bin/python bench/loop_uncertainty.py --seeds 20 --jobs 2 [--cases world1 mismatch_ref ...]
+        [--loops classic uncertainty]
+
+Cases (issue 13's acceptance):
+  world1, world2, world3   the paper's tasks, planning with gaits/sim.json (matched model)
+  world2_long              World 2 from its right end to its top-left
+  mismatch_exp2            world1, the simulator's truth from terresoro-exp2.csv (about three
+                           times noisier than NS), planning with gaits/sim.json
+  mismatch_ref             world1, planning with gaits/reference.json on the default robot
+For the mismatch cases the uncertainty loop runs each seed twice: once from the case's
+library, writing what it learned (--learn-out), then from that learned library ("2nd").
+
+Per case and loop: reached, runs with a collision, replans (mean), time to the goal against
+the first plan's own prediction (mean, reached runs), gait cycles. The lockstep simulator
+clock makes every run a function of its seed; the machine's load changes only the wall time.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "host"))
+
+from terresoro.loop import session  # noqa: E402
+
+CASES = {
+    "world1": dict(world="world1"),
+    "world2": dict(world="world2"),
+    "world3": dict(world="world3"),
+    "world2_long": dict(world="world2", start=(180.0, 25.0, 180.0), goal=(28.0, 95.0)),
+    "mismatch_exp2": dict(world="world1", primitives=[str(REPO / "data/primitives/terresoro-exp2.csv")]),
+    "mismatch_ref": dict(world="world1", gaits=str(REPO / "gaits/reference.json")),
+}
+MISMATCH = ("mismatch_exp2", "mismatch_ref")
+
+
+def one(job):
+    case, loop, seed, camera_scale, learn_from = job
+    c = dict(CASES[case])
+    world = c.pop("world")
+    with tempfile.TemporaryDirectory() as tmp:
+        learned = str(Path(tmp) / "learned.json")
+        extra = {}
+        if loop == "uncertainty" and case in MISMATCH and learn_from is None:
+            extra["learn_out"] = learned
+        if learn_from is not None:
+            c["gaits"] = learn_from
+        opts = session.Options(world=str(REPO / "worlds" / f"{world}.yaml"), sim=True, seed=seed,
+                               out=tmp, camera_scale=camera_scale, progress=False, report=False,
+                               loop=loop, **c, **extra)
+        try:
+            s = session.run(opts)
+        except session.SessionError as exc:
+            return dict(case=case, loop=loop, seed=seed, error=str(exc))
+        row = dict(case=case, loop=loop, seed=seed, reached=s["reached"], failure=s["failure"],
+                   collisions=s["collisions"], replans=s["replans"], cycles=s["gait_cycles"],
+                   duration_s=s["duration_s"], predicted_s=s.get("predicted_time_s"),
+                   second=learn_from is not None)
+        if "learn_out" in extra and Path(learned).is_file():
+            keep = Path(tempfile.gettempdir()) / f"terresoro-learned-{case}-{seed}.json"
+            keep.write_text(Path(learned).read_text())
+            row["learned"] = str(keep)
+        return row
+
+
+def summarise(rows):
+    keys = sorted({(r["case"], r["loop"], r.get("second", False)) for r in rows},
+                  key=lambda k: (list(CASES).index(k[0]), k[1], k[2]))
+    print(f"\n{'case':14} {'loop':12} {'runs':>4} {'reached':>7} {'coll':>4} {'replans':>7} "
+          f"{'t/pred':>6} {'t_s':>6} {'cycles':>6}")
+    for case, loop, second in keys:
+        rs = [r for r in rows if (r["case"], r["loop"], r.get("second", False)) == (case, loop, second)
+              and "error" not in r]
+        ok = [r for r in rs if r["reached"]]
+        nan = float("nan")
+        ratio = statistics.mean(r["duration_s"] / r["predicted_s"] for r in ok) if ok else nan
+        print(f"{case:14} {loop + (' 2nd' if second else ''):12} {len(rs):4d} {len(ok):4d}/{len(rs):<2d} "
+              f"{sum(1 for r in rs if r['collisions']):4d} {statistics.mean(r['replans'] for r in rs) if rs else nan:7.1f} "
+              f"{ratio:6.2f} {statistics.mean(r['duration_s'] for r in ok) if ok else nan:6.0f} "
+              f"{statistics.mean(r['cycles'] for r in ok) if ok else nan:6.0f}", flush=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=100)
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--loops", nargs="+", default=["classic", "uncertainty"], choices=session.LOOPS)
+    ap.add_argument("--camera-scale", type=float, default=0.4)
+    ap.add_argument("--jobs", type=int, default=2)
+    args = ap.parse_args()
+    jobs = [(c, lp, seed, args.camera_scale, None)
+            for seed in range(args.first_seed, args.first_seed + args.seeds)
+            for c in args.cases for lp in args.loops]
+    rows = []
+    print(f"{'case':14} {'loop':12} {'seed':>4} {'ok':>2} {'coll':>4} {'repl':>4} {'cyc':>4} "
+          f"{'t_s':>6} {'pred_s':>6}  failure", flush=True)
+
+    def show(r):
+        rows.append(r)
+        if "error" in r:
+            print(f"{r['case']:14} {r['loop']:12} {r['seed']:4d} error: {r['error']}", flush=True)
+            return
+        print(f"{r['case']:14} {r['loop'] + (' 2nd' if r['second'] else ''):12} {r['seed']:4d} "
+              f"{int(r['reached']):2d} {r['collisions']:4d} {r['replans']:4d} {r['cycles']:4d} "
+              f"{r['duration_s']:6.0f} {r['predicted_s'] or 0:6.0f}  {r['failure'] or ''}", flush=True)
+    try:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            seconds = []
+            for r in pool.map(one, jobs):
+                show(r)
+                if r.get("learned"):
+                    seconds.append((r["case"], "uncertainty", r["seed"], args.camera_scale, r["learned"]))
+            for r in pool.map(one, seconds):
+                show(r)
+    except KeyboardInterrupt:
+        print("interrupted: figures over the runs done so far", flush=True)
+    summarise(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
