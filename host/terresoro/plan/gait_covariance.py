@@ -8,8 +8,9 @@ the SE(2) composition of the chain, and its covariance follows to first order:
     p_{k+1} = p_k (+) e_k,   S_{k+1} = Jp S_k Jp^T + Je S_e Je^T,
 
 with Jp, Je the Jacobians of the composition at the mean (Jp = [[1, 0, -s ex - c ey],
-[0, 1, c ex - s ey], [0, 0, 1]], Je = the rotation by theta_k). The result is over
-(dx_cm, dy_cm, dtheta_deg), the gait library's units.
+[0, 1, c ex - s ey], [0, 0, 1]], Je = the rotation by theta_k): spread.compose_cov, the same
+step the planner chains along a plan. The result is over (dx_cm, dy_cm, dtheta_deg), the gait
+library's units.
 
 Used once to fill the covariances of gaits/reference.json (the authors measured the gaits'
 means, not their spread):
@@ -28,6 +29,8 @@ import numpy as np
 from terresoro.gaitlib import DEFAULT_LIBRARY
 from terresoro.primitives import EdgeModel, cycle_edges, learn, read_many
 
+from .spread import compose_cov
+
 REPO = Path(__file__).resolve().parents[3]
 DEFAULT_PRIMITIVES = REPO / "data" / "primitives" / "terresoro-ns.csv"
 _TO_DEG = np.diag([1.0, 1.0, 180.0 / math.pi])
@@ -37,14 +40,7 @@ def cycle_covariance(states, model: EdgeModel) -> tuple[np.ndarray, np.ndarray]:
     """(mean (dx_cm, dy_cm, dtheta_rad), covariance 3x3 over (dx_cm, dy_cm, dtheta_deg))."""
     pose, cov = np.zeros(3), np.zeros((3, 3))
     for e in cycle_edges(states):
-        mu, c, s = model.mean[e], math.cos(pose[2]), math.sin(pose[2])
-        jp = np.array([[1.0, 0.0, -s * mu[0] - c * mu[1]],
-                       [0.0, 1.0, c * mu[0] - s * mu[1]],
-                       [0.0, 0.0, 1.0]])
-        je = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        cov = jp @ cov @ jp.T + je @ model.cov[e] @ je.T
-        pose = np.array([pose[0] + c * mu[0] - s * mu[1], pose[1] + s * mu[0] + c * mu[1],
-                         pose[2] + mu[2]])
+        pose, cov = compose_cov(pose, cov, model.mean[e], model.cov[e])
     return pose, _TO_DEG @ cov @ _TO_DEG
 
 
