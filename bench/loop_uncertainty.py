@@ -22,7 +22,7 @@ import argparse
 import statistics
 import sys
 import tempfile
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -113,13 +113,16 @@ def main() -> int:
               f"{r['duration_s']:6.0f} {r['predicted_s'] or 0:6.0f}  {r['failure'] or ''}", flush=True)
     try:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            seconds = []
-            for r in pool.map(one, jobs):
-                show(r)
-                if r.get("learned"):
-                    seconds.append((r["case"], "uncertainty", r["seed"], args.camera_scale, r["learned"]))
-            for r in pool.map(one, seconds):
-                show(r)
+            # a second run starts as soon as the first run it learns from is done
+            running = {pool.submit(one, j) for j in jobs}
+            while running:
+                done, running = wait(running, return_when=FIRST_COMPLETED)
+                for f in done:
+                    r = f.result()
+                    show(r)
+                    if r.get("learned"):
+                        running.add(pool.submit(one, (r["case"], "uncertainty", r["seed"],
+                                                      args.camera_scale, r["learned"])))
     except KeyboardInterrupt:
         print("interrupted: figures over the runs done so far", flush=True)
     summarise(rows)

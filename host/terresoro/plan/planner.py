@@ -405,7 +405,7 @@ class Planner:
         switch_s = p["gait_switch_s"] if objective == "time" else 0.0
         horizon = p["spread_horizon_cycles"]
         hw = p["heuristic_weight"] * to_units
-        # Closed set and best g on a dense (y, x, theta) bin grid: vectorised look-ups.
+        # 1. Closed set and best g on a dense (y, x, theta) bin grid: vectorised look-ups.
         bxy, bth = p["closed_xy_cm"], math.radians(p["closed_theta_deg"])
         h_cm, w_cm = (n * self.costmap.cell_cm for n in self.costmap.shape)
         ox, oy = self.costmap.origin_cm
@@ -420,6 +420,7 @@ class Planner:
             bt = ((q[..., 2] % (2 * math.pi)) // bth).astype(np.intp) % nt
             return (by * nx + bx) * nt + bt
 
+        # 2. The root: the start with its spread.
         c0 = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
         if not math.isfinite(c0):
             c0 = 0.0                 # an escaping start: it is expanded first anyway
@@ -435,11 +436,13 @@ class Planner:
         heap = [(hw * c0, 0.0, 0)]
         expanded, explored = [], []
         while heap:
+            # 3. The open node of least f, unless its bin is closed.
             _, g, n = heapq.heappop(heap)
             if closed[bins[n]]:
                 continue
             closed[bins[n]] = True
             q = poses[n].copy()
+            # 4. Inside the goal radius: the chain of moves back to the root is the plan.
             if math.hypot(q[0] - goal[0], q[1] - goal[1]) <= radius:
                 chain = []
                 while parents[n] >= 0:
@@ -450,6 +453,7 @@ class Planner:
                 raise SearchExhausted(
                     f"complete search gave up after {len(expanded)} expansions"
                     f" (max_expansions) without reaching the goal")
+            # 5. Expand: every successor, checked (margin or chance), with its cost.
             grows = ages[n] < horizon
             end, ok, c = self._expand(q, covs[n], grows, ctg, root=not expanded)
             expanded.append(q)
@@ -460,6 +464,7 @@ class Planner:
             if switch_s and moves[n][1] >= 0:
                 # a switch into the successor's first gait (R, or a different T)
                 g2 = g2 + switch_s * ((k > 0) | (i != moves[n][1]))
+            # 6. Keep the successors that improve an open bin, the cheapest per bin, and push them.
             sel = np.flatnonzero(~closed[kb] & (g2 < best_g[kb]))
             if not len(sel):
                 continue
@@ -485,6 +490,7 @@ class Planner:
             f = g2[sel] + hw * c[ks, is_, ms]
             for item in zip(f.tolist(), g2[sel].tolist(), ids.tolist()):
                 heapq.heappush(heap, item)
+        # 7. Nothing left open: no sequence of gaits on this lattice reaches the goal.
         raise SearchExhausted(f"complete search exhausted the gait lattice ({len(expanded)}"
                               " expansions): no sequence of gaits reaches the goal")
 
