@@ -18,7 +18,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--goal", default=None, metavar="X,Y", help="goal in cm (default: the world's)")
     p.add_argument("--search", choices=("greedy", "complete"), default=None,
                    help="greedy (the paper's) or complete (A* over the lattice; default from the world)")
-    p.add_argument("--objective", choices=("cycles", "length"), default=None,
+    p.add_argument("--objective", choices=("cycles", "length", "time"), default=None,
                    help="what the complete search minimises (default from the world)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a planner parameter, e.g. --set max_translation_cycles=8")
