@@ -65,6 +65,7 @@ class UncertaintyLoop(ClosedLoop):
         self.plans_by_id: dict[int, dict] = {}      # plan_id -> {"plan", "track_cov"}
         self.pending_id: int | None = None          # a plan sent after_cycle, not running yet
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
+        self.prev_last_state: int | None = None     # the state the running cycle was entered from
         self.evidence: dict = {}
 
     # ---- planning -------------------------------------------------------------------------
@@ -164,6 +165,7 @@ class UncertaintyLoop(ClosedLoop):
         if mode == "now":
             self._activate(plan_id, t_s)
             self.cycle_start = {"pose": s.last_pose}
+            self.prev_last_state = 0       # from rest: the limbs released (state 0)
         else:
             self.pending_id = plan_id
         label = f"replan #{s.replans} ({reason}, {mode})" if reason != "start" else "plan"
@@ -212,6 +214,7 @@ class UncertaintyLoop(ClosedLoop):
                 self._replan_ahead(frame.t_s, "threshold")
         elif ev.kind == "PLAN_DONE":
             self.cycle_start = None
+            self.prev_last_state = None
             self._new_plan(frame.t_s, "plan_ended", settle_from=t)
         elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
             raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
@@ -255,7 +258,7 @@ class UncertaintyLoop(ClosedLoop):
                     trigger = "collision_risk"
         # learning: the twist of the cycle that just ended, from its two measured ends
         if self.learn and meas is not None and self.cycle_start and self.cycle_start.get("pose"):
-            if self._pure_cycle(ev, plan):
+            if self._pure_cycle(gait):
                 a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
                 b = np.array([meas[0], meas[1], math.radians(meas[2])])
                 tw = se2.between(a, b)
@@ -264,6 +267,7 @@ class UncertaintyLoop(ClosedLoop):
                                   "twist": [round(float(tw[0]), 4), round(float(tw[1]), 4),
                                             round(math.degrees(float(tw[2])), 3)]}
         self.cycle_start = {"pose": meas}
+        self.prev_last_state = self.library[gait].states[-1]
         self.log.write("cycle", t, **rec)
         self._check_progress(t)
         if trigger is None and self.cfg.replan_every and s.cycles_since_plan >= self.cfg.replan_every:
@@ -287,16 +291,11 @@ class UncertaintyLoop(ClosedLoop):
             left -= n
         return cut
 
-    def _pure_cycle(self, ev, plan) -> bool:
-        """Whether the completed cycle was its gait's own cycle: its first transition came
-        from the gait's last state (not from rest or another gait's, unless they agree)."""
-        if ev.cycle_index > 0:
-            return True
-        g = self.library[plan.steps[ev.step_index].gait]
-        if ev.step_index > 0:
-            prev = self.library[plan.steps[ev.step_index - 1].gait]
-            return prev.states[-1] == g.states[-1]
-        return False       # the first cycle of a plan: the previous plan's gait or rest
+    def _pure_cycle(self, gait: str) -> bool:
+        """Whether the completed cycle was its gait's own: its first transition came from the
+        gait's own last state (a switch from a gait that ends elsewhere, or a start from rest
+        in state 0, makes that transition another one, of another motion)."""
+        return self.prev_last_state is not None and self.prev_last_state == self.library[gait].states[-1]
 
     def _check_frame(self, frame) -> bool:
         est, s = self.s.est, self.s
@@ -311,6 +310,7 @@ class UncertaintyLoop(ClosedLoop):
             return False
         if est.ok:
             self.cycle_start = None       # lost in between: the next cycle has no clean start
+            self.prev_last_state = None
         return super()._check_frame(frame)
 
     def _summary(self, t0: float, t1: float, wall_s: float) -> dict:
