@@ -106,7 +106,8 @@ class UncertaintyLoop(ClosedLoop):
         self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
                    planner=planner)
 
-    def _send(self, t_s, reason, start, cov, mode, predicted_from, planner=None) -> None:
+    def _send(self, t_s, reason, start, cov, mode, predicted_from, planner=None,
+              from_rest: bool = True) -> None:
         s = self.s
         if s.plan is not None:
             s.replans += 1
@@ -119,11 +120,17 @@ class UncertaintyLoop(ClosedLoop):
             plan = planner.plan(start=start, search=self.cfg.search, start_cov=cov)
         except PlanningError as exc:
             if mode != "now":
-                # Planning from a predicted pose failed (it may lie closer to an obstacle than
-                # the robot will be): keep walking the running plan; the next cycle decides.
+                # Planning from the predicted pose failed (it may be closer to an obstacle than
+                # the robot will be): plan from the measured pose and switch at once (mode now:
+                # the limbs go straight to the new plan's state). Walking on with a plan found
+                # unsafe is what drove the robot into the wall in world1 seed 100, exp2 truth.
                 self.log.write("plan_fallback", t_s, error=str(exc), start=list(start))
                 s.replans -= 1
                 s.replan_reasons[reason] -= 1
+                if self.plans:
+                    self.plans[-1].pop("end_reason", None)
+                self._send(t_s, reason, tuple(s.est.pose), self.planner.start_cov(), mode="now",
+                           predicted_from=None, planner=planner, from_rest=False)
                 return
             raise PlanningError(f"from the measured pose ({start[0]:.1f}, {start[1]:.1f}) cm, "
                                 f"{start[2]:.0f} deg ({reason}): {exc}") from None
@@ -165,7 +172,8 @@ class UncertaintyLoop(ClosedLoop):
         if mode == "now":
             self._activate(plan_id, t_s)
             self.cycle_start = {"pose": s.last_pose}
-            self.prev_last_state = 0       # from rest: the limbs released (state 0)
+            # from rest the limbs are released (state 0); a switch mid-cycle is no clean start
+            self.prev_last_state = 0 if from_rest else None
         else:
             self.pending_id = plan_id
         label = f"replan #{s.replans} ({reason}, {mode})" if reason != "start" else "plan"

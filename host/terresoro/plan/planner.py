@@ -299,11 +299,19 @@ class Planner:
         Chance check: the c-space is the "body may touch" grid itself; a start whose own spread
         breaks the chance constraint is let out by successors that do not come closer."""
         xy = (np.array([x0]), np.array([y0]))
+        if self.chance:
+            # The body touches only closer than its radius; between that and radius + 1 cell
+            # (the cost-to-go's c-space) a start escapes like a thin-margin one.
+            if self.clearance_cm(x0, y0) < self.params["robot_radius_cm"]:
+                raise StartBlocked(
+                    f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
+                    f" (radius {self.params['robot_radius_cm']} cm) touches an obstacle or the border")
+            return bool(self.costmap.touching_at(*xy)[0])
         if self.costmap.touching_at(*xy)[0]:
             raise StartBlocked(
                 f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
                 f" (radius {self.params['robot_radius_cm']} cm) would touch an obstacle or the border")
-        return (not self.chance) and bool(self.costmap.occupied_at(*xy)[0])
+        return bool(self.costmap.occupied_at(*xy)[0])
 
     def _escape_ctg(self, ctg, x0, y0) -> float:
         """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
