@@ -286,6 +286,7 @@ class ClosedLoop:
             self.rig.host_delay("plan")   # the simulated robot walks on while the host plans
         if hasattr(self.rig, "catch_up"):
             self.rig.catch_up()    # planning took time: drop the frames that went stale
+        full_time_s = plan.expected_time_s      # the whole plan's, before any truncation
         cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(steps)
         if len(steps) > cap:
             # The firmware holds cap steps; the loop replans when they are done ("plan_ended"),
@@ -301,7 +302,7 @@ class ClosedLoop:
         entry = {"plan_no": self.s.plan_no, "plan_id": self.s.plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": used > 0,
-                 "expected_time_s": plan.expected_time_s,
+                 "expected_time_s": full_time_s,
                  "margin_cm": self._margin_of(plan),
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]}

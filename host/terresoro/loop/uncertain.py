@@ -142,6 +142,7 @@ class UncertaintyLoop(ClosedLoop):
             return            # the running cycle ends inside the goal radius
         if hasattr(self.rig, "catch_up"):
             self.rig.catch_up()
+        full_time_s = plan.expected_time_s      # the whole plan's, before any truncation
         cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(plan.steps)
         if mode != "now":
             cap -= 1          # the running step stays in the firmware's queue
@@ -161,7 +162,7 @@ class UncertaintyLoop(ClosedLoop):
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": False,
                  "margin_cm": None, "mode": mode, "predicted_from": predicted_from,
-                 "expected_time_s": plan.expected_time_s,
+                 "expected_time_s": full_time_s,
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses],
                  "pose_cov": np.round(plan.covariances, 5).tolist(),
