@@ -13,7 +13,7 @@ import yaml
 
 from terresoro import se2
 from terresoro.gaitlib import load_library
-from terresoro.plan import Planner, PlanningError, load_world
+from terresoro.plan import Planner, load_world
 from terresoro.plan.planner import SearchExhausted
 from terresoro.plan.spread import propagate, to_rad_cov
 
