@@ -171,14 +171,16 @@ def test_the_clock_stands_still_while_the_host_waits(lockstep_uno):
 
 
 def test_a_32_step_plan_is_acked_while_the_clock_stands(lockstep_uno):
-    """The firmware computes 6.6 ms on a full Plan before its Ack: the settling run waits for
+    """The firmware computes 12.4 ms on a full Plan before its Ack: the settling run waits for
     it (LOCKSTEP_IDLE_MS), so send_plan returns without an ADVANCE and without a resend."""
     fw = lockstep_uno
     with RobotLink.open(fw.port, first_seq=1, retries=0, timeout=RX_TIMEOUT_S) as link:
         t_before = fw.now()[0]
         link.send_plan([("T1", 1), ("R", 1)] * 16)
         t_after = fw.now()[0]
-        assert 6 < t_after - t_before < 50
+        # 24 ms of plan bytes on the wire, 12.4 ms to the Ack, the queuing pass, the events,
+        # then LOCKSTEP_IDLE_MS (20 ms) of idle line
+        assert 6 < t_after - t_before < 120
         assert link.plan_running
 
 

@@ -17,6 +17,9 @@ _COMMAND_MODULES: list[str] = [
     "localize",
     "plan",
     "loop",
+    "twin",
+    "world",
+    "sweep",
 ]
 
 
