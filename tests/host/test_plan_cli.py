@@ -3,6 +3,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from terresoro.cli import main
@@ -76,3 +77,37 @@ def test_plan_file_errors_name_the_field(tmp_path):
     bad.write_text(json.dumps(doc))
     with pytest.raises(PlanFileError, match="'gait_library.hash' must be a hex string"):
         load_plan(bad)
+
+
+def test_a_failed_search_is_drawn_where_it_stopped(tmp_path, capsys):
+    out, png = tmp_path / "plan.json", tmp_path / "plan.png"
+    rc = main(["plan", "--world", str(REPO / "worlds" / "deadend.yaml"), "--search", "greedy",
+               "--out", str(out), "--plot", str(png)])
+    assert rc == 1 and not out.exists()
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
+    assert f"wrote {png} (the failed search)" in capsys.readouterr().out
+
+
+def test_a_failed_search_says_where_it_stopped():
+    import re
+
+    from terresoro.plan import Planner, PlanningError, load_world
+    from terresoro.plan.plot import where_it_stopped
+    world, lib = load_world(REPO / "worlds" / "deadend.yaml"), load_library()
+    planner = Planner(world, lib)
+    with pytest.raises(PlanningError) as err:
+        planner.plan(search="greedy")
+    # the judge: the position the greedy search's own message names
+    x, y = (float(v) for v in re.search(r"stuck at \(([-\d.]+), ([-\d.]+)\)", str(err.value)).groups())
+    expanded, explored, at = where_it_stopped(planner, "greedy", world.goal)
+    assert at[:2] == pytest.approx((x, y), abs=0.06)
+    assert len(expanded) >= 1 and len(explored) > 0
+    # the complete search, cut short: shown at the expanded pose nearest the goal by cost-to-go
+    planner = Planner(world, lib, max_expansions=40)
+    with pytest.raises(PlanningError, match="max_expansions"):
+        planner.plan(search="complete")
+    expanded, _, at = where_it_stopped(planner, "complete", world.goal)
+    assert len(expanded) == 40
+    ctg = planner.cost_to_go(world.goal)
+    costs = [ctg[planner.costmap.cell_of(e[0], e[1])] for e in expanded]
+    assert at[:2] == pytest.approx(tuple(expanded[int(np.argmin(costs))][:2]))

@@ -5,6 +5,7 @@ Shared by the CLI, the tests and bench/loop_sim.py, so all three run the same co
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +26,13 @@ SIM_LIBRARY = REPO / "gaits" / "sim.json"
 # The loop's planning margin covers the tracking error it lets pass before replanning: the
 # default replan threshold (3 cm) plus the localizer's noise (about 0.5 cm at 0.4 camera scale).
 DEFAULT_MARGIN_CM = 3.5
+# Camera frames a second written to run.mcap in simulation (of simulated time); hardware runs
+# write every frame at full size (docs/visualization.md: sizes per minute). The loop itself
+# still sees every frame.
+SIM_CAMERA_HZ = 5.0
+# ... and at most this wide: a 1080p simulated frame is written at 960x540 (a rendered frame's
+# noise makes a full-HD JPEG about 200 kB; `make run` is about 7 simulated minutes).
+SIM_CAMERA_MAX_WIDTH = 960
 
 
 class SessionError(Exception):
@@ -71,6 +79,11 @@ class Options:
     realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
     frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
     plan_latency_ms: float = PLAN_LATENCY_MS     # sim lockstep: replan decision -> new plan sent
+    mcap: bool = True                   # write OUT/run.mcap (terresoro.record)
+    mcap_camera_hz: float | None = None  # camera frames/s in the MCAP and live view (None: default, 0: none)
+    live: bool = False                  # serve the run on a Foxglove WebSocket server (127.0.0.1)
+    live_port: int = 8765               # 0: any free port (said on the progress line)
+    live_hold_s: float = 0.0            # keep the live server up this long after the run
 
 
 def run(opts: Options) -> dict:
@@ -123,7 +136,13 @@ def run(opts: Options) -> dict:
     config = LoopConfig(replan_threshold_cm=threshold, replan_every=every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
-    rig = _make_rig(opts, world, library, robot)
+    recorder = _make_recorder(opts, world, planner)    # before the rig: a bad port moves nothing
+    try:
+        rig = _make_rig(opts, world, library, robot)
+    except BaseException:
+        if recorder is not None:
+            recorder.discard()        # no recording of a run that did not start
+        raise
     localizer = None
     if not opts.sim:
         from terresoro.localize.localizer import Localizer
@@ -131,6 +150,10 @@ def run(opts: Options) -> dict:
     log = RunLog(opts.out)
     progress = Progress(enabled=opts.progress)
     video = None
+    if recorder is not None:
+        log.listeners.append(recorder.on_record)
+        if recorder.sink.live_url:
+            progress.say(f"live view: {recorder.sink.live_url} (Foxglove: open connection, Foxglove WebSocket)")
     try:
         try:
             rig.start()
@@ -150,6 +173,7 @@ def run(opts: Options) -> dict:
                               on_frame=video.write if video else None)
         progress.say(f"plan-and-send: world {world.name}, gaits {library.name} ({lib_path}), "
                      f"{_rig_words(opts, rig)}")
+        loop.on_frame = _on_frame(video, recorder, log)     # the video and the recording
         summary = loop.run()
         summary["gaits_path"] = str(lib_path)
         summary["loop"] = opts.loop
@@ -157,16 +181,80 @@ def run(opts: Options) -> dict:
             loop.estimator.library().save(opts.learn_out)
             summary["learn_out"] = str(opts.learn_out)
         summary["plans_detail"] = loop.plans
+        # What `terresoro report RUN_DIR` needs to draw the run again from its folder alone.
+        summary["world_path"] = str(Path(opts.world).resolve())
+        summary["task"] = {"start": list(world.start), "goal": list(world.goal),
+                           "goal_radius_cm": world.goal_radius_cm}
+        if recorder is not None:
+            recorder.flush()
+            summary.update(mcap_camera_frames=recorder.camera_frames, mcap_camera_dropped=recorder.camera_dropped,
+                           mcap_cost_s=recorder.cost_s, mcap_encode_s=recorder.encode_s)
+            if recorder.camera_error:
+                summary["mcap_camera_error"] = recorder.camera_error
         log.write_summary({k: v for k, v in summary.items() if k != "plans_detail"})
+        if recorder is not None:
+            recorder.on_summary({k: v for k, v in summary.items() if k != "plans_detail"})
     finally:
         if video is not None:
             video.close()
         rig.close()
         log.close()
+        if recorder is not None:
+            if recorder.sink.live_url and opts.live_hold_s > 0:
+                progress.say(f"live view: holding {opts.live_hold_s:g} s")
+                time.sleep(opts.live_hold_s)
+            recorder.close()
     if opts.out and opts.report:
-        from .report import write_report
-        write_report(Path(opts.out) / "report.png", world, log.records, summary)
+        from .report import report_run_dir
+        report_run_dir(opts.out)       # from the folder, as `terresoro report` does
     return summary
+
+
+def _make_recorder(opts: Options, world, planners):
+    """The run's MCAP file and live server (terresoro.record), or None if neither is asked for."""
+    mcap_path = Path(opts.out) / "run.mcap" if opts.out and opts.mcap else None
+    if mcap_path is None and not opts.live:
+        return None
+    from terresoro.record import RunRecorder, Sink, SinkError
+    from .scene import run_scene
+    hz = opts.mcap_camera_hz
+    if hz is None:
+        hz = min(SIM_CAMERA_HZ, opts.fps) if opts.sim else None
+    elif hz < 0:
+        raise SessionError(f"--mcap-camera-hz must be >= 0, got {hz:g}")
+    if opts.live and not 0 <= opts.live_port <= 65535:
+        raise SessionError(f"--live-port must be 0..65535 (0: any free port), got {opts.live_port}")
+    if mcap_path is not None:
+        mcap_path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        sink = Sink(mcap_path, live_port=opts.live_port if opts.live else None)
+    except SinkError as exc:
+        raise SessionError(str(exc)) from None
+    # On the lockstep clock the loop waits for the JPEG thread (simulated time stands still);
+    # on hardware or --realtime a frame the thread cannot take is left out of the recording.
+    return RunRecorder(sink, run_scene(world, planners), camera_hz=hz,
+                       camera_max_width=SIM_CAMERA_MAX_WIDTH if opts.sim else None,
+                       camera_wait=opts.sim and not opts.realtime)
+
+
+def _on_frame(video, recorder, log):
+    """The loop's per-frame hook: the video and the recorder, each if there is one. A recorder
+    that fails is dropped with a record (as RunLog drops a failing listener): the run goes on."""
+    if video is None and recorder is None:
+        return None
+    rec = [recorder]
+
+    def on_frame(frame, est):
+        if video is not None:
+            video.write(frame, est)
+        if rec[0] is not None:
+            try:
+                rec[0].on_frame(frame.t_s, frame.image, est.image_points if est.ok else None)
+            except Exception as exc:
+                rec[0] = None
+                log.write("listener_failed", frame.t_s, listener="camera frames to the MCAP",
+                          error=f"{type(exc).__name__}: {exc}")
+    return on_frame
 
 
 def _rig_words(opts, rig) -> str:

@@ -362,6 +362,7 @@ class Planner:
         current = float(self._ctg_at(ctg, np.array([pose[0]]), np.array([pose[1]]))[0])
         if self._escape:
             current = math.inf       # any step into free c-space is progress
+        self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
             grows = age < horizon
             end, ok, c = self._expand(pose, cov, grows, ctg, root=not expanded)
@@ -443,6 +444,7 @@ class Planner:
         best_g[bins[0]] = 0.0
         heap = [(hw * c0, 0.0, 0)]
         expanded, explored = [], []
+        self.last_search = (expanded, explored)
         while heap:
             # 3. The open node of least f, unless its bin is closed.
             _, g, n = heapq.heappop(heap)
