@@ -143,6 +143,67 @@ MUTANTS = [
            "        root = np.broadcast_to(np.eye(3), v.shape) * np.sqrt(np.clip(w, 0.0, None)).mean(axis=-1)[..., None, None]",
            ("tests/host/test_primitives.py", "tests/host/test_plan_gait_covariance.py"),
            "motion noise drawn without the edges' correlations"),
+    # ---- planner: collision check, goal test, cost-to-go -----------------------------------------
+    Mutant("planner_checks_cycle_ends_only", "planner", "host/terresoro/plan/lattice.py",
+           "    n_rot = lattice.rot_samples.shape[0] * lattice.rot_samples.shape[1]\n"
+           "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)\n"
+           "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)",
+           "    n_rot = lattice.rot_samples.shape[0] * lattice.rot_samples.shape[1]\n"
+           "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2])[:, -1]\n"
+           "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4])[..., -1]",
+           ("tests/host/test_plan_search.py", "tests/host/test_props_planner.py"),
+           "the collision check skipped for the poses inside a cycle (only each cycle's end)"),
+    Mutant("chance_checks_cycle_ends_only", "planner", "host/terresoro/plan/lattice.py",
+           "    n_rot = lattice.rot_samples.shape[0] * n_s\n"
+           "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)\n"
+           "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)",
+           "    n_rot = lattice.rot_samples.shape[0] * n_s\n"
+           "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2])[:, -1]\n"
+           "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4])[..., -1]",
+           ("tests/host/test_plan_spread.py", "tests/host/test_plan_search.py"),
+           "the chance constraint checked at each cycle's end only"),
+    Mutant("planner_goal_radius_tripled", "planner", "host/terresoro/plan/planner.py",
+           "            if math.hypot(q[0] - goal[0], q[1] - goal[1]) <= radius:",
+           "            if math.hypot(q[0] - goal[0], q[1] - goal[1]) <= 3 * radius:",
+           ("tests/host/test_plan_search.py",), "the complete search's goal test with the wrong radius"),
+    Mutant("ctg_ignores_cost_weight", "planner", "host/terresoro/plan/costmap.py",
+           "        speed = 1.0 / (1.0 + costmap.cost_weight * costmap.cost)",
+           "        speed = np.ones_like(costmap.cost)",
+           ("tests/host/test_plan_search.py", "tests/host/test_plan_cli.py", "tests/host/test_props_planner.py"),
+           "the cost-to-go without the obstacle cost: paths hug obstacles"),
+    # ---- loop: goal check, replan decisions, lost robot -----------------------------------------
+    Mutant("goal_by_planned_pose", "loop", "host/terresoro/loop/closed_loop.py",
+           "        dist = math.hypot(est.pose[0] - gx, est.pose[1] - gy)\n        if dist > self.world.goal_radius_cm:",
+           "        end = self.s.plan.end if self.s.plan is not None else est.pose\n"
+           "        dist = math.hypot(end[0] - gx, end[1] - gy)\n        if dist > self.world.goal_radius_cm:",
+           ("tests/host/test_loop_close_calls.py", "tests/host/test_loop_sim.py"),
+           "the goal radius test on the planned instead of the measured pose"),
+    Mutant("threshold_replan_never", "loop", "host/terresoro/loop/closed_loop.py",
+           "            if not last and self.s.last_err_cm > self.cfg.replan_threshold_cm:",
+           "            if False and self.s.last_err_cm > self.cfg.replan_threshold_cm:",
+           ("tests/host/test_loop_sim.py",), "the error threshold never replans at a gait switch"),
+    Mutant("lost_robot_never_stopped", "loop", "host/terresoro/loop/closed_loop.py",
+           "        if lost_for >= cfg.lost_stop_s and not s.stopped_for_lost:",
+           "        if False and lost_for >= cfg.lost_stop_s and not s.stopped_for_lost:",
+           ("tests/host/test_loop_sim.py",), "a robot the camera lost keeps walking"),
+    Mutant("mahalanobis_replan_never", "loop", "host/terresoro/loop/uncertain.py",
+           "            if d2 > self.mahalanobis_d2:", "            if d2 > self.mahalanobis_d2 * 1e9:",
+           ("tests/host/test_loop_uncertain.py",), "the uncertainty loop never replans on evidence"),
+    # ---- gait synthesis: objective, constraints ----------------------------------------------------
+    Mutant("translation_reward_sign_flipped", "synthesis", "host/terresoro/gaits/speed.py",
+           "        rewards = [model.mean[:, :2] @ _unit(h) / TRANSITION_S for h in headings]",
+           "        rewards = [-(model.mean[:, :2] @ _unit(h)) / TRANSITION_S for h in headings]",
+           ("tests/host/test_gaits_speed.py::test_default_gaits_are_at_least_1_5x_the_reference_with_no_more_spread",),
+           "the translation reward's sign flipped: gaits that walk backwards"),
+    Mutant("spread_bound_dropped", "synthesis", "host/terresoro/gaits/speed.py",
+           "    if obj.max_spread is not None and spread > obj.max_spread * (1 + 1e-9):",
+           "    if False and obj.max_spread is not None and spread > obj.max_spread * (1 + 1e-9):",
+           ("tests/host/test_gaits_speed.py::test_default_gaits_are_at_least_1_5x_the_reference_with_no_more_spread",
+            "tests/host/test_gaits_speed.py::test_synthesizer_finds_the_best_cycle_of_up_to_6_states"),
+           "the variance (spread) term dropped from the verified constraints"),
+    Mutant("cycle_period_one_transition_short", "synthesis", "host/terresoro/gaits/speed.py",
+           "    period = n * TRANSITION_S\n", "    period = (n - 1) * TRANSITION_S\n",
+           ("tests/host/test_gaits_speed.py",), "a cycle's period one transition short: short cycles look fast"),
     # ---- SE(2) -------------------------------------------------------------------------------------
     Mutant("se2_compose_sign", "planner", "host/terresoro/se2.py",
            "    x = a[..., 0] + c * b[..., 0] - s * b[..., 1]", "    x = a[..., 0] + c * b[..., 0] + s * b[..., 1]",
