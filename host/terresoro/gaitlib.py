@@ -174,6 +174,9 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
                        provenance=str(doc.get("provenance", "")))
 
 
+PSD_ROUNDING_TOLERANCE = 1.5e-6   # [cm^2 or deg^2] what rounding each entry to 1e-6 can move an eigenvalue
+
+
 def _covariance(raw, where: str, path) -> np.ndarray:
     """A 3x3 covariance: finite, symmetric and positive semi-definite (no negative variance)."""
     try:
@@ -186,7 +189,11 @@ def _covariance(raw, where: str, path) -> np.ndarray:
     if not np.allclose(cov, cov.T, rtol=0.0, atol=1e-9 * scale):
         raise GaitLibraryError(f"{path}: field '{where}' must be symmetric")
     low = float(np.linalg.eigvalsh(cov).min())
-    if low < -1e-9 * scale:
+    # A covariance measured from few cycles can be singular, and written with 6 decimals
+    # (gaits characterize) its smallest eigenvalue may then come out a few 1e-7 below zero:
+    # tolerate what rounding to 1e-6 can do (3 entries of +-0.5e-6 per row), not a real
+    # negative variance.
+    if low < -(1e-9 * scale + PSD_ROUNDING_TOLERANCE):
         raise GaitLibraryError(f"{path}: field '{where}' is not positive semi-definite (smallest"
                                f" eigenvalue {low:.3g}; a variance cannot be negative)")
     return cov

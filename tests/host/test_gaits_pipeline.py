@@ -69,7 +69,7 @@ def test_bad_pipeline_inputs_are_one_clear_line_and_nothing_is_written(tmp_path,
     argv = ["gaits", "pipeline"] + [a.replace("{tmp}", str(tmp_path)) for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.startswith("terresoro gaits: ") and message.replace("{tmp}", str(tmp_path)) in err
+    assert err.startswith("terresoro gaits pipeline: ") and message.replace("{tmp}", str(tmp_path)) in err
     assert err.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == before
     assert (full / "keep.txt").read_text() == "mine\n"
