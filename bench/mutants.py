@@ -279,6 +279,8 @@ def main() -> int:
     ap.add_argument("--area", help="the mutants of one area only")
     ap.add_argument("--keep", help="keep each scratch copy under this folder")
     ap.add_argument("--timeout-s", type=float, default=TIMEOUT_S, help="per mutant's tests")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip the unmutated runs (when the suite is known to pass, e.g. just after make test)")
     args = ap.parse_args()
     todo = mutants()
     names = {m.name for m in todo}
@@ -311,8 +313,8 @@ def main() -> int:
     clean = base_dir / "_clean"
     if not clean.exists():
         scratch_copy(clean)
-    baseline = {}
-    for tests in dict.fromkeys(m.tests for m in todo):
+    baseline = {m.tests: "pass" for m in todo} if args.no_baseline else {}
+    for tests in ([] if args.no_baseline else dict.fromkeys(m.tests for m in todo)):
         t0 = time.monotonic()
         verdict, what = run_tests(tests, clean, native, args.timeout_s)
         baseline[tests] = verdict
