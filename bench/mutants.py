@@ -92,7 +92,8 @@ MUTANTS = [
            "                frame = encode_frame(encode_command(seq, body, msg))\n"
            "                with self._cond:\n                    self._pending = seq\n"
            "                self._write(frame)\n                self._last_tx",
-           ("tests/host/test_faults_link.py",), "a resend under a new seq: the firmware runs a plan twice"),
+           ("tests/host/test_link_firmware.py::test_a_lost_ack_is_resent_with_the_same_seq_and_runs_once",
+            "tests/host/test_faults_link.py"), "a resend under a new seq: the firmware runs a plan twice"),
     Mutant("library_hash_ignores_states", "link", "host/terresoro/gaitlib.py",
            'buf += name.encode("ascii") + b"\\x00" + bytes([len(states)]) + bytes(states)',
            'buf += name.encode("ascii") + b"\\x00"',
@@ -169,7 +170,7 @@ MUTANTS = [
     Mutant("ctg_ignores_cost_weight", "planner", "host/terresoro/plan/costmap.py",
            "        speed = 1.0 / (1.0 + costmap.cost_weight * costmap.cost)",
            "        speed = np.ones_like(costmap.cost)",
-           ("tests/host/test_plan_search.py", "tests/host/test_plan_cli.py", "tests/host/test_props_planner.py"),
+           ("tests/host/test_plan_cost_weight.py", "tests/host/test_plan_search.py"),
            "the cost-to-go without the obstacle cost: paths hug obstacles"),
     # ---- loop: goal check, replan decisions, lost robot -----------------------------------------
     Mutant("goal_by_planned_pose", "loop", "host/terresoro/loop/closed_loop.py",
