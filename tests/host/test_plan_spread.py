@@ -112,3 +112,35 @@ def test_plan_head_does_not_touch_the_plan():
     assert len(plan.poses) == plan.n_cycles
     assert head.expected_time_s == pytest.approx(
         sum(LIB[s.gait].period_s * s.cycles for s in head.steps))
+
+
+@pytest.mark.parametrize("age", [0, 4, 9, 10])
+def test_search_spread_is_propagate_with_the_horizon(age):
+    # The search tabulates each successor's spread per growth budget (horizon - the node's
+    # age); the judge is propagate (checked against Monte Carlo above) over the same cycles
+    # from the same node, growing for the budget only. Successors longer than the budget
+    # (R x 20 then T2 x 7 here) are where a spread grown over the whole successor would differ.
+    from terresoro.plan.lattice import child_spread
+    p = Planner(load_world(REPO / "worlds" / "open.yaml"), SIM, collision_check="chance")
+    horizon = p.params["spread_horizon_cycles"]
+    node = np.array([60.0, 50.0, math.radians(40.0)])
+    cov = np.diag([0.3, 0.2, math.radians(3.0) ** 2])
+    cov[0, 2] = cov[2, 0] = 0.004
+    lat = p.lattice
+    for k, i, m in [(0, 0, 3), (3, 1, 2), (20, 1, 6), (lat.n_r, 3, lat.n_t - 1)]:
+        got = child_spread(lat, node, cov, horizon - age, (np.array([k]), np.array([i]), np.array([m])))[0]
+        deltas = [lat.rot.motion] * k + [lat.trans[i].motion] * (m + 1)
+        qs = [to_rad_cov(lat.rot.covariance)] * k + [to_rad_cov(lat.trans[i].covariance)] * (m + 1)
+        _, want = propagate(node, cov, deltas, qs, horizon=max(horizon - age, 0))
+        assert np.allclose(got, want[-1], rtol=1e-9, atol=1e-12), (k, i, m)
+
+
+def test_chance_plans_keep_their_bound_at_every_cycle():
+    # Every cycle end of a plan is one of the search's collision samples, so the plan's own
+    # risk (propagate along its steps, Planner.risk) stays within epsilon wherever the start
+    # itself does, with the learned-robot library that turns slowly and drifts far.
+    for name in ("world1", "world2", "maze"):
+        p = Planner(load_world(REPO / "worlds" / f"{name}.yaml"), SIM, collision_check="chance",
+                    objective="time")
+        plan = p.plan()
+        assert plan.collision_prob.max() <= p.params["epsilon"] * (1 + 1e-6), name

@@ -67,21 +67,37 @@ class CostMap:
         flat = np.where(inside, iy * w + ix, 0)
         return ~inside | self.touching.ravel()[flat]
 
+    def flat_index(self, x_cm, y_cm):
+        """Row of each point in the padded flat tables (distance_flat, gradient_flat); points
+        off the grid read the pad (distance 0, no gradient)."""
+        h, w = self.shape
+        fx = np.floor((np.asarray(x_cm) - self.origin_cm[0]) / self.cell_cm)
+        fy = np.floor((np.asarray(y_cm) - self.origin_cm[1]) / self.cell_cm)
+        inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
+        return np.where(inside, fy * w + fx, h * w).astype(np.intp)
+
+    def _flat_tables(self):
+        self._dflat = np.append(self.distance_cm.ravel(), 0.0)
+        self._gflat = np.vstack([self.gradient.reshape(-1, 2), np.zeros((1, 2))])
+
+    @property
+    def distance_flat(self) -> np.ndarray:
+        """distance_cm as one flat array, one pad entry (0) at the end."""
+        if not hasattr(self, "_dflat"):
+            self._flat_tables()
+        return self._dflat
+
+    @property
+    def gradient_flat(self) -> np.ndarray:
+        """gradient as one (h w + 1, 2) array, one pad row (0, 0) at the end."""
+        if not hasattr(self, "_gflat"):
+            self._flat_tables()
+        return self._gflat
+
     def distance_at(self, x_cm, y_cm):
         """(clearance d in cm, unit gradient (..., 2)) at points; 0 and (0, 0) off the grid."""
-        if not hasattr(self, "_flat"):
-            # one padded flat table (d, gx, gy): off-grid points read the pad's zeros
-            h, w = self.shape
-            table = np.zeros((h * w + 1, 3))
-            table[:-1, 0] = self.distance_cm.ravel()
-            table[:-1, 1:] = self.gradient.reshape(-1, 2)
-            self._flat = table
-        iy, ix = self.cell_of(x_cm, y_cm)
-        h, w = self.shape
-        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        flat = np.where(inside, iy * w + ix, h * w)
-        rows = self._flat[flat]
-        return rows[..., 0], rows[..., 1:]
+        flat = self.flat_index(x_cm, y_cm)
+        return self.distance_flat[flat], self.gradient_flat[flat]
 
     def centres(self):
         """World coordinates of the cell centres, as two [iy, ix] arrays."""

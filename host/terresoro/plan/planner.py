@@ -22,7 +22,8 @@ from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
 from .costmap import CostMap, build_costmap, cost_to_go
-from .lattice import Lattice, LatticeError, build_lattice, successors, successors_chance
+from .lattice import (Lattice, LatticeError, build_lattice, child_spread, successors,
+                      successors_chance)
 from .spread import collision_probability, compose_cov, directional_var, propagate, to_rad_cov, z_of
 from .world import World, WorldError, check_planner_params
 
@@ -143,8 +144,9 @@ class Planner:
         self.costmap: CostMap = costmap or build_costmap(world, self.params)
         self.costmap_time_s = time.perf_counter() - t0
         try:
-            self.lattice: Lattice = build_lattice(library, self.params["max_translation_cycles"],
-                                                  sample_cm=0.5 * self.params["cell_cm"])
+            self.lattice: Lattice = build_lattice(
+                library, self.params["max_translation_cycles"], sample_cm=0.5 * self.params["cell_cm"],
+                spread_horizon=self.params["spread_horizon_cycles"] if self.chance else None)
         except LatticeError as exc:
             raise PlanningError(str(exc)) from None
         # the footprint may touch when the hub is closer than this (the grid's error included)
@@ -321,8 +323,9 @@ class Planner:
         window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         return float(window.min()) if window.size else math.inf
 
-    def _expand(self, pose, cov, grows, ctg, root: bool = False):
-        """Successor ends, which are free, their cost-to-go, and (chance) their end spread."""
+    def _expand(self, pose, cov, budget, ctg, root: bool = False):
+        """Successor ends, which are free, and their cost-to-go. ``budget``: cycles the spread
+        may still grow (chance check; the plan's spread_horizon_cycles less the node's age)."""
         if self.chance:
             clear, grad = self._clearance_at(np.array([pose[0]]), np.array([pose[1]]))
             own = math.sqrt(float(directional_var(cov[None, :2, :2], grad)[0]))
@@ -331,8 +334,8 @@ class Planner:
                 # the node itself breaks the constraint (a measured start, or a plan's escape
                 # from one): let it out by successors that come no closer than it is
                 floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
-            end, ok = successors_chance(self.lattice, pose, cov, grows, self._clearance_at,
-                                        self._z, floor)
+            end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
+                                        self.touch_cm, self._z, floor)
         else:
             # the root of an escaping start is checked against the "body may touch" grid
             test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
@@ -341,14 +344,11 @@ class Planner:
         ok &= np.isfinite(c)
         return end, ok, c
 
-    def _child_cov(self, pose, cov, grows, idx):
+    def _child_cov(self, pose, cov, budget, idx):
         """World-frame spread at the ends of the successors idx = (k, i, m) arrays."""
         if not self.chance:
             return np.broadcast_to(cov, (len(idx[0]), 3, 3))
-        if not grows:
-            return np.broadcast_to(cov, (len(idx[0]), 3, 3))
-        _, out = compose_cov(pose, cov, self.lattice.end[idx], self.lattice.end_cov[idx])
-        return out
+        return child_spread(self.lattice, pose, cov, budget, idx)
 
     @staticmethod
     def _explored_rows(end, ok):
@@ -364,8 +364,8 @@ class Planner:
             current = math.inf       # any step into free c-space is progress
         self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
-            grows = age < horizon
-            end, ok, c = self._expand(pose, cov, grows, ctg, root=not expanded)
+            budget = horizon - age
+            end, ok, c = self._expand(pose, cov, budget, ctg, root=not expanded)
             expanded.append(pose)
             explored.append(self._explored_rows(end, ok))
             if not ok.any():
@@ -380,7 +380,7 @@ class Planner:
                           f" {current:.1f} (greedy descent is trapped; try --search complete)"))
             current = float(c[best])
             chain.append(tuple(int(v) for v in best))
-            cov = self._child_cov(pose, cov, grows, tuple(np.array([v]) for v in best))[0]
+            cov = self._child_cov(pose, cov, budget, tuple(np.array([v]) for v in best))[0]
             age += int(self.lattice.cycles[best])
             pose = end[best]
         return chain, expanded, explored
@@ -464,8 +464,8 @@ class Planner:
                     f"complete search gave up after {len(expanded)} expansions"
                     f" (max_expansions) without reaching the goal")
             # 5. Expand: every successor, checked (margin or chance), with its cost.
-            grows = ages[n] < horizon
-            end, ok, c = self._expand(q, covs[n], grows, ctg, root=not expanded)
+            budget = horizon - int(ages[n])
+            end, ok, c = self._expand(q, covs[n], budget, ctg, root=not expanded)
             expanded.append(q)
             explored.append(self._explored_rows(end, ok))
             k, i, m = np.nonzero(ok)
@@ -492,7 +492,7 @@ class Planner:
             ids = np.arange(count, count + new)
             ks, is_, ms = k[sel], i[sel], m[sel]
             poses[ids] = end[ks, is_, ms]
-            covs[ids] = self._child_cov(q, covs[n], grows, (ks, is_, ms))
+            covs[ids] = self._child_cov(q, covs[n], budget, (ks, is_, ms))
             ages[ids] = ages[n] + lat.cycles[ks, is_, ms]
             bins[ids], parents[ids] = kb[sel], n
             moves[ids] = np.column_stack([ks, is_, ms])

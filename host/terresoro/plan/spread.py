@@ -65,18 +65,24 @@ def propagate(start, start_cov, deltas, delta_covs, horizon: int | None = None):
     ``horizon``: the spread grows for the first ``horizon`` motions only and then holds (the
     closed loop measures every cycle and replans before the rest matters; see docs/planner.md)."""
     pose, cov = np.asarray(start, dtype=float), np.asarray(start_cov, dtype=float)
-    poses, covs = [], []
-    for k, (d, q) in enumerate(zip(deltas, delta_covs)):
-        if horizon is not None and k >= horizon:
-            q, hold = np.zeros((3, 3)), cov
-        else:
-            hold = None
-        pose, cov = compose_cov(pose, cov, d, q)
-        if hold is not None:
-            cov = hold
-        poses.append(pose)
-        covs.append(cov)
-    return np.array(poses).reshape(-1, 3), np.array(covs).reshape(-1, 3, 3)
+    deltas = np.asarray(deltas, dtype=float).reshape(-1, 3)
+    n = len(deltas)
+    grow = n if horizon is None else max(0, min(int(horizon), n))
+    poses, covs = np.empty((n, 3)), np.empty((n, 3, 3))
+    for k in range(grow):
+        pose, cov = compose_cov(pose, cov, deltas[k], delta_covs[k])
+        poses[k], covs[k] = pose, cov
+    if grow < n:
+        # past the horizon only the mean moves: chain the rest in one go (the heading first,
+        # then each motion's world offset at the heading it starts from)
+        rest = deltas[grow:]
+        th = pose[2] + np.concatenate([[0.0], np.cumsum(rest[:, 2])])
+        c, s = np.cos(th[:-1]), np.sin(th[:-1])
+        poses[grow:, 0] = pose[0] + np.cumsum(c * rest[:, 0] - s * rest[:, 1])
+        poses[grow:, 1] = pose[1] + np.cumsum(s * rest[:, 0] + c * rest[:, 1])
+        poses[grow:, 2] = th[1:]
+        covs[grow:] = cov
+    return poses, covs
 
 
 def z_of(epsilon: float) -> float:
