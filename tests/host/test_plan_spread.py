@@ -14,7 +14,7 @@ import yaml
 from terresoro import se2
 from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world
-from terresoro.plan.planner import SearchExhausted
+from terresoro.plan.planner import GoalUnreachable, SearchExhausted
 from terresoro.plan.spread import propagate, to_rad_cov
 
 REPO = Path(__file__).resolve().parents[2]
@@ -92,8 +92,12 @@ def test_narrow_gap_refused_at_small_epsilon_accepted_at_large(tmp_path):
     # through it is likely to touch unless the spread is small against 1.3 cm.
     w = boxed_world(tmp_path, gap_cm=2 * (11.0 + 0.67 + 2.0))
     tight = Planner(w, LIB, collision_check="chance", objective="time", epsilon=1e-6)
-    with pytest.raises(SearchExhausted, match="exhausted"):
+    with pytest.raises(GoalUnreachable, match="chance constraint"):
         tight.plan()
+    # refused by the search itself too (without the cost-to-go's band of the start's spread:
+    # a start whose spread is no spread at all)
+    with pytest.raises(SearchExhausted, match="exhausted"):
+        tight.plan(start_cov=np.diag([0.0, 0.0, 1e-8]))
     loose = Planner(w, LIB, collision_check="chance", objective="time", epsilon=0.3)
     plan = loose.plan()
     xy = plan.path_xy()
@@ -144,3 +148,24 @@ def test_chance_plans_keep_their_bound_at_every_cycle():
                     objective="time")
         plan = p.plan()
         assert plan.collision_prob.max() <= p.params["epsilon"] * (1 + 1e-6), name
+
+
+def test_band_is_below_every_spread_a_plan_can_have():
+    # The cost-to-go of the chance search blocks the cells closer than the band (z times the
+    # least position sigma any plan from that start can have). Judge: propagate from random
+    # correlated start spreads along random gait sequences; the least directional sigma over
+    # every cycle is never below band / z.
+    p = Planner(load_world(REPO / "worlds" / "open.yaml"), SIM, collision_check="chance")
+    rng = np.random.default_rng(5)
+    names = [g.name for g in SIM.gaits]
+    for _ in range(40):
+        a = rng.normal(size=(3, 3)) * [[0.7], [0.7], [0.05]]
+        cov0 = a @ a.T + np.diag([0.01, 0.01, 1e-6])
+        band = p._band_cm(cov0)
+        steps = [(names[j], int(n)) for j, n in zip(rng.integers(0, len(names), 6), rng.integers(1, 8, 6))]
+        deltas = [SIM[g].motion for g, n in steps for _ in range(n)]
+        qs = [to_rad_cov(SIM[g].covariance) for g, n in steps for _ in range(n)]
+        _, covs = propagate(rng.normal(size=3), cov0, deltas, qs, horizon=10)
+        least_succ = np.linalg.eigvalsh(covs[:, :2, :2])[:, 0].min()
+        assert band <= p._z * math.sqrt(least_succ) + 1e-9
+        assert band > 0

@@ -180,9 +180,11 @@ def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weigh
                          shape=(h * w, h * w))
 
 
-def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
+def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm", blocked=None) -> np.ndarray:
     """Cost-weighted distance (cm) from every free cell to the goal; inf where unreachable or
     occupied. Raises ValueError when the goal is off the map or its cell is occupied.
+    ``blocked``: more cells [iy, ix] that count as occupied (the chance search's band no plan
+    can enter, Planner.cost_to_go).
 
     ``fmm`` (default): the eikonal equation |grad T| = 1 + cost_weight * C solved by fast
     marching (scikit-fmm, second order) from a circle of half a cell around the goal. Its error
@@ -194,10 +196,13 @@ def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
     h, w = costmap.shape
     if not (0 <= iy < h and 0 <= ix < w):
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm is off the map")
-    if costmap.occupied[iy, ix]:
+    occupied = costmap.occupied if blocked is None else costmap.occupied | blocked
+    if occupied[iy, ix]:
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in the c-space"
                          f" obstacle (closer than the inflation distance to an obstacle)")
     if method == "dijkstra":
+        if blocked is not None:
+            raise ValueError("the Dijkstra reference has no blocked cells")
         d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix)).reshape(h, w)
     elif method == "fmm":
         xs, ys = costmap.centres()
@@ -205,11 +210,11 @@ def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
         phi = np.hypot(xs - goal_xy[0], ys - goal_xy[1]) - r0
         phi[iy, ix] = min(phi[iy, ix], -1e-6)       # the goal's own cell is always inside
         speed = 1.0 / (1.0 + costmap.cost_weight * costmap.cost)
-        t = skfmm.travel_time(np.ma.MaskedArray(phi, costmap.occupied), speed,
+        t = skfmm.travel_time(np.ma.MaskedArray(phi, occupied), speed,
                               dx=costmap.cell_cm, order=2)
         d = np.ma.filled(t, np.inf).astype(float) + r0
         d[phi <= 0] = np.maximum(phi[phi <= 0] + r0, 0.0)
     else:
         raise ValueError(f"unknown cost-to-go method {method!r} (fmm or dijkstra)")
-    d[costmap.occupied | ~np.isfinite(d)] = np.inf
+    d[occupied | ~np.isfinite(d)] = np.inf
     return d

@@ -128,7 +128,7 @@ class Planner:
     cost-to-go is computed per goal and kept for the last few goals.
     """
 
-    CTG_CACHE = 4   # goals whose cost-to-go is kept
+    CTG_CACHE = 8   # (goal, band) cost-to-go grids kept
 
     def __init__(self, world: World, library: GaitLibrary, *, costmap: CostMap | None = None,
                  ctg_cache: dict | None = None, **overrides):
@@ -164,24 +164,51 @@ class Planner:
                        **{k: v for k, v in self.params.items() if self.world.planner.get(k) != v})
 
     # -- maps ---------------------------------------------------------------------------------
-    def cost_to_go(self, goal=None) -> np.ndarray:
-        """The cost-to-go grid [iy, ix] for a goal (cached per goal)."""
+    def cost_to_go(self, goal=None, band_cm: float = 0.0) -> np.ndarray:
+        """The cost-to-go grid [iy, ix] for a goal (cached per goal and band).
+
+        ``band_cm`` > 0 (the chance search): cells whose clearance (distance less the touch
+        distance) is below it are blocked as well: no plan can pass there (``_band_cm``)."""
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
-        if goal not in self._ctg:
+        key = (goal, float(band_cm))
+        if key not in self._ctg:
             t0 = time.perf_counter()
+            blocked = (self.costmap.distance_cm < self.touch_cm + band_cm) if band_cm > 0 else None
             try:
-                ctg = cost_to_go(self.costmap, goal)
+                ctg = cost_to_go(self.costmap, goal, blocked=blocked)
             except ValueError as exc:
                 raise GoalUnreachable(f"world {self.world.name}: {exc}") from None
-            self._ctg[goal] = (ctg, time.perf_counter() - t0)
-            while len(self._ctg) > self.CTG_CACHE:            # forget the oldest goal
+            self._ctg[key] = (ctg, time.perf_counter() - t0)
+            while len(self._ctg) > self.CTG_CACHE:            # forget the oldest
                 self._ctg.pop(next(iter(self._ctg)))
-        return self._ctg[goal][0]
+        return self._ctg[key][0]
 
     def cost_to_go_time_s(self, goal=None) -> float:
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
         self.cost_to_go(goal)
-        return self._ctg[goal][1]
+        return self._ctg[(goal, 0.0)][1]
+
+    def _band_cm(self, cov0) -> float:
+        """Clearance below which no node of a plan from a start with spread cov0 can be.
+
+        To first order every pose of the plan is x0 + u theta0 + (independent gait noise), so
+        along any unit direction n its position variance is at least that of n.x0 given
+        theta0: the smallest eigenvalue of the Schur complement S_xy - S_xt S_tt^-1 S_tx. A
+        sample closer than z times its square root breaks the chance constraint whatever the
+        plan (spread.py), so the cost-to-go may treat that band as occupied: without it, it
+        leads the search into passages the constraint then refuses (World 2's long route:
+        7300 expansions, and replans out of expansions). Rounded down to 0.05 cm so replans
+        share the cost-to-go; a starting node that is itself inside escapes (_start_escapes).
+        """
+        c = np.asarray(cov0, dtype=float)
+        sxy = c[:2, :2]
+        if c[2, 2] > 0:
+            sxy = sxy - np.outer(c[:2, 2], c[:2, 2]) / c[2, 2]
+        lam = float(np.linalg.eigvalsh(0.5 * (sxy + sxy.T))[0])
+        band = self._z * math.sqrt(max(lam, 0.0))
+        return math.floor(band / self.BAND_STEP_CM) * self.BAND_STEP_CM
+
+    BAND_STEP_CM = 0.05
 
     def cost_to_go_at(self, x_cm: float, y_cm: float, goal=None) -> float:
         """The cost-to-go (cm) at one point; inf in the c-space or where unreachable."""
@@ -253,13 +280,27 @@ class Planner:
         if objective not in ("cycles", "length", "time"):
             raise PlanningError(f"unknown objective {objective!r} (cycles, length or time)")
         cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
-        # 2. The goal: its cost-to-go (GoalUnreachable when the goal itself is blocked).
+        # 2. The goal: its cost-to-go (GoalUnreachable when the goal itself is blocked); the
+        #    chance search's without the band no plan can enter (unless the goal is in it).
         ctg = self.cost_to_go(goal)
+        self._band = self._band_cm(cov0) if self.chance else 0.0
+        if self._band > 0:
+            try:
+                ctg = self.cost_to_go(goal, self._band)
+            except GoalUnreachable:
+                self._band = 0.0
         # 3. The start: not in the obstacle; may it escape a thin margin?
         x0, y0 = start[0], start[1]
         self._escape = self._start_escapes(x0, y0)
         # 4. Connected: a finite cost-to-go at the start.
-        c0 = self._escape_ctg(ctg, x0, y0) if self._escape else self.cost_to_go_at(x0, y0, goal)
+        c0 = (self._escape_ctg(ctg, x0, y0) if self._escape
+              else float(self._ctg_at(ctg, np.array([x0]), np.array([y0]))[0]))
+        if not math.isfinite(c0) and self._band > 0 and math.isfinite(self.cost_to_go_at(x0, y0, goal)):
+            raise GoalUnreachable(
+                f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from the start"
+                f" ({x0:.1f}, {y0:.1f}) cm within the chance constraint: every corridor leaves the"
+                f" body less than {self._band:.2f} cm (z sigma of the start's spread, epsilon"
+                f" {self.params['epsilon']:g})")
         if not math.isfinite(c0):
             raise GoalUnreachable(f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from"
                                   f" the start ({x0:.1f}, {y0:.1f}) cm: no free corridor wide enough"
@@ -308,7 +349,7 @@ class Planner:
                 raise StartBlocked(
                     f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
                     f" (radius {self.params['robot_radius_cm']} cm) touches an obstacle or the border")
-            return bool(self.costmap.touching_at(*xy)[0])
+            return bool(self.clearance_cm(x0, y0) < self.touch_cm + self._band)
         if self.costmap.touching_at(*xy)[0]:
             raise StartBlocked(
                 f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
@@ -319,7 +360,7 @@ class Planner:
         """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
         cm = self.costmap
         iy, ix = cm.cell_of(x0, y0)
-        r = int(math.ceil(3.0 / cm.cell_cm))
+        r = int(math.ceil((3.0 + getattr(self, "_band", 0.0)) / cm.cell_cm))
         window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         return float(window.min()) if window.size else math.inf
 
