@@ -88,3 +88,33 @@ def test_a_glitch_is_gated_out():
     assert not est.update("T2", (25.0, -30.0, 90.0))
     assert np.allclose(est.mean("T2"), before)
     assert cycle_edges(REF["T2"].states)      # (the gait is a real cycle of the model)
+
+
+def test_a_wrong_prior_is_overcome_not_gated_for_ever():
+    # The library says T3 turns 2.3 deg per cycle; this robot's turns 8.8 deg (the exp2 data's
+    # kind of mismatch): every cycle is past the 5-sigma gate of the prior. Three in a row that
+    # agree re-seed the estimate, which then converges (judge: the generating twist).
+    rng = np.random.default_rng(3)
+    true, sd = np.array([-0.17, -1.06, 8.8]), np.array([0.15, 0.15, 1.5])
+    est = GaitEstimator(REF)
+    for _ in range(60):
+        est.update("T3", rng.normal(true, sd))
+    snap = est.snapshot("T3")
+    assert snap["reseeded"] >= 1 and snap["cycles"] > 40
+    assert np.allclose(est.mean("T3"), true, atol=[0.15, 0.15, 1.0])
+
+
+def test_a_glitch_pair_does_not_reseed():
+    # A bad pose corrupts the twists of the cycles on both sides of it, in opposite directions:
+    # two bad poses in a row (offsets a, b) give three gated twists a, b - a, -b that do not
+    # agree, so they are not taken for a wrong model.
+    rng = np.random.default_rng(4)
+    est = GaitEstimator(REF)
+    before = est.mean("T2")
+    a, b = np.array([12.0, -9.0, 40.0]), np.array([-8.0, 10.0, -30.0])
+    for _ in range(5):
+        for glitch in (a, b - a, -b):
+            est.update("T2", before + glitch)
+        est.update("T2", rng.normal(before, [0.05, 0.05, 0.5]))
+    assert est.snapshot("T2")["reseeded"] == 0
+    assert np.allclose(est.mean("T2"), before, atol=[0.1, 0.1, 1.0])

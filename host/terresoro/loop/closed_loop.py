@@ -463,7 +463,7 @@ class ClosedLoop:
         """Fail when the cost-to-go at the measured pose has not improved for a window of cycles."""
         s, cfg = self.s, self.cfg
         pose = s.est.pose if s.est is not None and s.est.ok else None
-        c = self.planners[-1].cost_to_go_at(pose[0], pose[1]) if pose else math.inf
+        c = self.planners[-1].progress_cost_at(pose[0], pose[1]) if pose else math.inf
         if c < s.best_ctg_cm - cfg.progress_min_cm:
             s.best_ctg_cm, s.cycles_without_progress = c, 0
             return

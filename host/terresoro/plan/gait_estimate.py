@@ -26,6 +26,11 @@ from terresoro.gaitlib import GaitLibrary
 
 D = 3
 GATE_D2 = 25.0     # a "cycle" 5 sigma off the current estimate is a localizer glitch, not a twist
+# ... unless the model is what is wrong: this many gated cycles of a gait in a row that agree
+# with each other better than with the estimate (a glitch corrupts the two twists on either
+# side of the bad pose, in opposite directions; a wrong prior shifts every cycle the same way)
+# re-seed the estimate from them (GaitEstimator.update).
+RESEED_CYCLES = 3
 
 
 @dataclass
@@ -36,6 +41,8 @@ class _NIW:
     psi: np.ndarray
     n: int = 0          # cycles learned from
     rejected: int = 0
+    gated: list = None  # the gated twists since the last accepted one
+    reseeded: int = 0
 
     def predictive_cov(self) -> np.ndarray:
         return self.psi * (self.kappa + 1.0) / (self.kappa * (self.nu - D + 1.0))
@@ -66,9 +73,14 @@ class GaitEstimator:
         p = self.post[gait]
         x = np.asarray(twist, dtype=float)
         e = x - p.mu
-        if float(e @ np.linalg.solve(p.predictive_cov(), e)) > GATE_D2:
+        cov = p.predictive_cov()
+        if float(e @ np.linalg.solve(cov, e)) > GATE_D2:
             p.rejected += 1
+            p.gated = (p.gated or [])[-(RESEED_CYCLES - 1):] + [x]
+            if len(p.gated) == RESEED_CYCLES:
+                return self._reseed(p, cov)
             return False
+        p.gated = None
         lam = self.forgetting
         p.kappa *= lam
         p.nu = D + 1.0 + lam * (p.nu - D - 1.0)
@@ -77,6 +89,26 @@ class GaitEstimator:
         p.psi = p.psi + (p.kappa / k1) * np.outer(e, e)
         p.mu = (p.kappa * p.mu + x) / k1
         p.kappa, p.nu, p.n = k1, p.nu + 1.0, p.n + 1
+        return True
+
+    @staticmethod
+    def _reseed(p: _NIW, cov) -> bool:
+        """Gated cycles in a row that agree: the estimate (the library, at first) is wrong, not
+        the localizer. Start again from them: their mean, counted as that many cycles, and
+        the estimate's spread widened by theirs. False (and keep waiting) when they scatter."""
+        xs = np.array(p.gated)
+        m = xs.mean(axis=0)
+        inv = np.linalg.inv(cov)
+        spread = max(float((x - m) @ inv @ (x - m)) for x in xs)
+        if not spread < float((m - p.mu) @ inv @ (m - p.mu)):
+            return False
+        k = float(len(xs))
+        new_cov = cov + np.cov(xs.T, ddof=1)
+        p.mu, p.kappa, p.nu = m, k, k + D + 1.0
+        p.psi = new_cov * (p.nu - D - 1.0)
+        p.n += len(xs)
+        p.reseeded += 1
+        p.gated = None
         return True
 
     def mean(self, gait: str) -> np.ndarray:
@@ -106,4 +138,4 @@ class GaitEstimator:
         p = self.post[gait]
         return {"gait": gait, "mean": [round(float(v), 4) for v in p.mu],
                 "cov": np.round(p.predictive_cov(), 5).tolist(), "cycles": p.n,
-                "rejected": p.rejected}
+                "rejected": p.rejected, "reseeded": p.reseeded}

@@ -214,6 +214,23 @@ class Planner:
         """The cost-to-go (cm) at one point; inf in the c-space or where unreachable."""
         return float(self._ctg_at(self.cost_to_go(goal), np.array([x_cm]), np.array([y_cm]))[0])
 
+    def progress_cost_at(self, x_cm: float, y_cm: float, goal=None) -> float:
+        """The cost-to-go (cm) plans from a measured pose follow, at one point: the chance
+        search's is without the band a measured start's spread rules out (``_band_cm``), so a
+        detour round a passage that band closes is progress; near an obstacle (inside the
+        band) the least value within a few cm."""
+        if not self.chance:
+            return self.cost_to_go_at(x_cm, y_cm, goal)
+        band = self._band_cm(self.start_cov())
+        try:
+            ctg = self.cost_to_go(goal, band)
+        except GoalUnreachable:
+            return self.cost_to_go_at(x_cm, y_cm, goal)
+        c = float(self._ctg_at(ctg, np.array([x_cm]), np.array([y_cm]))[0])
+        if not math.isfinite(c):
+            c = self._escape_ctg(ctg, x_cm, y_cm, band)
+        return c
+
     def _ctg_at(self, ctg: np.ndarray, x, y):
         iy, ix = self.costmap.cell_of(x, y)
         h, w = ctg.shape
@@ -293,7 +310,7 @@ class Planner:
         x0, y0 = start[0], start[1]
         self._escape = self._start_escapes(x0, y0)
         # 4. Connected: a finite cost-to-go at the start.
-        c0 = (self._escape_ctg(ctg, x0, y0) if self._escape
+        c0 = (self._escape_ctg(ctg, x0, y0, self._band) if self._escape
               else float(self._ctg_at(ctg, np.array([x0]), np.array([y0]))[0]))
         if not math.isfinite(c0) and self._band > 0 and math.isfinite(self.cost_to_go_at(x0, y0, goal)):
             raise GoalUnreachable(
@@ -356,11 +373,12 @@ class Planner:
                 f" (radius {self.params['robot_radius_cm']} cm) would touch an obstacle or the border")
         return bool(self.costmap.occupied_at(*xy)[0])
 
-    def _escape_ctg(self, ctg, x0, y0) -> float:
-        """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
+    def _escape_ctg(self, ctg, x0, y0, band_cm: float = 0.0) -> float:
+        """Cost-to-go of the nearest free cell within a few cm (3 + band_cm) of an escaping
+        start, or inf."""
         cm = self.costmap
         iy, ix = cm.cell_of(x0, y0)
-        r = int(math.ceil((3.0 + getattr(self, "_band", 0.0)) / cm.cell_cm))
+        r = int(math.ceil((3.0 + band_cm) / cm.cell_cm))
         window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         return float(window.min()) if window.size else math.inf
 
