@@ -1,7 +1,8 @@
 """The classic loop against the uncertainty loop on the simulator, over seeds, in one run.
 
     .venv/bin/python bench/loop_uncertainty.py --seeds 20 --jobs 2 [--cases world1 mismatch_ref ...]
-        [--loops classic uncertainty]
+        [--loops classic uncertainty] [--csv rows.csv]
+    .venv/bin/python bench/loop_uncertainty.py --table rows.csv     # the table of a (partial) run
 
 Cases (issue 13's acceptance):
   world1, world2, world3   the paper's tasks, planning with gaits/sim.json (matched model)
@@ -15,13 +16,18 @@ library, writing what it learned (--learn-out), then from that learned library (
 Per case and loop: reached, runs with a collision, replans (mean), time to the goal against
 the first plan's own prediction (mean, reached runs), gait cycles. The lockstep simulator
 clock makes every run a function of its seed; the machine's load changes only the wall time.
+Every run's row is appended to the CSV (``--csv``, default ``loop_uncertainty.csv`` in the
+working folder; an existing file is refused) the moment it ends, so a long run that is stopped
+keeps what it did. Jobs go seed by seed over every case, so a partial run covers all cases.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import statistics
 import sys
 import tempfile
+from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
@@ -70,6 +76,27 @@ def one(job):
         return row
 
 
+FIELDS = ["case", "loop", "seed", "second", "reached", "failure", "collisions", "replans",
+          "cycles", "duration_s", "predicted_s", "error"]
+
+
+def read_rows(path):
+    """The rows of a CSV this bench wrote, typed back."""
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            row = dict(case=r["case"], loop=r["loop"], seed=int(r["seed"]), second=r["second"] == "True")
+            if r.get("error"):
+                row["error"] = r["error"]
+            else:
+                row.update(reached=r["reached"] == "True", failure=r["failure"] or None,
+                           collisions=int(r["collisions"]), replans=int(r["replans"]),
+                           cycles=int(r["cycles"]), duration_s=float(r["duration_s"]),
+                           predicted_s=float(r["predicted_s"]) if r["predicted_s"] else None)
+            rows.append(row)
+    return rows
+
+
 def summarise(rows):
     keys = sorted({(r["case"], r["loop"], r.get("second", False)) for r in rows},
                   key=lambda k: (list(CASES).index(k[0]), k[1], k[2]))
@@ -80,7 +107,8 @@ def summarise(rows):
               and "error" not in r]
         ok = [r for r in rs if r["reached"]]
         nan = float("nan")
-        ratio = statistics.mean(r["duration_s"] / r["predicted_s"] for r in ok) if ok else nan
+        ratios = [r["duration_s"] / r["predicted_s"] for r in ok if r.get("predicted_s")]
+        ratio = statistics.mean(ratios) if ratios else nan
         print(f"{case:14} {loop + (' 2nd' if second else ''):12} {len(rs):4d} {len(ok):4d}/{len(rs):<2d} "
               f"{sum(1 for r in rs if r['collisions']):4d} {statistics.mean(r['replans'] for r in rs) if rs else nan:7.1f} "
               f"{ratio:6.2f} {statistics.mean(r['duration_s'] for r in ok) if ok else nan:6.0f} "
@@ -95,7 +123,24 @@ def main() -> int:
     ap.add_argument("--loops", nargs="+", default=["classic", "uncertainty"], choices=session.LOOPS)
     ap.add_argument("--camera-scale", type=float, default=0.4)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--csv", default="loop_uncertainty.csv", help="every run's row, written as it ends")
+    ap.add_argument("--table", metavar="CSV", help="print the table of an earlier run's CSV and exit")
     args = ap.parse_args()
+    if args.table:
+        try:
+            summarise(read_rows(args.table))
+        except (OSError, KeyError, ValueError) as exc:
+            print(f"--table {args.table}: cannot read it: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    if Path(args.csv).exists():
+        print(f"--csv {args.csv}: exists; give another file (or --table {args.csv} to see it)",
+              file=sys.stderr)
+        return 2
+    out = open(args.csv, "w", newline="")
+    writer = csv.DictWriter(out, fieldnames=FIELDS, extrasaction="ignore")
+    writer.writeheader()
+    out.flush()
     jobs = [(c, lp, seed, args.camera_scale, None)
             for seed in range(args.first_seed, args.first_seed + args.seeds)
             for c in args.cases for lp in args.loops]
@@ -105,6 +150,8 @@ def main() -> int:
 
     def show(r):
         rows.append(r)
+        writer.writerow({k: r.get(k, "") for k in FIELDS})
+        out.flush()
         if "error" in r:
             print(f"{r['case']:14} {r['loop']:12} {r['seed']:4d} error: {r['error']}", flush=True)
             return
@@ -113,19 +160,32 @@ def main() -> int:
               f"{r['duration_s']:6.0f} {r['predicted_s'] or 0:6.0f}  {r['failure'] or ''}", flush=True)
     try:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            # a second run starts as soon as the first run it learns from is done
-            running = {pool.submit(one, j) for j in jobs}
-            while running:
+            # at most --jobs at a time, so a second run (it learns from a first one) goes
+            # ahead of the queue as soon as its first run is done
+            pending, running, job_of = deque(jobs), set(), {}
+            while pending or running:
+                while pending and len(running) < args.jobs:
+                    job = pending.popleft()
+                    f = pool.submit(one, job)
+                    running.add(f)
+                    job_of[f] = job
                 done, running = wait(running, return_when=FIRST_COMPLETED)
                 for f in done:
-                    r = f.result()
+                    try:
+                        r = f.result()
+                    except Exception as exc:       # a crashed run is a row, not the bench's end
+                        case, loop, seed, _, second = job_of[f]
+                        r = dict(case=case, loop=loop, seed=seed, second=second is not None,
+                                 error=f"{type(exc).__name__}: {exc}")
                     show(r)
                     if r.get("learned"):
-                        running.add(pool.submit(one, (r["case"], "uncertainty", r["seed"],
-                                                      args.camera_scale, r["learned"])))
+                        pending.appendleft((r["case"], "uncertainty", r["seed"], args.camera_scale,
+                                            r["learned"]))
     except KeyboardInterrupt:
         print("interrupted: figures over the runs done so far", flush=True)
+    out.close()
     summarise(rows)
+    print(f"rows: {args.csv}")
     return 0
 
 
