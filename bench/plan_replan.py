@@ -1,6 +1,7 @@
 """Replan time of the chance-constrained search against the margin search, in the same run.
 
-    .venv/bin/python bench/plan_replan.py [--gaits gaits/sim.json] [--every 8]
+    .venv/bin/python bench/plan_replan.py [--gaits gaits/sim.json] [--every 8] [--repeats 3]
+        [--clock cpu|wall]
 
 For each world (the paper's three and the maze), with the loop's library (gaits/sim.json by
 default): the first plan's predicted poses, every ``--every`` cycles, perturbed as a tracking
@@ -12,8 +13,15 @@ error would (1 cm, 5 deg, fixed seed), are the replan starts. Each start is plan
     time).
 
 Both reuse their cost-to-go (a replan to the same goal only searches). Printed: p50 / p95 /
-max of the search time in ms, the expansions, and p95 chance / p95 margin. Target: chance p95
-at most 100 ms on one core. Starts where a planner finds no plan are counted, not timed.
+max of the replan time (``Planner.plan``: the search and the plan's own risk) in ms, the
+expansions, and p95 chance / p95 margin. Target: chance p95 at most 100 ms on one core. Starts
+where a planner finds no plan are counted, not timed.
+
+Each start is timed ``--repeats`` times and the least kept. ``--clock cpu`` (the default)
+times with the process's CPU clock: on the shared machine the wall clock also counts the time
+slices other jobs take (with a load average of 6-7 on 2 cores the same run's p95 varied 2x
+from one run to the next), while "one core" is what the target asks. ``--clock wall`` for the
+wall clock.
 """
 from __future__ import annotations
 
@@ -44,16 +52,23 @@ def starts(planner, every, rng):
     return out
 
 
-def timed(planner, pts):
+def timed(planner, pts, repeats=1, clock=time.process_time):
     times, exp, fails = [], [], 0
     for s in pts:
-        t0 = time.perf_counter()
-        try:
-            plan = planner.plan(start=s)
-        except PlanningError:
+        best = None
+        for _ in range(repeats):
+            t0 = clock()
+            try:
+                plan = planner.plan(start=s)
+            except PlanningError:
+                plan = None
+                break
+            dt = clock() - t0
+            best = dt if best is None else min(best, dt)
+        if plan is None:
             fails += 1
             continue
-        times.append(time.perf_counter() - t0)
+        times.append(best)
         exp.append(plan.expansions)
     return np.array(times) * 1000.0, np.array(exp), fails
 
@@ -63,9 +78,13 @@ def main() -> int:
     ap.add_argument("--gaits", default=str(REPO / "gaits" / "sim.json"))
     ap.add_argument("--every", type=int, default=8, help="a replan start every N cycles of the first plan")
     ap.add_argument("--worlds", nargs="+", default=WORLDS)
+    ap.add_argument("--repeats", type=int, default=3, help="time each start this often, keep the least")
+    ap.add_argument("--clock", choices=["cpu", "wall"], default="cpu")
     args = ap.parse_args()
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
     library = load_library(args.gaits)
-    print(f"gaits {library.name}; search ms p50/p95/max (expansions p95); ratio = chance p95 / margin p95")
+    print(f"gaits {library.name}; replan ms ({args.clock} clock, least of {args.repeats}) p50/p95/max"
+          f" (expansions p95); ratio = chance p95 / margin p95")
     print(f"{'world':8} {'starts':>6}  {'margin p50/p95/max':>22} {'exp':>5} {'fail':>4}  "
           f"{'chance p50/p95/max':>22} {'exp':>5} {'fail':>4}  {'ratio':>5}")
     for name in args.worlds:
@@ -75,8 +94,8 @@ def main() -> int:
             -(d0 + DEFAULT_MARGIN_CM) / world.planner["cost_decay_cm"]))
         chance = Planner(world, library, collision_check="chance", objective="time")
         pts = starts(chance, args.every, np.random.default_rng(1))
-        tm, em, fm = timed(margin, pts)
-        tc, ec, fc = timed(chance, pts)
+        tm, em, fm = timed(margin, pts, args.repeats, clock)
+        tc, ec, fc = timed(chance, pts, args.repeats, clock)
 
         def fmt(t):
             return (f"{np.percentile(t, 50):6.1f}/{np.percentile(t, 95):6.1f}/{t.max():7.1f}"
