@@ -97,6 +97,30 @@ def read_rows(path):
     return rows
 
 
+def markdown(rows):
+    """The table as markdown (docs/closed-loop.md), with the seeds each row covers."""
+    keys = sorted({(r["case"], r["loop"], r.get("second", False)) for r in rows},
+                  key=lambda k: (list(CASES).index(k[0]), k[1], k[2]))
+    print("| case | loop | seeds | reached | runs with a collision | replans (mean) "
+          "| t/pred (mean, reached) | time s (mean, reached) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for case, loop, second in keys:
+        mine = [r for r in rows if (r["case"], r["loop"], r.get("second", False)) == (case, loop, second)]
+        rs = [r for r in mine if "error" not in r]
+        errs = len(mine) - len(rs)
+        ok = [r for r in rs if r["reached"]]
+        seeds = sorted(r["seed"] for r in rs)
+        span = "-" if not seeds else (f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0]))
+        ratios = [r["duration_s"] / r["predicted_s"] for r in ok if r.get("predicted_s")]
+        reached = f"{len(ok)}/{len(rs)}" + (f" ({errs} errors)" if errs else "")
+        coll = f"{sum(1 for r in rs if r['collisions'])}/{len(rs)}"
+        replans = f"{statistics.mean(r['replans'] for r in rs):.1f}" if rs else "-"
+        ratio = f"{statistics.mean(ratios):.2f}" if ratios else "-"
+        t = f"{statistics.mean(r['duration_s'] for r in ok):.0f}" if ok else "-"
+        print(f"| {case} | {loop}{' 2nd' if second else ''} | {span} | {reached} | {coll} | "
+              f"{replans} | {ratio} | {t} |")
+
+
 def summarise(rows):
     keys = sorted({(r["case"], r["loop"], r.get("second", False)) for r in rows},
                   key=lambda k: (list(CASES).index(k[0]), k[1], k[2]))
@@ -125,10 +149,11 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--csv", default="loop_uncertainty.csv", help="every run's row, written as it ends")
     ap.add_argument("--table", metavar="CSV", help="print the table of an earlier run's CSV and exit")
+    ap.add_argument("--markdown", action="store_true", help="with --table: as markdown")
     args = ap.parse_args()
     if args.table:
         try:
-            summarise(read_rows(args.table))
+            (markdown if args.markdown else summarise)(read_rows(args.table))
         except (OSError, KeyError, ValueError) as exc:
             print(f"--table {args.table}: cannot read it: {exc}", file=sys.stderr)
             return 2
