@@ -242,3 +242,23 @@ def test_two_robots_in_view_is_ambiguous_from_nothing_but_tracked_when_known():
     est = loc.update(cam.render((60.3, 50.0, 21.0), tether=False), 1 / 30)
     assert est.status == "tracking"
     assert pose_error(est, (60.3, 50.0, 21.0))[0] < 0.3
+
+
+@pytest.mark.parametrize("size,s", [((1920, 1080), S), ((768, 432), 0.4 * S)])
+def test_reused_buffers_give_the_frames_of_fresh_copies(size, s):
+    # With reuse_buffers the camera repairs only what the last frame drawn into a buffer
+    # changed; the judge is the camera drawing every frame on a fresh copy of the background
+    # (same seed, so the same draws). The robot walks, turns, blurs and trails its tether
+    # across the frame; the light changes half-way (new backgrounds); one frame is off-frame.
+    fresh = OverheadCamera(ROBOT, px_per_cm=s, size=size, target_cm=(170, 90), seed=11)
+    reused = OverheadCamera(ROBOT, px_per_cm=s, size=size, target_cm=(170, 90), seed=11,
+                            reuse_buffers=True)
+    for k in range(120):
+        if k == 60:
+            for cam in (fresh, reused):
+                cam.set_light(Lighting(gain=0.8, direction_deg=120.0))
+        pose = (30 + 1.1 * k, 40 + 0.4 * k, 7.0 * k) if k != 90 else (-80.0, -80.0, 0.0)
+        args = dict(state=(k // 7) % 16, motion=(4.0, 1.0, 30.0), occlude=(1,) if k % 13 == 0 else (),
+                    t_s=0.7 * k)
+        a, b = fresh.render(pose, **args), reused.render(pose, **args)
+        assert np.array_equal(a, b), f"frame {k} differs at {np.argwhere(a != b)[:3].tolist()}"

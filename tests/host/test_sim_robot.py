@@ -143,3 +143,33 @@ def test_characterization_through_the_real_firmware_measures_the_truth_model():
     assert poses.shape == (len(states), 3)
     per_cycle = se2.between(poses[0], poses[3])
     assert np.allclose(per_cycle, truth.mean_cycle(lib["T1"].states), atol=1e-9)
+
+
+def test_collision_judge_sees_a_contact_between_two_frames():
+    # A truth model in which state 0 -> 1 throws the robot 30 cm forward onto the first wall of
+    # World 1 and 1 -> 0 throws it back: at 1 frame a second the frames at 0 and 1000 ms both
+    # show it clear, the contact (550-1000 ms) lies between them. The judge looks at 30 Hz
+    # whatever the frame rate; judged at the frame times only, it would see nothing.
+    from terresoro.gaitlib import load_library
+    from terresoro.sim.harness import SimRig
+
+    world = load_world("worlds/world1.yaml")
+    ys, xs = np.nonzero(world.obstacle_mask[:, :700])
+    wall_left = (xs.min() + 0.5) * world.resolution_cm
+    y_mid = world.size_cm[1] - (ys.mean() + 0.5) * world.resolution_cm
+    motion = np.zeros((primitives.N_EDGES, 3))
+    motion[primitives.edge_index(0, 1)] = (30.0, 0.0, 0.0)
+    motion[primitives.edge_index(1, 0)] = (-30.0, 0.0, 0.0)
+    table = primitives.PrimitivesTable(trial=np.ones(primitives.N_EDGES), edge=np.arange(primitives.N_EDGES),
+                                       motion=motion, source="thrown")
+    truth = TruthModel(primitives.learn(table), noise=0.0)
+    start = (wall_left - 30.0, y_mid, 0.0)
+    rig = SimRig(world, load_library(), load_robot(None), fps=1.0, start_pose=start)
+    rig.robot = SimRobot(truth, start, transition_ms=450)
+    rig.robot.feed([(0, "L", (3, "C")), (100, "L", (3, "F")), (550, "L", (3, "C")), (1000, "S", (0,))])
+    rig.robot.advance_to(1000)
+    checker = rig.collisions
+    assert not checker.hits(rig.robot.pose_at(0), 0) and not checker.hits(rig.robot.pose_at(1000), 0)
+    assert checker.hits(rig.robot.pose_at(700), rig.robot.state_at(700))      # the contact
+    assert rig._collided_until(0.0, 0) is False
+    assert rig._collided_until(1000.0, rig.robot.state_at(1000)) is True

@@ -365,8 +365,8 @@ class RunRecorder:
 
     # ---- camera ---------------------------------------------------------------------------
     def on_frame(self, t_s: float, image: np.ndarray, points=None) -> None:
-        """A camera frame (BGR; not changed by the caller afterwards) at run time t_s, and the
-        image points of the markers found. The JPEG is made on a thread of its own: at full HD
+        """A camera frame (BGR) at run time t_s, and the image points of the markers found. The
+        frame is copied when it is kept (a camera may draw the next frame into the same array). The JPEG is made on a thread of its own: at full HD
         it costs about as much as localizing the frame, and the loop must not wait for it.
         When that thread is CAMERA_QUEUE frames behind, a frame is left out of the recording
         (counted in camera_dropped) rather than delaying the loop."""
@@ -385,7 +385,7 @@ class RunRecorder:
             self._encoder = threading.Thread(target=self._encode_frames, name="mcap-camera", daemon=True)
             self._encoder.start()
         try:
-            self._frames.put((t_s, image, points), block=self.camera_wait)
+            self._frames.put((t_s, image.copy(), points), block=self.camera_wait)
         except queue.Full:
             self.camera_dropped += 1
         self.cost_s += time.perf_counter() - t0

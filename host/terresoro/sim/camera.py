@@ -8,10 +8,13 @@ the markers, sensor noise and, optionally, motion blur over the exposure.
 
 Speed: everything static (substrate, light, obstacles, target) is computed once, and so are
 NOISY_FRAMES noisy copies of that background (the background plus the noise tile at a random
-offset each). A frame is a copy of one of them picked at random (the only full-frame pass), the
-tether's long run drawn as a polyline, and the robot drawn in a region of interest around it, lit
-and noised afresh there and pasted in. Away from the robot the sensor noise thus repeats among
-NOISY_FRAMES patterns; near it, where the localizer looks, every frame's noise is new.
+offset each). A frame is one of them picked at random, the tether's long run drawn as a
+polyline, and the robot drawn in a region of interest around it, lit and noised afresh there and
+pasted in. Away from the robot the sensor noise thus repeats among NOISY_FRAMES patterns; near
+it, where the localizer looks, every frame's noise is new. The frame is a fresh copy of the
+noisy background (a full-frame pass, 0.7 ms at 1080p), or, with ``reuse_buffers``, one of
+NOISY_FRAMES arrays the camera keeps, of which only what the last frame drawn there changed (the
+tether's segments, the robot's region) is put back: the same pixels, without the full-frame pass.
 
 World frame: x right, y up, origin at the bottom-left corner of the image, cm; pixel centre
 (u, v) <-> x = (u + 0.5) / s, y = (H - v - 0.5) / s for ``s`` px per cm.
@@ -63,11 +66,16 @@ class OverheadCamera:
     exposure_s:     exposure time; with ``motion`` given to render, the robot is blurred over it.
     spurious_cm:    [(x, y, radius_cm), ...] static patches of the marker colour on the floor
                     (a reflection, a scrap of tape) to test rejection.
+    reuse_buffers:  render into arrays the camera keeps (see the module docstring): the frame
+                    returned is then valid until the next ``render`` only, as with a
+                    ``cv2.VideoCapture.read`` into the same array; whoever keeps one copies it.
+                    The simulator's loop localizes each frame before the next is rendered.
     """
 
     def __init__(self, robot=None, obstacle_mask=None, px_per_cm: float = 9.40609,
                  size=(1920, 1080), target_cm=None, seed: int = 0, light=None,
-                 noise: float = 3.0, exposure_s: float = 1 / 30, spurious_cm=()):
+                 noise: float = 3.0, exposure_s: float = 1 / 30, spurious_cm=(),
+                 reuse_buffers: bool = False):
         self.robot: Robot = robot if isinstance(robot, Robot) else load_robot(robot)
         self.s = float(px_per_cm)
         self.w, self.h = int(size[0]), int(size[1])
@@ -81,6 +89,7 @@ class OverheadCamera:
         self.spurious_cm = list(spurious_cm)
         self.noise = float(noise)
         self.exposure_s = float(exposure_s)
+        self.reuse_buffers = bool(reuse_buffers)
         self.rng = np.random.default_rng(seed)
         self._frame_no = 0
         # Tether: anchored at a point on the frame edge; its wander has random phases.
@@ -191,6 +200,10 @@ class OverheadCamera:
         else:
             self._background_low = self._background
             self._noisy = [self._background]
+        # reuse_buffers: per noisy background, the array frames are drawn into (made on first
+        # use) and the rectangles (x0, y0, x1, y1) the last frame drawn there changed.
+        self._buffers = [None] * len(self._noisy)
+        self._dirty = [[] for _ in self._noisy]
 
     # ---- per frame -------------------------------------------------------------------------
     def render(self, pose, state: int = 0, tether: bool = True, motion=None, occlude=(),
@@ -209,7 +222,7 @@ class OverheadCamera:
         state = int(state)
         t = self._frame_no / 30.0 if t_s is None else float(t_s)
         self._frame_no += 1
-        frame = self._noisy[int(self.rng.integers(len(self._noisy)))].copy()
+        frame, dirty = self._blank_frame(int(self.rng.integers(len(self._noisy))))
 
         x, y, th_deg = (float(v) for v in pose)
         s = self.s
@@ -219,6 +232,8 @@ class OverheadCamera:
             pts = np.round(tether_px * 16).astype(np.int32).reshape(-1, 1, 2)
             colour = tuple(float(c) * self.light.gain for c in TETHER_BGR)
             cv2.polylines(frame, [pts], False, colour, self._tether_width(), cv2.LINE_AA, _SHIFT)
+            if dirty is not None:
+                dirty.extend(self._segment_boxes(tether_px, 0.5 * self._tether_width()))
 
         # Sub-poses over the exposure for motion blur: about one per pixel of blur.
         poses = [(x, y, th_deg)]
@@ -237,6 +252,8 @@ class OverheadCamera:
         x0, y0 = int(max(0, centre[0] - reach)), int(max(0, centre[1] - reach))
         x1, y1 = int(min(self.w, centre[0] + reach + 1)), int(min(self.h, centre[1] + reach + 1))
         self.last_roi = (x0, y0, x1, y1)
+        if dirty is not None:
+            dirty.append((x0, y0, x1, y1))
         if x1 <= x0 or y1 <= y0:
             self.last_visible_fraction = np.zeros(self.robot.n_markers)
             return frame
@@ -279,6 +296,32 @@ class OverheadCamera:
             frame[y0:y1, x0:x1] = roi
         self._measure_hidden(cov, (x, y, th_deg), (x0, y0))
         return frame
+
+    def _blank_frame(self, i):
+        """Noisy background i to draw a frame on, and the list to note what the frame changes in
+        (None: the frame is a fresh copy, nothing to note)."""
+        if not self.reuse_buffers:
+            return self._noisy[i].copy(), None
+        buf, clean = self._buffers[i], self._noisy[i]
+        if buf is None:
+            buf = self._buffers[i] = clean.copy()
+        for x0, y0, x1, y1 in self._dirty[i]:
+            buf[y0:y1, x0:x1] = clean[y0:y1, x0:x1]
+        self._dirty[i] = []
+        return buf, self._dirty[i]
+
+    def _segment_boxes(self, pts, half_width):
+        """Pixel rectangles (x0, y0, x1, y1), clipped to the frame, covering every pixel a
+        polyline through pts (pixel coordinates) of that half width, anti-aliased with round
+        caps, can touch: each segment's bounding box, padded by the half width and two pixels."""
+        pad = half_width + 2.0
+        a, b = pts[:-1], pts[1:]
+        lo = np.floor(np.minimum(a, b) - pad).astype(int)
+        hi = np.ceil(np.maximum(a, b) + pad).astype(int) + 1
+        lo = np.maximum(lo, 0)
+        hi = np.minimum(hi, (self.w, self.h))
+        return [(int(x0), int(y0), int(x1), int(y1))
+                for (x0, y0), (x1, y1) in zip(lo.tolist(), hi.tolist()) if x1 > x0 and y1 > y0]
 
     @property
     def hidden_markers(self) -> tuple[int, ...]:

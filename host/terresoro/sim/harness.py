@@ -42,13 +42,19 @@ from .robot import SimRobot
 from .trace import TraceTail
 
 
+# The collision judge looks at the true pose at least this often, whatever the camera's frame
+# rate: a loop fed at the paper's 6 Hz feedback (--fps 6), or frames skipped while a replan ran,
+# must not blind it. 30 Hz, the camera's default rate, at which it always looked.
+JUDGE_PERIOD_MS = 1000.0 / 30.0
+
+
 @dataclass
 class Frame:
     t_s: float                       # time of the frame (firmware clock in simulation)
     image: np.ndarray                # BGR
     truth: tuple | None = None       # (x_cm, y_cm, theta_deg) true pose, simulation only
     state: int | None = None         # true curl state, simulation only
-    collided: bool = False           # footprint on an obstacle, simulation only
+    collided: bool = False           # footprint on an obstacle since the last frame, simulation only
     info: dict = field(default_factory=dict)
 
 
@@ -60,7 +66,7 @@ class CameraFault:
     kind: str = "dark"
 
 
-def make_camera(world, robot, seed: int, scale: float = 1.0):
+def make_camera(world, robot, seed: int, scale: float = 1.0, reuse_buffers: bool = False):
     """An OverheadCamera over the world at ``scale`` times the world image's resolution."""
     mask = world.obstacle_mask
     if scale != 1.0:
@@ -69,7 +75,7 @@ def make_camera(world, robot, seed: int, scale: float = 1.0):
         mask = cv2.resize(mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
     px_per_cm = scale / world.resolution_cm
     cam = OverheadCamera(robot, mask, px_per_cm=px_per_cm, size=(mask.shape[1], mask.shape[0]),
-                         target_cm=world.goal, seed=seed)
+                         target_cm=world.goal, seed=seed, reuse_buffers=reuse_buffers)
     return cam, px_per_cm
 
 
@@ -108,7 +114,10 @@ class SimRig:
         ss = np.random.SeedSequence(self.seed)
         truth_seed, cam_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
         self.truth_model = TruthModel(primitives, seed=truth_seed, noise=motion_noise)
-        self.camera, self.px_per_cm = make_camera(world, robot, cam_seed, camera_scale)
+        # The loop localizes a frame before it asks for the next, so the camera may draw each
+        # frame into arrays of its own (no full-frame copy; whoever keeps a frame copies it).
+        self.camera, self.px_per_cm = make_camera(world, robot, cam_seed, camera_scale,
+                                                  reuse_buffers=True)
         self.collisions = CollisionChecker(world, robot.body)
         self.start_pose = tuple(start_pose if start_pose is not None else world.start)
         self.robot = SimRobot(self.truth_model, self.start_pose, transition_ms=library.transition_ms)
@@ -122,6 +131,7 @@ class SimRig:
         self.link: RobotLink | None = None
         self.speed = None
         self._k = 0
+        self._judged_tick = None        # the last JUDGE_PERIOD_MS tick the collision judge saw
         self._pending_trace: deque = deque()
         self._events: list = []
         self.time = None                # sim/clock.py: LockstepTime or WallClockTime
@@ -308,8 +318,21 @@ class SimRig:
         pose = self.robot.pose_deg(t_ms)
         state = self.robot.state
         image = self._render(pose, state, t_ms, t_s)
-        collided = self.collisions.hits(self.robot.pose_at(t_ms), state)
+        collided = self._collided_until(t_ms, state)
         return Frame(t_s, image, pose, state, collided, {"lag_s": lag})
+
+    def _collided_until(self, t_ms, state) -> bool:
+        """Whether the footprint touched an obstacle at t_ms (in ``state``) or at any judge tick
+        (a multiple of JUDGE_PERIOD_MS) since the last frame."""
+        hit = self.collisions.hits(self.robot.pose_at(t_ms), state)
+        last = math.floor(t_ms / JUDGE_PERIOD_MS + 1e-9)
+        tick = last if self._judged_tick is None else self._judged_tick + 1
+        self._judged_tick = max(last, self._judged_tick if self._judged_tick is not None else last)
+        while not hit and tick * JUDGE_PERIOD_MS < t_ms - 1e-6:
+            t = tick * JUDGE_PERIOD_MS
+            hit = self.collisions.hits(self.robot.pose_at(t), self.robot.state_at(t))
+            tick += 1
+        return hit
 
     def _trace_records(self):
         """New trace lines of the current boot, on the simulated clock."""

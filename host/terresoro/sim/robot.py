@@ -56,6 +56,7 @@ class SimRobot:
         self.history: list[Transition] = []       # every transition, completed or in progress
         self._t0s: list[int] = []
         self.start_pose = self.pose.copy()
+        self.start_state = self.state
         self._group_t: int | None = None           # firmware time of the limb changes being read
         self.last_t_ms = 0
         self.states_reported: list[tuple[int, int]] = []   # the trace's own S lines
@@ -132,6 +133,12 @@ class SimRobot:
         if t_ms >= tr.t1_ms:
             return tr.end
         return interpolate(tr.start, tr.delta, (t_ms - tr.t0_ms) / (tr.t1_ms - tr.t0_ms))
+
+    def state_at(self, t_ms: float) -> int:
+        """The curl state the limb outputs described at t_ms, anywhere in what has been fed."""
+        self.advance_to(t_ms)
+        k = bisect.bisect_right(self._t0s, t_ms) - 1
+        return self.start_state if k < 0 else self.history[k].to_state
 
     def velocity_at(self, t_ms: float) -> tuple[float, float, float]:
         """World-frame (vx_cm_s, vy_cm_s, omega_deg_s) during a transition, for motion blur."""
