@@ -6,7 +6,8 @@ lockstep simulation (nothing else waits: 1 / (30 x frame cost) times real time, 
 
 baseline  a bare cv2.cvtColor(BGR2HSV) + cv2.inRange of the full frame (the least any colour
           segmentation of that frame costs), as bench/localize_speed.py uses.
-render    OverheadCamera.render: background copy, tether, robot (motion blur), noise.
+render    OverheadCamera.render as the simulator calls it (reuse_buffers): the last frame's
+          tether and robot region put back, tether, robot (motion blur), noise.
 localize  Localizer.update on that frame, tracking.
 
 CPU time (time.process_time), not wall time: on a shared machine wall figures say more about
@@ -32,7 +33,7 @@ from terresoro.sim.harness import make_camera  # noqa: E402
 def one_pass(world, robot, scale, frames, motion):
     """CPU seconds per frame: (baseline, render, localize)."""
     x, y, th = world.start
-    cam, ppc = make_camera(world, robot, seed=1, scale=scale)
+    cam, ppc = make_camera(world, robot, seed=1, scale=scale, reuse_buffers=True)   # as SimRig
     loc = Localizer(robot, ppc)
     low, high = robot.hsv_low, robot.hsv_high
     tb = tr = tl = 0.0
