@@ -32,9 +32,11 @@ firmware-test: setup
 	@$(PIO) test -e native_sanitize
 
 # Tests marked realtime (paced by the wall clock, so machine load bends their figures) run in
-# test-realtime; the summary line of host-test counts them as deselected.
+# test-realtime; the summary line of host-test counts them as deselected. The files run on every
+# core (pytest-xdist), each file whole on one worker: its module fixtures and caches (a twin, a
+# local Ray, the synthesized gaits) are made once, and its tests run in their written order.
 host-test: firmware
-	@$(PYTEST) -q -m "not realtime" tests/host
+	@$(PYTEST) -q -m "not realtime" -n auto --dist loadfile tests/host
 
 test: firmware-test firmware-avr host-test
 
@@ -42,8 +44,9 @@ test: firmware-test firmware-avr host-test
 test-avr: firmware-avr
 	@TERRESORO_TARGET=avr $(PYTEST) -q -rs tests/host/test_link_firmware.py tests/host/test_link_cli.py tests/host/test_link_protocol.py
 
-# The tests paced by the wall clock (the emulated uno at real time in the closed loop).
-test-realtime: firmware-avr
+# The tests paced by the wall clock (the emulated uno at real time in the closed loop, the link
+# keeper against watchdogs of a few tens of ms of wall time).
+test-realtime: firmware firmware-avr
 	@$(PYTEST) -q -rs -m realtime tests/host
 
 run: firmware

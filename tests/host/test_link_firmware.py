@@ -410,6 +410,9 @@ def test_a_silent_port_times_out_and_a_missing_one_is_named():
 
 # ---- findings of the robustness review (docs/robustness.md, "host link") -------------------
 
+# A watchdog of a few tens of ms of wall time is the point here, and a loaded machine's
+# scheduler can hold the keeper back that long: make test-realtime, not make test.
+@pytest.mark.realtime
 def test_a_watchdog_shorter_than_50_ms_wall_is_fed_from_the_first_transition(link):
     """The keeper used to look every 50 ms of wall time while idle: a watchdog of 20 ms wall
     fired before its first Ping. Now it pings on the watchdog's period from the plan's Ack."""
@@ -427,6 +430,10 @@ def test_raw_bytes_do_not_count_as_feeding_the_watchdog(link):
     before = link._last_tx
     link.write_raw(b"\x00")
     assert link._last_tx == before, "write_raw counted as a command"
+
+
+@pytest.mark.realtime      # a watchdog of 40 ms wall, as the test above it: make test-realtime
+def test_the_keeper_pings_through_a_stream_of_raw_bytes(link):
     # Lone delimiters every 2 ms (frames the firmware discards) while a plan runs with a
     # watchdog of 40 ms wall: the keeper must still ping, or the watchdog stops the plan.
     link.configure(watchdog_ms=watchdog_ms_for(link, 0.040))

@@ -16,7 +16,8 @@ import pytest
 
 from terresoro.link.native import parse_trace
 from terresoro.loop import session
-from terresoro.loop.runlog import WALL_TIME_FIELDS
+
+from run_compare import without_wall_time
 
 REPO = Path(__file__).resolve().parents[2]
 TERRESORO = Path(sys.executable).with_name("terresoro")
@@ -52,14 +53,6 @@ def test_short_task_reaches_the_goal_on_the_emulated_uno_paced_to_real_time(avr_
     assert json.loads((out / "summary.json").read_text())["reached"]
 
 
-def _strip(rec):
-    if isinstance(rec, dict):
-        return {k: _strip(v) for k, v in rec.items() if k not in WALL_TIME_FIELDS}
-    if isinstance(rec, list):
-        return [_strip(v) for v in rec]
-    return rec
-
-
 def test_lockstep_on_the_emulated_uno_same_seed_same_run_side_by_side(avr_files, tmp_path):
     """Two runs of the same task at once (each one the other's load): both reach the goal, and
     their logs, summaries and limb traces are the same but for the wall-time fields."""
@@ -79,12 +72,12 @@ def test_lockstep_on_the_emulated_uno_same_seed_same_run_side_by_side(avr_files,
     assert summary["gait_cycles"] >= 3
     assert summary["lag_s_max"] == 0.0          # lockstep: the loop never sees a frame late
     assert summary["clock_resyncs"] == 0        # nothing to re-sync: the AVR's clock is the harness's
-    assert _strip(summary) == _strip(json.loads((b / "summary.json").read_text()))
+    assert without_wall_time(summary) == without_wall_time(json.loads((b / "summary.json").read_text()))
     log_a = [json.loads(line) for line in (a / "log.jsonl").read_text().splitlines()]
     log_b = [json.loads(line) for line in (b / "log.jsonl").read_text().splitlines()]
     assert len(log_a) == len(log_b)
     for ra, rb in zip(log_a, log_b):
-        assert _strip(ra) == _strip(rb)
+        assert without_wall_time(ra) == without_wall_time(rb)
     trace_a = (a / "trace.txt").read_text()
     assert "avr atmega328p" in trace_a.splitlines()[0]
     assert trace_a == (b / "trace.txt").read_text()

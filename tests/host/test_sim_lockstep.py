@@ -12,7 +12,8 @@ import pytest
 
 from terresoro.link import NativeFirmware, RobotLink
 from terresoro.link.lockstep import LockstepError
-from terresoro.loop.runlog import WALL_TIME_FIELDS
+
+from run_compare import without_wall_time
 
 REPO = Path(__file__).resolve().parents[2]
 TERRESORO = Path(sys.executable).with_name("terresoro")
@@ -89,14 +90,6 @@ def _burn_cpu():
     return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
 
 
-def _strip(rec):
-    if isinstance(rec, dict):
-        return {k: _strip(v) for k, v in rec.items() if k not in WALL_TIME_FIELDS}
-    if isinstance(rec, list):
-        return [_strip(v) for v in rec]
-    return rec
-
-
 def test_same_seed_gives_the_same_log_and_summary_side_by_side_under_load(tmp_path):
     burners = _burn_cpu()
     try:
@@ -119,12 +112,12 @@ def test_same_seed_gives_the_same_log_and_summary_side_by_side_under_load(tmp_pa
     log_b = [json.loads(line) for line in (b / "log.jsonl").read_text().splitlines()]
     assert len(log_a) == len(log_b) > 100
     for i, (ra, rb) in enumerate(zip(log_a, log_b)):
-        assert _strip(ra) == _strip(rb), f"log.jsonl line {i + 1} differs"
+        assert without_wall_time(ra) == without_wall_time(rb), f"log.jsonl line {i + 1} differs"
     sa = json.loads((a / "summary.json").read_text())
     sb = json.loads((b / "summary.json").read_text())
     assert sa["clock_mode"] == "lockstep"
     assert sa["replans"] >= 1 and sa["gait_cycles"] > 5       # a run with decisions in it
-    assert _strip(sa) == _strip(sb)
+    assert without_wall_time(sa) == without_wall_time(sb)
     # the wall-time fields are there, and they are the only ones left out
     assert {"duration_wall_s", "realtime_factor"} <= set(sa)
     assert (a / "trace.txt").read_bytes() == (b / "trace.txt").read_bytes()
