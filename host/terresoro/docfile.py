@@ -12,13 +12,23 @@ from pathlib import Path
 import yaml
 
 
+def _read_text(path: Path, what: str, error: type[Exception]) -> str:
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a text file ({exc})") from None
+    except OSError as exc:          # a folder, no permission
+        raise error(f"{path}: cannot read {what} ({exc.strerror})") from None
+
+
 def read_json(path: str | Path, what: str, error: type[Exception]):
     """The decoded JSON document at `path`; `what` names the kind of file in messages."""
     path = Path(path)
+    text = _read_text(path, what, error)
     try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise error(f"{path}: {what} not found") from None
+        return json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: not valid JSON ({exc})") from None
 
@@ -26,9 +36,8 @@ def read_json(path: str | Path, what: str, error: type[Exception]):
 def read_yaml(path: str | Path, what: str, error: type[Exception]):
     """The decoded YAML document at `path`; `what` names the kind of file in messages."""
     path = Path(path)
+    text = _read_text(path, what, error)
     try:
-        return yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise error(f"{path}: {what} not found") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
         raise error(f"{path}: not valid YAML ({exc})") from None

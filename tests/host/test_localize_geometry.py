@@ -93,8 +93,10 @@ def test_calibration_file_round_trip_and_errors(tmp_path):
     bad.write_text("camera: {matrix: [[1,0,0],[0,1,0],[0,0,1]], dist: [1, 2, 3]}\n")
     with pytest.raises(CalibrationError, match="camera.dist"):
         load_calibration(bad)
-    with pytest.raises(CalibrationError, match="cannot read"):
+    with pytest.raises(CalibrationError, match="missing.yaml: calibration not found"):
         load_calibration(tmp_path / "missing.yaml")
+    with pytest.raises(CalibrationError, match="cannot read calibration"):
+        load_calibration(tmp_path)                      # a folder
 
 
 def test_default_robot_file():

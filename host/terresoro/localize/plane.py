@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 import yaml
 
+from terresoro.docfile import read_yaml
 from terresoro.outfile import atomic_write
 
 
@@ -150,12 +151,7 @@ def _size(path, raw, key):
 
 def load_calibration(path) -> Calibration:
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml(path, "calibration", CalibrationError)
     if not isinstance(data, dict) or not ({"camera", "plane"} & set(data)):
         raise CalibrationError(f"{path}: needs a 'camera' or a 'plane' section")
     cal = Calibration()

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from terresoro.docfile import read_yaml
 
 DEFAULT_ROBOT = Path(__file__).resolve().parents[3] / "robots" / "terresoro.yaml"
 
@@ -149,12 +150,4 @@ def robot_from_dict(data: dict, path: str | Path = "<robot>") -> Robot:
 def load_robot(path: str | Path | None = None) -> Robot:
     """Read and check a robot file; ``None`` reads the default robot shipped with the repo."""
     path = Path(path) if path is not None else DEFAULT_ROBOT
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RobotFileError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RobotFileError(f"{path}: not valid YAML ({exc})") from None
-    return robot_from_dict(data, path)
+    return robot_from_dict(read_yaml(path, "robot file", RobotFileError), path)

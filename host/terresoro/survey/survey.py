@@ -25,8 +25,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
+from terresoro.docfile import read_yaml
 from terresoro.localize.plane import interpolate_grid, sample_grid
 
 # OpenCV HSV (H 0..179). Pink paper: hue about 160-175, so the range wraps round red (0..5)
@@ -69,12 +69,7 @@ def _hsv_range(raw, where: str):
 def load_colours(path) -> Colours:
     """A colours file: ``obstacle_hsv: {low, high}`` and/or ``target_hsv: {low, high}``."""
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise SurveyError(f"{path}: cannot read ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise SurveyError(f"{path}: not valid YAML ({exc})") from None
+    doc = read_yaml(path, "colours file", SurveyError)
     if not isinstance(doc, dict) or not ({"obstacle_hsv", "target_hsv"} & set(doc)):
         raise SurveyError(f"{path}: needs 'obstacle_hsv' and/or 'target_hsv'")
     return Colours(_hsv_range(doc["obstacle_hsv"], f"{path}: obstacle_hsv") if "obstacle_hsv" in doc
