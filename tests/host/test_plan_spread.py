@@ -105,6 +105,10 @@ def test_narrow_gap_refused_at_small_epsilon_accepted_at_large(tmp_path):
     assert len(plan.covariances) == len(plan.poses) and plan.collision_prob.max() <= 0.3 + 1e-9
     # the margin check decides on a fixed number whatever the spread: here it passes
     Planner(w, LIB).plan()
+    # the loop's riskier fallback: the same maps, another bound
+    riskier = tight.with_epsilon(0.3)
+    assert riskier.costmap is tight.costmap and riskier.params["epsilon"] == 0.3
+    assert riskier.plan().path_xy()[-1, 0] > 100
 
 
 def test_plan_head_does_not_touch_the_plan():
@@ -169,3 +173,19 @@ def test_band_is_below_every_spread_a_plan_can_have():
         least_succ = np.linalg.eigvalsh(covs[:, :2, :2])[:, 0].min()
         assert band <= p._z * math.sqrt(least_succ) + 1e-9
         assert band > 0
+
+
+def test_start_whose_every_first_cycle_breaks_the_bound_escapes():
+    # World 2 seed 102 (the uncertainty loop, 905afc4): a measured pose 1.29 cm clear of the
+    # touch distance keeps the bound itself (z sigma = 1.17 cm), but one cycle of any gait
+    # grows the spread past its clearance, so the search was exhausted at its root and the run
+    # ended. It escapes like a start that breaks the bound: its first pair comes no closer.
+    p = Planner(load_world(REPO / "worlds" / "world2.yaml"), SIM, collision_check="chance",
+                objective="time")
+    start = (77.1, 26.9, 41.4)
+    c0 = p.clearance_cm(start[0], start[1])
+    assert c0 - p.touch_cm > p._z * 0.5            # the start itself keeps the bound
+    plan = p.plan(start=start)
+    first = [q for q in plan.poses if q.step <= 1]
+    assert min(p.clearance_cm(q.x_cm, q.y_cm) for q in first) >= c0 - 0.5 * p.params["cell_cm"] - 1e-9
+    assert math.hypot(plan.end[0] - 125.0, plan.end[1] - 92.0) <= 3.0

@@ -132,8 +132,10 @@ class UncertaintyLoop(ClosedLoop):
                 self._send(t_s, reason, tuple(s.est.pose), self.planner.start_cov(), mode="now",
                            predicted_from=None, planner=planner, from_rest=False)
                 return
-            raise PlanningError(f"from the measured pose ({start[0]:.1f}, {start[1]:.1f}) cm, "
-                                f"{start[2]:.0f} deg ({reason}): {exc}") from None
+            plan = self._plan_riskier(t_s, planner, start, cov)
+            if plan is None:
+                raise PlanningError(f"from the measured pose ({start[0]:.1f}, {start[1]:.1f}) cm, "
+                                    f"{start[2]:.0f} deg ({reason}): {exc}") from None
         plan_s = time.perf_counter() - t0
         if not plan.steps:
             if mode == "now":
@@ -180,6 +182,26 @@ class UncertaintyLoop(ClosedLoop):
         label = f"replan #{s.replans} ({reason}, {mode})" if reason != "start" else "plan"
         self.progress.say(f"t={t_s:.1f}s {label}: {' '.join(f'{g}x{n}' for g, n in steps)} "
                           f"({plan.n_cycles} cycles, {plan.expected_time_s:.0f} s)")
+
+    # Epsilon x these when no plan from the measured pose meets the bound (the robot is close
+    # to an obstacle and any first cycle's spread reaches it): the least risky plan there is
+    # beats ending the run there (world2 seed 102 and world2_long seed 103 ended so, 1.3-1.4
+    # cm clear of the touch distance, at 905afc4); logged as plan_riskier.
+    RISKIER = (5.0, 25.0)
+
+    def _plan_riskier(self, t_s, planner, start, cov):
+        eps0 = planner.params["epsilon"]
+        for factor in self.RISKIER:
+            eps = min(eps0 * factor, 0.45)
+            try:
+                plan = planner.with_epsilon(eps).plan(start=start, search=self.cfg.search, start_cov=cov)
+            except PlanningError:
+                continue
+            self.log.write("plan_riskier", t_s, epsilon=eps, start=list(start))
+            self.progress.say(f"t={t_s:.1f}s no plan meets epsilon {eps0:g} from the measured pose:"
+                              f" planned with {eps:g}")
+            return plan
+        return None
 
     def _activate(self, plan_id: int, t_s: float) -> None:
         s = self.s

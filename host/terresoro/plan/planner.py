@@ -163,6 +163,12 @@ class Planner:
         return Planner(self.world, library, costmap=self.costmap, ctg_cache=self._ctg,
                        **{k: v for k, v in self.params.items() if self.world.planner.get(k) != v})
 
+    def with_epsilon(self, epsilon: float) -> "Planner":
+        """The same planner with another chance bound (the loop's riskier fallback)."""
+        own = {k: v for k, v in self.params.items() if self.world.planner.get(k) != v}
+        return Planner(self.world, self.library, costmap=self.costmap, ctg_cache=self._ctg,
+                       **{**own, "epsilon": float(epsilon)})
+
     # -- maps ---------------------------------------------------------------------------------
     def cost_to_go(self, goal=None, band_cm: float = 0.0) -> np.ndarray:
         """The cost-to-go grid [iy, ix] for a goal (cached per goal and band).
@@ -395,6 +401,13 @@ class Planner:
                 floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
             end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
                                         self.touch_cm, self._z, floor)
+            if root and floor is None and not ok.any():
+                # a start that keeps the constraint itself, so close that its spread grows past
+                # it within any first cycle (world2 seed 102: 1.29 cm clear, the search
+                # exhausted at its root): it escapes like one that breaks it
+                floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
+                end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
+                                            self.touch_cm, self._z, floor)
         else:
             # the root of an escaping start is checked against the "body may touch" grid
             test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
