@@ -304,3 +304,56 @@ def test_blocked_world_goal_is_reported_by_plan_not_the_constructor():
     with pytest.raises(PlanningError, match=r"goal \(5.0, 50.0\) cm lies in the c-space obstacle"):
         p.plan()
     check_plan(p.world, p.plan(goal=(60.0, 60.0)), LIB)
+
+
+# -- a gait that jumps: the collision check inside a cycle ----------------------------------
+# A small body keeps the lattice small (its samples are spaced for the longest cycle): radius
+# 4 cm, c-space margin 4 * ln(1 / 0.3) = 4.82 cm, so a 1 cm wall's c-space band is 10.6 cm wide.
+SMALL_BODY = dict(robot_radius_cm=4.0, cost_decay_cm=4.0)
+JUMP_CM = 16.0       # [cm] per cycle: more than the thin wall's c-space band
+
+
+def _jumping_library():
+    """The reference library plus "J", a translation gait that moves JUMP_CM straight ahead per
+    cycle: its cycle ends can lie on both sides of a thin wall's c-space obstacle, so only the
+    poses inside the cycle tell that it walks through the wall."""
+    doc = LIB.to_json()
+    doc["name"] = "jumping"
+    j = dict(next(g for g in doc["gaits"] if g["name"] == "T1"), name="J", states=[3, 12, 0])
+    j["motion_per_cycle"] = {"dx_cm": JUMP_CM, "dy_cm": 0.0, "dtheta_deg": 0.0}
+    doc["gaits"].append(j)
+    return parse_library(doc)
+
+
+def _thin_wall_world(tmp_path):
+    """The open field with a 1 cm wall at x = 100 cm from the bottom edge up to y = 60 cm; the
+    way round is the corridor above it. Start left of the wall, goal right of it."""
+    import yaml
+    doc = yaml.safe_load((REPO / "worlds" / "open.yaml").read_text())
+    img = cv2.imread(str(REPO / "worlds" / "open.png"), cv2.IMREAD_GRAYSCALE)
+    w0 = world("open")
+    u0, v0 = (int(round(float(c))) for c in w0.world_to_px(99.5, 0.0))
+    u1, v1 = (int(round(float(c))) for c in w0.world_to_px(100.5, 60.0))
+    cv2.rectangle(img, (u0, v0), (u1, v1), 0, thickness=-1)
+    cv2.imwrite(str(tmp_path / "thin.png"), img)
+    doc.update(image="thin.png", name="thin_wall", start={"x_cm": 60.0, "y_cm": 30.0, "theta_deg": 0.0},
+               goal={"x_cm": 140.0, "y_cm": 30.0}, goal_radius_cm=3.0)
+    doc["planner"].update(SMALL_BODY)
+    (tmp_path / "thin.yaml").write_text(yaml.safe_dump(doc))
+    return load_world(tmp_path / "thin.yaml")
+
+
+@pytest.mark.parametrize("check", ["margin", "chance"])
+@pytest.mark.parametrize("search", ["complete", "greedy"])
+def test_a_cycle_that_jumps_a_thin_wall_is_refused(tmp_path, search, check):
+    # The planner must check the poses inside each cycle, not only its end: J jumps the wall's
+    # c-space in one cycle. The judge is the dense checker above (16 points a cycle, 1 cm
+    # apart for J); the plan must go round the wall's top end (y = 60 cm + the body).
+    lib = _jumping_library()
+    w = _thin_wall_world(tmp_path)
+    p = Planner(w, lib, collision_check=check)
+    plan = p.plan(search=search, objective="length")
+    assert "J" in {s.gait for s in plan.steps}          # the jump gait is used, just not through
+    check_plan(w, plan, lib)
+    path = plan.path_xy()
+    assert path[:, 1].max() > 60.0 + SMALL_BODY["robot_radius_cm"]
