@@ -68,3 +68,27 @@ def test_no_progress_fails_on_a_robot_that_cannot_move(tmp_path, loop):
     assert not summary["reached"]
     assert summary["failure"].startswith("no progress: the cost-to-go"), summary["failure"]
     assert 40 <= summary["gait_cycles"] <= 60
+
+
+def test_a_mismatched_library_is_replanned_on_evidence(tmp_path):
+    # The loop plans with the reference library while the simulated robot walks by the sim's
+    # motion model: its heading drifts 10 to 20 deg off the reference's within a dozen T1 cycles,
+    # far outside the plan's predicted spread. The loop must notice from the measured poses
+    # and replan ("mahalanobis") before the rest of the plan turns risky.
+    from scipy.stats import chi2
+    summary, out = run(tmp_path, "world1", goal=(30.0, 90.0), loop="uncertainty",
+                       gaits="gaits/reference.json")
+    assert summary["reached"], summary["failure"]
+    assert summary["collisions"] == 0
+    assert summary["replan_reasons"].get("mahalanobis", 0) >= 1, summary["replan_reasons"]
+    # The trigger was warranted by the truth: at the cycle that triggered the first evidence
+    # replan, the simulator's true pose is outside the 0.999 chi-square (3 dof) ellipsoid of
+    # the predicted spread the loop logged.
+    recs = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    first = next(i for i, r in enumerate(recs) if r["type"] == "plan" and r["reason"] == "mahalanobis")
+    cyc = next(r for r in reversed(recs[:first]) if r["type"] == "cycle")
+    exp, tru = np.array(cyc["expected"]), np.array(cyc["truth"])
+    e = np.array([tru[0] - exp[0], tru[1] - exp[1],
+                  np.radians((tru[2] - exp[2] + 180.0) % 360.0 - 180.0)])
+    d2_truth = float(e @ np.linalg.solve(np.array(cyc["pred_cov"]), e))
+    assert d2_truth > chi2.ppf(0.999, 3), (d2_truth, cyc)
