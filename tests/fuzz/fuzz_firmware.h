@@ -192,8 +192,13 @@ inline const char *run_one(const uint8_t *data, size_t size) {
         while (i < size && !b.error) {
             size_t n = data[i++];
             if (n > size - i) n = size - i;
+            // Each message in a buffer of its own size, the way the host's tools and tests
+            // hand one to fw_frame (a std::vector): a read past its end is an ASan report, and
+            // an empty message comes as a NULL pointer, the case UBSan found in fw_frame
+            // (docs/robustness.md, Finding 1; tests/fuzz/regressions/).
+            std::vector<uint8_t> msg(data + i, data + i + n);
             std::vector<uint8_t> f(n + n / 254 + 8);
-            f.resize(fw_frame(data + i, n, f.data(), f.size()));
+            f.resize(fw_frame(msg.data(), n, f.data(), f.size()));
             run_piece(b, f.data(), f.size(), pending);
             b.poll_to(b.now + step / 2);
             b.poll_to(b.now + (step - step / 2));

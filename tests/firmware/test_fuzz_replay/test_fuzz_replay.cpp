@@ -57,8 +57,9 @@ std::vector<uint8_t> framed(const std::vector<uint8_t> &msg) {
 
 TEST(FuzzReplay, SeedCorpusPassesTheOracle) { replay("corpus/", 40); }
 
-// Empty until the fuzzer finds a crash (none in the runs of docs/robustness.md so far).
-TEST(FuzzReplay, EveryRegressionInputPassesTheOracle) { replay("regressions/", 0); }
+// Every input that ever found a bug (tests/fuzz/regressions/README.md says which and how):
+// four so far. Fewer files means a lost regression, not a clean bill.
+TEST(FuzzReplay, EveryRegressionInputPassesTheOracle) { replay("regressions/", 4); }
 
 // UBSan finding (pio test -e native_sanitize): fw_frame memcpy'd from a NULL pointer for an
 // empty message. Empty data must frame to CRC-only.
