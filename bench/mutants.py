@@ -1,7 +1,7 @@
 """Planted bugs as the measure of the tests: apply each mutant of the list to a scratch copy of
 the repository, run the tests that should catch it, and print the kill table.
 
-    .venv/bin/python bench/mutants.py                  # every mutant (about 20-40 min on 2 cores)
+    .venv/bin/python bench/mutants.py                  # every mutant (about 45 min on a loaded 2-core machine)
     .venv/bin/python bench/mutants.py --list           # the list, with what each one breaks
     .venv/bin/python bench/mutants.py --only crc_init_zero exec_transition_plus_one
     .venv/bin/python bench/mutants.py --area planner --keep /tmp/mutants
@@ -13,7 +13,8 @@ distinct set of tests runs once on the unmutated copy: a set that fails there ma
 results meaningless and is reported as such. A mutant whose text no longer occurs in the file
 (the code moved on) is reported as "stale": mend the list. The figure is the kill ratio against
 the baseline "every mutant killed"; every survivor is either a test to add or a line in
-docs/robustness.md, "Mutants that survive", saying why it cannot be caught.
+docs/robustness.md ("Planted bugs") saying why it cannot be caught. bench/mutants_at.py runs the
+list on an older commit's code and tests (the "before" table).
 
 Scratch copies: the tracked files of the work tree as it is (uncommitted edits included) plus
 the generated protobuf module; Python mutants run this venv's pytest with the copy's host
@@ -97,7 +98,8 @@ MUTANTS = [
     Mutant("library_hash_ignores_states", "link", "host/terresoro/gaitlib.py",
            'buf += name.encode("ascii") + b"\\x00" + bytes([len(states)]) + bytes(states)',
            'buf += name.encode("ascii") + b"\\x00"',
-           ("tests/host/test_gaitlib.py", "tests/host/test_link_firmware.py"),
+           ("tests/host/test_gaitlib.py",
+            "tests/host/test_link_firmware.py::test_handshake_refuses_another_library"),
            "the library hash misses a changed state: a mismatched firmware is accepted"),
     Mutant("host_crc_init_zero", "link", "host/terresoro/link/frame.py",
            "binascii.crc_hqx(data, 0xFFFF)", "binascii.crc_hqx(data, 0x0000)",
