@@ -325,9 +325,9 @@ class SimRig:
         """Whether the footprint touched an obstacle at t_ms (in ``state``) or at any judge tick
         (a multiple of JUDGE_PERIOD_MS) since the last frame."""
         hit = self.collisions.hits(self.robot.pose_at(t_ms), state)
-        last = math.floor(t_ms / JUDGE_PERIOD_MS + 1e-9)
+        last = math.floor(t_ms / JUDGE_PERIOD_MS + 1e-9)      # the latest tick at or before t_ms
         tick = last if self._judged_tick is None else self._judged_tick + 1
-        self._judged_tick = max(last, self._judged_tick if self._judged_tick is not None else last)
+        self._judged_tick = max(last, tick - 1)
         while not hit and tick * JUDGE_PERIOD_MS < t_ms - 1e-6:
             t = tick * JUDGE_PERIOD_MS
             hit = self.collisions.hits(self.robot.pose_at(t), self.robot.state_at(t))
