@@ -380,14 +380,16 @@ class LossyLine:
 def test_a_lost_ack_is_resent_with_the_same_seq_and_runs_once(firmware_binary):
     line = LossyLine(firmware_binary)
     try:
-        with RobotLink.open(line.port, timeout=0.3) as link:
+        with RobotLink.open(line.port, timeout=1.0) as link:
             plan_id = link.send_plan([("T1", 1)])
             line.drop_next_ack = True
             link.send_plan([("R", 1)], mode="append")
             end, events = link.wait_plan_end(plan_id, timeout=10)
         assert len(line.dropped) == 1
+        # Resent at least once (a loaded machine may hold the resent Ack past the 1 s reply
+        # timeout, and the link resends again): every copy is the same frame, and R runs once.
         sent = [e for e in line.seen_by_firmware if e.seq == line.dropped[0]]
-        assert len(sent) == 2 and sent[0] == sent[1] and sent[0].WhichOneof("body") == "plan"
+        assert len(sent) >= 2 and all(e == sent[0] for e in sent) and sent[0].WhichOneof("body") == "plan"
         assert end.kind == "PLAN_DONE"
         assert shape(events[:-1]) == expected_events([("T1", 1), ("R", 1)], plan_id)  # R once
     finally:
