@@ -186,7 +186,8 @@ def add_commands(sub) -> None:
     p.add_argument("--plan-latency-ms", type=argtypes.non_negative, default=PLAN_LATENCY_MS,
                    help="sim lockstep: simulated ms a replan takes (the robot walks on meanwhile)")
     p.add_argument("--fps", type=argtypes.float_range(0.0, argtypes.MAX_FPS, lo_open=True), default=30.0,
-                   help="camera frames per second of simulated time")
+                   help="camera frames per second of simulated time: the loop's feedback rate (6 is the"
+                        " paper's; the simulator judges collisions at 30 Hz whatever it is)")
     p.add_argument("--camera-scale", type=argtypes.float_range(0.0, argtypes.MAX_CAMERA_SCALE, lo_open=True),
                    default=1.0,
                    help="simulated camera resolution relative to the world image (1 = 1920x1080)")
