@@ -380,14 +380,16 @@ class LossyLine:
 def test_a_lost_ack_is_resent_with_the_same_seq_and_runs_once(firmware_binary):
     line = LossyLine(firmware_binary)
     try:
-        with RobotLink.open(line.port, timeout=0.3) as link:
+        with RobotLink.open(line.port, timeout=1.0) as link:
             plan_id = link.send_plan([("T1", 1)])
             line.drop_next_ack = True
             link.send_plan([("R", 1)], mode="append")
             end, events = link.wait_plan_end(plan_id, timeout=10)
         assert len(line.dropped) == 1
+        # Resent at least once (a loaded machine may hold the resent Ack past the 1 s reply
+        # timeout, and the link resends again): every copy is the same frame, and R runs once.
         sent = [e for e in line.seen_by_firmware if e.seq == line.dropped[0]]
-        assert len(sent) == 2 and sent[0] == sent[1] and sent[0].WhichOneof("body") == "plan"
+        assert len(sent) >= 2 and all(e == sent[0] for e in sent) and sent[0].WhichOneof("body") == "plan"
         assert end.kind == "PLAN_DONE"
         assert shape(events[:-1]) == expected_events([("T1", 1), ("R", 1)], plan_id)  # R once
     finally:
@@ -410,6 +412,9 @@ def test_a_silent_port_times_out_and_a_missing_one_is_named():
 
 # ---- findings of the robustness review (docs/robustness.md, "host link") -------------------
 
+# A watchdog of a few tens of ms of wall time is the point here, and a loaded machine's
+# scheduler can hold the keeper back that long: make test-realtime, not make test.
+@pytest.mark.realtime
 def test_a_watchdog_shorter_than_50_ms_wall_is_fed_from_the_first_transition(link):
     """The keeper used to look every 50 ms of wall time while idle: a watchdog of 20 ms wall
     fired before its first Ping. Now it pings on the watchdog's period from the plan's Ack."""
@@ -427,6 +432,10 @@ def test_raw_bytes_do_not_count_as_feeding_the_watchdog(link):
     before = link._last_tx
     link.write_raw(b"\x00")
     assert link._last_tx == before, "write_raw counted as a command"
+
+
+@pytest.mark.realtime      # a watchdog of 40 ms wall, as the test above it: make test-realtime
+def test_the_keeper_pings_through_a_stream_of_raw_bytes(link):
     # Lone delimiters every 2 ms (frames the firmware discards) while a plan runs with a
     # watchdog of 40 ms wall: the keeper must still ping, or the watchdog stops the plan.
     link.configure(watchdog_ms=watchdog_ms_for(link, 0.040))
