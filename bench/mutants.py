@@ -254,7 +254,8 @@ def run_tests(tests, root: Path, firmware_binary: Path, timeout: float) -> tuple
         if t == FIRMWARE_UNIT:
             cmd = [str(root / "scripts" / "pio"), "test", "-e", "native"]
         else:
-            cmd = [str(PY), "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", t]
+            # what make test runs: the tests paced by the wall clock are make test-realtime's
+            cmd = [str(PY), "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "-m", "not realtime", t]
         try:
             r = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=left)
         except subprocess.TimeoutExpired:
