@@ -352,7 +352,7 @@ def test_help_shows_defaults_and_there_is_a_version():
     proc = run_cli(["plan-and-send", "--help"])
     assert proc.returncode == 0
     text = " ".join(proc.stdout.split())
-    assert "second of simulated time (default: 30.0)" in text      # --fps
+    assert "at 30 Hz whatever it is) (default: 30.0)" in text      # --fps
     assert "(robot motion, camera) (default: 0)" in text           # --seed
     version = run_cli(["--version"])
     assert version.returncode == 0 and version.stdout.startswith("terresoro ")
