@@ -14,7 +14,7 @@ import yaml
 from terresoro import se2
 from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world
-from terresoro.plan.planner import SearchExhausted
+from terresoro.plan.planner import GoalUnreachable, SearchExhausted
 from terresoro.plan.spread import propagate, to_rad_cov
 
 REPO = Path(__file__).resolve().parents[2]
@@ -92,8 +92,12 @@ def test_narrow_gap_refused_at_small_epsilon_accepted_at_large(tmp_path):
     # through it is likely to touch unless the spread is small against 1.3 cm.
     w = boxed_world(tmp_path, gap_cm=2 * (11.0 + 0.67 + 2.0))
     tight = Planner(w, LIB, collision_check="chance", objective="time", epsilon=1e-6)
-    with pytest.raises(SearchExhausted, match="exhausted"):
+    with pytest.raises(GoalUnreachable, match="chance constraint"):
         tight.plan()
+    # refused by the search itself too (without the cost-to-go's band of the start's spread:
+    # a start whose spread is no spread at all)
+    with pytest.raises(SearchExhausted, match="exhausted"):
+        tight.plan(start_cov=np.diag([0.0, 0.0, 1e-8]))
     loose = Planner(w, LIB, collision_check="chance", objective="time", epsilon=0.3)
     plan = loose.plan()
     xy = plan.path_xy()
@@ -101,6 +105,10 @@ def test_narrow_gap_refused_at_small_epsilon_accepted_at_large(tmp_path):
     assert len(plan.covariances) == len(plan.poses) and plan.collision_prob.max() <= 0.3 + 1e-9
     # the margin check decides on a fixed number whatever the spread: here it passes
     Planner(w, LIB).plan()
+    # the loop's riskier fallback: the same maps, another bound
+    riskier = tight.with_epsilon(0.3)
+    assert riskier.costmap is tight.costmap and riskier.params["epsilon"] == 0.3
+    assert riskier.plan().path_xy()[-1, 0] > 100
 
 
 def test_plan_head_does_not_touch_the_plan():
@@ -112,3 +120,72 @@ def test_plan_head_does_not_touch_the_plan():
     assert len(plan.poses) == plan.n_cycles
     assert head.expected_time_s == pytest.approx(
         sum(LIB[s.gait].period_s * s.cycles for s in head.steps))
+
+
+@pytest.mark.parametrize("age", [0, 4, 9, 10])
+def test_search_spread_is_propagate_with_the_horizon(age):
+    # The search tabulates each successor's spread per growth budget (horizon - the node's
+    # age); the judge is propagate (checked against Monte Carlo above) over the same cycles
+    # from the same node, growing for the budget only. Successors longer than the budget
+    # (R x 20 then T2 x 7 here) are where a spread grown over the whole successor would differ.
+    from terresoro.plan.lattice import child_spread
+    p = Planner(load_world(REPO / "worlds" / "open.yaml"), SIM, collision_check="chance")
+    horizon = p.params["spread_horizon_cycles"]
+    node = np.array([60.0, 50.0, math.radians(40.0)])
+    cov = np.diag([0.3, 0.2, math.radians(3.0) ** 2])
+    cov[0, 2] = cov[2, 0] = 0.004
+    lat = p.lattice
+    for k, i, m in [(0, 0, 3), (3, 1, 2), (20, 1, 6), (lat.n_r, 3, lat.n_t - 1)]:
+        got = child_spread(lat, node, cov, horizon - age, (np.array([k]), np.array([i]), np.array([m])))[0]
+        deltas = [lat.rot.motion] * k + [lat.trans[i].motion] * (m + 1)
+        qs = [to_rad_cov(lat.rot.covariance)] * k + [to_rad_cov(lat.trans[i].covariance)] * (m + 1)
+        _, want = propagate(node, cov, deltas, qs, horizon=max(horizon - age, 0))
+        assert np.allclose(got, want[-1], rtol=1e-9, atol=1e-12), (k, i, m)
+
+
+def test_chance_plans_keep_their_bound_at_every_cycle():
+    # Every cycle end of a plan is one of the search's collision samples, so the plan's own
+    # risk (propagate along its steps, Planner.risk) stays within epsilon wherever the start
+    # itself does, with the learned-robot library that turns slowly and drifts far.
+    for name in ("world1", "world2", "maze"):
+        p = Planner(load_world(REPO / "worlds" / f"{name}.yaml"), SIM, collision_check="chance",
+                    objective="time")
+        plan = p.plan()
+        assert plan.collision_prob.max() <= p.params["epsilon"] * (1 + 1e-6), name
+
+
+def test_band_is_below_every_spread_a_plan_can_have():
+    # The cost-to-go of the chance search blocks the cells closer than the band (z times the
+    # least position sigma any plan from that start can have). Judge: propagate from random
+    # correlated start spreads along random gait sequences; the least directional sigma over
+    # every cycle is never below band / z.
+    p = Planner(load_world(REPO / "worlds" / "open.yaml"), SIM, collision_check="chance")
+    rng = np.random.default_rng(5)
+    names = [g.name for g in SIM.gaits]
+    for _ in range(40):
+        a = rng.normal(size=(3, 3)) * [[0.7], [0.7], [0.05]]
+        cov0 = a @ a.T + np.diag([0.01, 0.01, 1e-6])
+        band = p._band_cm(cov0)
+        steps = [(names[j], int(n)) for j, n in zip(rng.integers(0, len(names), 6), rng.integers(1, 8, 6))]
+        deltas = [SIM[g].motion for g, n in steps for _ in range(n)]
+        qs = [to_rad_cov(SIM[g].covariance) for g, n in steps for _ in range(n)]
+        _, covs = propagate(rng.normal(size=3), cov0, deltas, qs, horizon=10)
+        least_succ = np.linalg.eigvalsh(covs[:, :2, :2])[:, 0].min()
+        assert band <= p._z * math.sqrt(least_succ) + 1e-9
+        assert band > 0
+
+
+def test_start_whose_every_first_cycle_breaks_the_bound_escapes():
+    # World 2 seed 102 (the uncertainty loop, 905afc4): a measured pose 1.29 cm clear of the
+    # touch distance keeps the bound itself (z sigma = 1.17 cm), but one cycle of any gait
+    # grows the spread past its clearance, so the search was exhausted at its root and the run
+    # ended. It escapes like a start that breaks the bound: its first pair comes no closer.
+    p = Planner(load_world(REPO / "worlds" / "world2.yaml"), SIM, collision_check="chance",
+                objective="time")
+    start = (77.1, 26.9, 41.4)
+    c0 = p.clearance_cm(start[0], start[1])
+    assert c0 - p.touch_cm > p._z * 0.5            # the start itself keeps the bound
+    plan = p.plan(start=start)
+    first = [q for q in plan.poses if q.step <= 1]
+    assert min(p.clearance_cm(q.x_cm, q.y_cm) for q in first) >= c0 - 0.5 * p.params["cell_cm"] - 1e-9
+    assert math.hypot(plan.end[0] - 125.0, plan.end[1] - 92.0) <= 3.0

@@ -67,21 +67,37 @@ class CostMap:
         flat = np.where(inside, iy * w + ix, 0)
         return ~inside | self.touching.ravel()[flat]
 
+    def flat_index(self, x_cm, y_cm):
+        """Row of each point in the padded flat tables (distance_flat, gradient_flat); points
+        off the grid read the pad (distance 0, no gradient)."""
+        h, w = self.shape
+        fx = np.floor((np.asarray(x_cm) - self.origin_cm[0]) / self.cell_cm)
+        fy = np.floor((np.asarray(y_cm) - self.origin_cm[1]) / self.cell_cm)
+        inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
+        return np.where(inside, fy * w + fx, h * w).astype(np.intp)
+
+    def _flat_tables(self):
+        self._dflat = np.append(self.distance_cm.ravel(), 0.0)
+        self._gflat = np.vstack([self.gradient.reshape(-1, 2), np.zeros((1, 2))])
+
+    @property
+    def distance_flat(self) -> np.ndarray:
+        """distance_cm as one flat array, one pad entry (0) at the end."""
+        if not hasattr(self, "_dflat"):
+            self._flat_tables()
+        return self._dflat
+
+    @property
+    def gradient_flat(self) -> np.ndarray:
+        """gradient as one (h w + 1, 2) array, one pad row (0, 0) at the end."""
+        if not hasattr(self, "_gflat"):
+            self._flat_tables()
+        return self._gflat
+
     def distance_at(self, x_cm, y_cm):
         """(clearance d in cm, unit gradient (..., 2)) at points; 0 and (0, 0) off the grid."""
-        if not hasattr(self, "_flat"):
-            # one padded flat table (d, gx, gy): off-grid points read the pad's zeros
-            h, w = self.shape
-            table = np.zeros((h * w + 1, 3))
-            table[:-1, 0] = self.distance_cm.ravel()
-            table[:-1, 1:] = self.gradient.reshape(-1, 2)
-            self._flat = table
-        iy, ix = self.cell_of(x_cm, y_cm)
-        h, w = self.shape
-        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        flat = np.where(inside, iy * w + ix, h * w)
-        rows = self._flat[flat]
-        return rows[..., 0], rows[..., 1:]
+        flat = self.flat_index(x_cm, y_cm)
+        return self.distance_flat[flat], self.gradient_flat[flat]
 
     def centres(self):
         """World coordinates of the cell centres, as two [iy, ix] arrays."""
@@ -164,9 +180,11 @@ def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weigh
                          shape=(h * w, h * w))
 
 
-def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
+def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm", blocked=None) -> np.ndarray:
     """Cost-weighted distance (cm) from every free cell to the goal; inf where unreachable or
     occupied. Raises ValueError when the goal is off the map or its cell is occupied.
+    ``blocked``: more cells [iy, ix] that count as occupied (the chance search's band no plan
+    can enter, Planner.cost_to_go).
 
     ``fmm`` (default): the eikonal equation |grad T| = 1 + cost_weight * C solved by fast
     marching (scikit-fmm, second order) from a circle of half a cell around the goal. Its error
@@ -178,10 +196,13 @@ def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
     h, w = costmap.shape
     if not (0 <= iy < h and 0 <= ix < w):
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm is off the map")
-    if costmap.occupied[iy, ix]:
+    occupied = costmap.occupied if blocked is None else costmap.occupied | blocked
+    if occupied[iy, ix]:
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in the c-space"
                          f" obstacle (closer than the inflation distance to an obstacle)")
     if method == "dijkstra":
+        if blocked is not None:
+            raise ValueError("the Dijkstra reference has no blocked cells")
         d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix)).reshape(h, w)
     elif method == "fmm":
         xs, ys = costmap.centres()
@@ -189,11 +210,11 @@ def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm") -> np.ndarray:
         phi = np.hypot(xs - goal_xy[0], ys - goal_xy[1]) - r0
         phi[iy, ix] = min(phi[iy, ix], -1e-6)       # the goal's own cell is always inside
         speed = 1.0 / (1.0 + costmap.cost_weight * costmap.cost)
-        t = skfmm.travel_time(np.ma.MaskedArray(phi, costmap.occupied), speed,
+        t = skfmm.travel_time(np.ma.MaskedArray(phi, occupied), speed,
                               dx=costmap.cell_cm, order=2)
         d = np.ma.filled(t, np.inf).astype(float) + r0
         d[phi <= 0] = np.maximum(phi[phi <= 0] + r0, 0.0)
     else:
         raise ValueError(f"unknown cost-to-go method {method!r} (fmm or dijkstra)")
-    d[costmap.occupied | ~np.isfinite(d)] = np.inf
+    d[occupied | ~np.isfinite(d)] = np.inf
     return d

@@ -22,7 +22,8 @@ from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
 from .costmap import CostMap, build_costmap, cost_to_go
-from .lattice import Lattice, LatticeError, build_lattice, successors, successors_chance
+from .lattice import (Lattice, LatticeError, build_lattice, child_spread, successors,
+                      successors_chance)
 from .spread import collision_probability, compose_cov, directional_var, propagate, to_rad_cov, z_of
 from .world import World, WorldError, check_planner_params
 
@@ -127,7 +128,7 @@ class Planner:
     cost-to-go is computed per goal and kept for the last few goals.
     """
 
-    CTG_CACHE = 4   # goals whose cost-to-go is kept
+    CTG_CACHE = 8   # (goal, band) cost-to-go grids kept
 
     def __init__(self, world: World, library: GaitLibrary, *, costmap: CostMap | None = None,
                  ctg_cache: dict | None = None, **overrides):
@@ -143,8 +144,9 @@ class Planner:
         self.costmap: CostMap = costmap or build_costmap(world, self.params)
         self.costmap_time_s = time.perf_counter() - t0
         try:
-            self.lattice: Lattice = build_lattice(library, self.params["max_translation_cycles"],
-                                                  sample_cm=0.5 * self.params["cell_cm"])
+            self.lattice: Lattice = build_lattice(
+                library, self.params["max_translation_cycles"], sample_cm=0.5 * self.params["cell_cm"],
+                spread_horizon=self.params["spread_horizon_cycles"] if self.chance else None)
         except LatticeError as exc:
             raise PlanningError(str(exc)) from None
         # the footprint may touch when the hub is closer than this (the grid's error included)
@@ -161,29 +163,79 @@ class Planner:
         return Planner(self.world, library, costmap=self.costmap, ctg_cache=self._ctg,
                        **{k: v for k, v in self.params.items() if self.world.planner.get(k) != v})
 
+    def with_epsilon(self, epsilon: float) -> "Planner":
+        """The same planner with another chance bound (the loop's riskier fallback)."""
+        own = {k: v for k, v in self.params.items() if self.world.planner.get(k) != v}
+        return Planner(self.world, self.library, costmap=self.costmap, ctg_cache=self._ctg,
+                       **{**own, "epsilon": float(epsilon)})
+
     # -- maps ---------------------------------------------------------------------------------
-    def cost_to_go(self, goal=None) -> np.ndarray:
-        """The cost-to-go grid [iy, ix] for a goal (cached per goal)."""
+    def cost_to_go(self, goal=None, band_cm: float = 0.0) -> np.ndarray:
+        """The cost-to-go grid [iy, ix] for a goal (cached per goal and band).
+
+        ``band_cm`` > 0 (the chance search): cells whose clearance (distance less the touch
+        distance) is below it are blocked as well: no plan can pass there (``_band_cm``)."""
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
-        if goal not in self._ctg:
+        key = (goal, float(band_cm))
+        if key not in self._ctg:
             t0 = time.perf_counter()
+            blocked = (self.costmap.distance_cm < self.touch_cm + band_cm) if band_cm > 0 else None
             try:
-                ctg = cost_to_go(self.costmap, goal)
+                ctg = cost_to_go(self.costmap, goal, blocked=blocked)
             except ValueError as exc:
                 raise GoalUnreachable(f"world {self.world.name}: {exc}") from None
-            self._ctg[goal] = (ctg, time.perf_counter() - t0)
-            while len(self._ctg) > self.CTG_CACHE:            # forget the oldest goal
+            self._ctg[key] = (ctg, time.perf_counter() - t0)
+            while len(self._ctg) > self.CTG_CACHE:            # forget the oldest
                 self._ctg.pop(next(iter(self._ctg)))
-        return self._ctg[goal][0]
+        return self._ctg[key][0]
 
     def cost_to_go_time_s(self, goal=None) -> float:
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
         self.cost_to_go(goal)
-        return self._ctg[goal][1]
+        return self._ctg[(goal, 0.0)][1]
+
+    def _band_cm(self, cov0) -> float:
+        """Clearance below which no node of a plan from a start with spread cov0 can be.
+
+        To first order every pose of the plan is x0 + u theta0 + (independent gait noise), so
+        along any unit direction n its position variance is at least that of n.x0 given
+        theta0: the smallest eigenvalue of the Schur complement S_xy - S_xt S_tt^-1 S_tx. A
+        sample closer than z times its square root breaks the chance constraint whatever the
+        plan (spread.py), so the cost-to-go may treat that band as occupied: without it, it
+        leads the search into passages the constraint then refuses (World 2's long route:
+        7300 expansions, and replans out of expansions). Rounded down to 0.05 cm so replans
+        share the cost-to-go; a starting node that is itself inside escapes (_start_escapes).
+        """
+        c = np.asarray(cov0, dtype=float)
+        sxy = c[:2, :2]
+        if c[2, 2] > 0:
+            sxy = sxy - np.outer(c[:2, 2], c[:2, 2]) / c[2, 2]
+        lam = float(np.linalg.eigvalsh(0.5 * (sxy + sxy.T))[0])
+        band = self._z * math.sqrt(max(lam, 0.0))
+        return math.floor(band / self.BAND_STEP_CM) * self.BAND_STEP_CM
+
+    BAND_STEP_CM = 0.05
 
     def cost_to_go_at(self, x_cm: float, y_cm: float, goal=None) -> float:
         """The cost-to-go (cm) at one point; inf in the c-space or where unreachable."""
         return float(self._ctg_at(self.cost_to_go(goal), np.array([x_cm]), np.array([y_cm]))[0])
+
+    def progress_cost_at(self, x_cm: float, y_cm: float, goal=None) -> float:
+        """The cost-to-go (cm) plans from a measured pose follow, at one point: the chance
+        search's is without the band a measured start's spread rules out (``_band_cm``), so a
+        detour round a passage that band closes is progress; near an obstacle (inside the
+        band) the least value within a few cm."""
+        if not self.chance:
+            return self.cost_to_go_at(x_cm, y_cm, goal)
+        band = self._band_cm(self.start_cov())
+        try:
+            ctg = self.cost_to_go(goal, band)
+        except GoalUnreachable:
+            return self.cost_to_go_at(x_cm, y_cm, goal)
+        c = float(self._ctg_at(ctg, np.array([x_cm]), np.array([y_cm]))[0])
+        if not math.isfinite(c):
+            c = self._escape_ctg(ctg, x_cm, y_cm, band)
+        return c
 
     def _ctg_at(self, ctg: np.ndarray, x, y):
         iy, ix = self.costmap.cell_of(x, y)
@@ -251,13 +303,27 @@ class Planner:
         if objective not in ("cycles", "length", "time"):
             raise PlanningError(f"unknown objective {objective!r} (cycles, length or time)")
         cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
-        # 2. The goal: its cost-to-go (GoalUnreachable when the goal itself is blocked).
+        # 2. The goal: its cost-to-go (GoalUnreachable when the goal itself is blocked); the
+        #    chance search's without the band no plan can enter (unless the goal is in it).
         ctg = self.cost_to_go(goal)
+        self._band = self._band_cm(cov0) if self.chance else 0.0
+        if self._band > 0:
+            try:
+                ctg = self.cost_to_go(goal, self._band)
+            except GoalUnreachable:
+                self._band = 0.0
         # 3. The start: not in the obstacle; may it escape a thin margin?
         x0, y0 = start[0], start[1]
         self._escape = self._start_escapes(x0, y0)
         # 4. Connected: a finite cost-to-go at the start.
-        c0 = self._escape_ctg(ctg, x0, y0) if self._escape else self.cost_to_go_at(x0, y0, goal)
+        c0 = (self._escape_ctg(ctg, x0, y0, self._band) if self._escape
+              else float(self._ctg_at(ctg, np.array([x0]), np.array([y0]))[0]))
+        if not math.isfinite(c0) and self._band > 0 and math.isfinite(self.cost_to_go_at(x0, y0, goal)):
+            raise GoalUnreachable(
+                f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from the start"
+                f" ({x0:.1f}, {y0:.1f}) cm within the chance constraint: every corridor leaves the"
+                f" body less than {self._band:.2f} cm (z sigma of the start's spread, epsilon"
+                f" {self.params['epsilon']:g})")
         if not math.isfinite(c0):
             raise GoalUnreachable(f"the goal ({goal[0]:.1f}, {goal[1]:.1f}) cm cannot be reached from"
                                   f" the start ({x0:.1f}, {y0:.1f}) cm: no free corridor wide enough"
@@ -306,23 +372,25 @@ class Planner:
                 raise StartBlocked(
                     f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
                     f" (radius {self.params['robot_radius_cm']} cm) touches an obstacle or the border")
-            return bool(self.costmap.touching_at(*xy)[0])
+            return bool(self.clearance_cm(x0, y0) < self.touch_cm + self._band)
         if self.costmap.touching_at(*xy)[0]:
             raise StartBlocked(
                 f"start ({x0:.1f}, {y0:.1f}) cm is in the c-space obstacle: the robot's body"
                 f" (radius {self.params['robot_radius_cm']} cm) would touch an obstacle or the border")
         return bool(self.costmap.occupied_at(*xy)[0])
 
-    def _escape_ctg(self, ctg, x0, y0) -> float:
-        """Cost-to-go of the nearest free cell within a few cm of an escaping start, or inf."""
+    def _escape_ctg(self, ctg, x0, y0, band_cm: float = 0.0) -> float:
+        """Cost-to-go of the nearest free cell within a few cm (3 + band_cm) of an escaping
+        start, or inf."""
         cm = self.costmap
         iy, ix = cm.cell_of(x0, y0)
-        r = int(math.ceil(3.0 / cm.cell_cm))
+        r = int(math.ceil((3.0 + band_cm) / cm.cell_cm))
         window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         return float(window.min()) if window.size else math.inf
 
-    def _expand(self, pose, cov, grows, ctg, root: bool = False):
-        """Successor ends, which are free, their cost-to-go, and (chance) their end spread."""
+    def _expand(self, pose, cov, budget, ctg, root: bool = False):
+        """Successor ends, which are free, and their cost-to-go. ``budget``: cycles the spread
+        may still grow (chance check; the plan's spread_horizon_cycles less the node's age)."""
         if self.chance:
             clear, grad = self._clearance_at(np.array([pose[0]]), np.array([pose[1]]))
             own = math.sqrt(float(directional_var(cov[None, :2, :2], grad)[0]))
@@ -331,8 +399,15 @@ class Planner:
                 # the node itself breaks the constraint (a measured start, or a plan's escape
                 # from one): let it out by successors that come no closer than it is
                 floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
-            end, ok = successors_chance(self.lattice, pose, cov, grows, self._clearance_at,
-                                        self._z, floor)
+            end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
+                                        self.touch_cm, self._z, floor)
+            if root and floor is None and not ok.any():
+                # a start that keeps the constraint itself, so close that its spread grows past
+                # it within any first cycle (world2 seed 102: 1.29 cm clear, the search
+                # exhausted at its root): it escapes like one that breaks it
+                floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
+                end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
+                                            self.touch_cm, self._z, floor)
         else:
             # the root of an escaping start is checked against the "body may touch" grid
             test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
@@ -341,14 +416,11 @@ class Planner:
         ok &= np.isfinite(c)
         return end, ok, c
 
-    def _child_cov(self, pose, cov, grows, idx):
+    def _child_cov(self, pose, cov, budget, idx):
         """World-frame spread at the ends of the successors idx = (k, i, m) arrays."""
         if not self.chance:
             return np.broadcast_to(cov, (len(idx[0]), 3, 3))
-        if not grows:
-            return np.broadcast_to(cov, (len(idx[0]), 3, 3))
-        _, out = compose_cov(pose, cov, self.lattice.end[idx], self.lattice.end_cov[idx])
-        return out
+        return child_spread(self.lattice, pose, cov, budget, idx)
 
     @staticmethod
     def _explored_rows(end, ok):
@@ -364,8 +436,8 @@ class Planner:
             current = math.inf       # any step into free c-space is progress
         self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
-            grows = age < horizon
-            end, ok, c = self._expand(pose, cov, grows, ctg, root=not expanded)
+            budget = horizon - age
+            end, ok, c = self._expand(pose, cov, budget, ctg, root=not expanded)
             expanded.append(pose)
             explored.append(self._explored_rows(end, ok))
             if not ok.any():
@@ -380,7 +452,7 @@ class Planner:
                           f" {current:.1f} (greedy descent is trapped; try --search complete)"))
             current = float(c[best])
             chain.append(tuple(int(v) for v in best))
-            cov = self._child_cov(pose, cov, grows, tuple(np.array([v]) for v in best))[0]
+            cov = self._child_cov(pose, cov, budget, tuple(np.array([v]) for v in best))[0]
             age += int(self.lattice.cycles[best])
             pose = end[best]
         return chain, expanded, explored
@@ -464,8 +536,8 @@ class Planner:
                     f"complete search gave up after {len(expanded)} expansions"
                     f" (max_expansions) without reaching the goal")
             # 5. Expand: every successor, checked (margin or chance), with its cost.
-            grows = ages[n] < horizon
-            end, ok, c = self._expand(q, covs[n], grows, ctg, root=not expanded)
+            budget = horizon - int(ages[n])
+            end, ok, c = self._expand(q, covs[n], budget, ctg, root=not expanded)
             expanded.append(q)
             explored.append(self._explored_rows(end, ok))
             k, i, m = np.nonzero(ok)
@@ -492,7 +564,7 @@ class Planner:
             ids = np.arange(count, count + new)
             ks, is_, ms = k[sel], i[sel], m[sel]
             poses[ids] = end[ks, is_, ms]
-            covs[ids] = self._child_cov(q, covs[n], grows, (ks, is_, ms))
+            covs[ids] = self._child_cov(q, covs[n], budget, (ks, is_, ms))
             ages[ids] = ages[n] + lat.cycles[ks, is_, ms]
             bins[ids], parents[ids] = kb[sel], n
             moves[ids] = np.column_stack([ks, is_, ms])
