@@ -232,6 +232,14 @@ def successors(lattice: Lattice, pose, occupied_at):
     pts = lattice.flat_samples                      # rotation samples, then translation ones
     hit = occupied_at(pose[0] + c * pts[:, 0] - s * pts[:, 1],
                       pose[1] + s * pts[:, 0] + c * pts[:, 1])
+    return _ends_and_free(lattice, pose, hit)
+
+
+def _ends_and_free(lattice: Lattice, pose, hit):
+    """End poses (world) of every successor of pose, and which are free, from ``hit`` (per
+    sample of lattice.flat_samples: rotation samples, then translation ones): a successor is
+    free when no sample of its rotation prefix and of its translation run, up to its end, hits."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
     n_rot = lattice.rot_samples.shape[0] * lattice.rot_samples.shape[1]
     rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)
     t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)
@@ -307,19 +315,7 @@ def successors_chance(lattice: Lattice, pose, cov, budget: int, costmap, touch_c
         if floor_cm is not None:
             h &= cl < floor_cm
         hit[cand] = h
-    n_s = lattice.rot_samples.shape[1]
-    n_rot = lattice.rot_samples.shape[0] * n_s
-    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)
-    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)
-    rot_ok = np.concatenate([[True], np.cumprod(~rot_hit).astype(bool)])
-    t_ok = np.cumprod(~t_hit, axis=-1).astype(bool)
-    ok = t_ok & rot_ok[:, None, None]
-    e = lattice.end
-    end = np.empty_like(e)
-    end[..., 0] = pose[0] + c * e[..., 0] - s * e[..., 1]
-    end[..., 1] = pose[1] + s * e[..., 0] + c * e[..., 1]
-    end[..., 2] = se2.wrap_angle(pose[2] + e[..., 2])
-    return end, ok
+    return _ends_and_free(lattice, pose, hit)
 
 
 def child_spread(lattice: Lattice, pose, cov, budget: int, idx):
