@@ -155,16 +155,13 @@ MUTANTS = [
            "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2])[:, -1]\n"
            "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4])[..., -1]",
            ("tests/host/test_plan_search.py", "tests/host/test_props_planner.py"),
-           "the collision check skipped for the poses inside a cycle (only each cycle's end)"),
-    Mutant("chance_checks_cycle_ends_only", "planner", "host/terresoro/plan/lattice.py",
-           "    n_rot = lattice.rot_samples.shape[0] * n_s\n"
-           "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2]).any(axis=1)\n"
-           "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4]).any(axis=-1)",
-           "    n_rot = lattice.rot_samples.shape[0] * n_s\n"
-           "    rot_hit = hit[:n_rot].reshape(lattice.rot_samples.shape[:2])[:, -1]\n"
-           "    t_hit = hit[n_rot:].reshape(lattice.trans_samples.shape[:4])[..., -1]",
+           "the collision check skipped for the poses inside a cycle (only each cycle's end;"
+           " the margin and the chance checks share this code)"),
+    Mutant("chance_bound_without_growth", "planner", "host/terresoro/plan/lattice.py",
+           "        bound = (math.sqrt(lam_node) + tab.norm[b] * math.sqrt(max(cov[2, 2], 0.0))) ** 2 + tab.lam[b]",
+           "        bound = lam_node",
            ("tests/host/test_plan_spread.py", "tests/host/test_plan_search.py"),
-           "the chance constraint checked at each cycle's end only"),
+           "the chance check's cheap variance bound without the spread a successor adds (clears samples the exact test fails)"),
     Mutant("planner_goal_radius_tripled", "planner", "host/terresoro/plan/planner.py",
            "            if math.hypot(q[0] - goal[0], q[1] - goal[1]) <= radius:",
            "            if math.hypot(q[0] - goal[0], q[1] - goal[1]) <= 3 * radius:",
