@@ -380,17 +380,27 @@ def _objectives(args):
     return t, r
 
 
-def cmd_synthesize(args) -> int:
+def _library_of(path):
+    """The gait library an option names; CommandError naming the file."""
     from terresoro.gaitlib import GaitLibraryError, load_library
+    try:
+        return load_library(path)
+    except GaitLibraryError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def cmd_synthesize(args) -> int:
+    from terresoro.gaitlib import load_library
     from terresoro.gaits.library import compare_with_reference, format_comparison, synthesize_library
     from terresoro.gaits.synthesis import SynthesisError
     refuse_inputs({"--out": args.out}, {"--primitives": args.primitives, "--compare": args.compare})
     check_output(args.out, "--out")          # before solving: a result is never computed and lost
     if args.min_length > args.max_length:
         raise CommandError(f"--min-length {args.min_length} is above --max-length {args.max_length}")
+    ref = _library_of(args.compare) if args.compare else None     # before solving, too
     model = _learn(args.primitives)
     if args.cost == "speed":
-        return _synthesize_fastest(args, model)
+        return _synthesize_fastest(args, model, ref)
     t, r = _objectives(args)
     try:
         out = synthesize_library(model, t, r, permutations=args.permutations, name=args.name,
@@ -408,11 +418,7 @@ def cmd_synthesize(args) -> int:
         print(f"    linear (small-rotation): {_fmt_motion(lin)}")
         print(f"    exact SE(2):             {_fmt_motion(exact)}")
     print(f"wrote gait library {args.out!s} (hash 0x{out.library.hash:08x})")
-    if args.compare:
-        try:
-            ref = load_library(args.compare)
-        except GaitLibraryError as exc:
-            raise CommandError(str(exc)) from None
+    if ref is not None:
         t_used, r_used = out.objectives
         print(f"\ncomparison with {args.compare} (same cost and constraints; lower cost is better):")
         print(f"  T: {t_used.describe()}\n  R: {r_used.describe()}")
@@ -422,15 +428,9 @@ def cmd_synthesize(args) -> int:
 
 def synthesis_objectives(args, model):
     """The speed objectives of R and T1..T4 from the command's flags (shared with `gaits pipeline`)."""
-    from terresoro.gaitlib import GaitLibraryError, load_library
     from terresoro.gaits.library import fastest_objectives
     from terresoro.gaits.synthesis import SynthesisError
-    ref = None
-    if args.reference and args.reference != "none":
-        try:
-            ref = load_library(args.reference)
-        except GaitLibraryError as exc:
-            raise CommandError(str(exc)) from None
+    ref = _library_of(args.reference) if args.reference and args.reference != "none" else None
     try:
         return fastest_objectives(model, ref, heading_deg=args.direction, ccw=not args.cw,
                                   max_drift_deg_s=args.max_drift, max_translation_cm_s=args.max_translation,
@@ -464,8 +464,8 @@ def print_speed_gaits(out, say=print) -> None:
         say(f"    linear (small-rotation): {_fmt_motion(ev.linear_motion)}")
 
 
-def _synthesize_fastest(args, model) -> int:
-    from terresoro.gaitlib import GaitLibraryError, load_library
+def _synthesize_fastest(args, model, cmp_ref) -> int:
+    from terresoro.gaitlib import load_library
     from terresoro.gaits.library import compare_speeds, format_speed_comparison
     objectives, ref = synthesis_objectives(args, model)
     out = synthesize_fastest_cli(model, objectives, args.name, ", ".join(args.primitives))
@@ -473,26 +473,19 @@ def _synthesize_fastest(args, model) -> int:
     load_library(args.out)
     print_speed_gaits(out)
     print(f"wrote gait library {args.out!s} (hash 0x{out.library.hash:08x})")
-    if args.compare:
-        try:
-            cmp_ref = load_library(args.compare)
-        except GaitLibraryError as exc:
-            raise CommandError(str(exc)) from None
+    if cmp_ref is not None:
         print(f"\ncomparison with {args.compare} (exact SE(2) composition of the mean primitives, per second):")
         print(format_speed_comparison(compare_speeds(model, out.library, cmp_ref, ccw=not args.cw)))
     return 0
 
 
 def cmd_characterize(args) -> int:
-    from terresoro.gaitlib import GaitLibraryError, load_library
+    from terresoro.gaitlib import load_library
     from terresoro.gaits.characterize import characterize_library
     refuse_inputs({"--out": args.out}, {"--library": args.library, "--model": args.model,
                                         "--truth": args.truth, "--world": args.world})
     check_output(args.out, "--out")
-    try:
-        lib = load_library(args.library)
-    except GaitLibraryError as exc:
-        raise CommandError(str(exc)) from None
+    lib = _library_of(args.library)
     runner, what, close = _runner(args, args.seed)
     try:
         out, _ = characterize_library(lib, lambda states, on_step=None: _run(runner, states, on_step), args.cycles,
@@ -510,11 +503,7 @@ def cmd_characterize(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from terresoro.gaitlib import GaitLibraryError, load_library
-    try:
-        load_library(args.library)
-    except GaitLibraryError as exc:
-        raise CommandError(str(exc)) from None
+    _library_of(args.library)             # a library that does not load is refused before the generator runs
     check_output_dir(args.out_dir, "--out-dir")
     if not GEN_GAIT_TABLE.exists():
         raise CommandError(f"the firmware's gait table generator {GEN_GAIT_TABLE} does not exist yet")
