@@ -49,11 +49,41 @@ class Gait:
     dtheta_deg: float
     covariance: np.ndarray | None  # 3x3 over (dx_cm, dy_cm, dtheta_deg), or None if unknown
     extra: dict = field(default_factory=dict, compare=False, repr=False)
+    # The first cycle after a switch: entered from another state than the gait's own last one,
+    # its first transition is another edge with another motion (R entered from rest, state 0,
+    # turns 12.4 deg on the simulated robot against 3.3 deg a cycle after that). from_state ->
+    # EntryMotion; a state missing here is taken to move like the gait's own cycle.
+    entries: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def motion(self) -> tuple[float, float, float]:
         """Mean motion per cycle as (dx_cm, dy_cm, dtheta_rad)."""
         return (self.dx_cm, self.dy_cm, math.radians(self.dtheta_deg))
+
+    def cycle_from(self, from_state: int | None):
+        """(mean motion (dx_cm, dy_cm, dtheta_rad), covariance over (cm, cm, deg) or None) of one
+        cycle entered from ``from_state``: the gait's own cycle when that is its own last state,
+        unknown (None) or not characterized."""
+        e = None if from_state is None or from_state == self.states[-1] else self.entries.get(int(from_state))
+        if e is None:
+            return self.motion, self.covariance
+        return (e.dx_cm, e.dy_cm, math.radians(e.dtheta_deg)), e.covariance
+
+
+@dataclass(frozen=True)
+class EntryMotion:
+    """A gait's first cycle entered from ``from_state`` (measured over ``cycles`` switches)."""
+    from_state: int
+    dx_cm: float
+    dy_cm: float
+    dtheta_deg: float
+    covariance: np.ndarray | None
+    cycles: int = 0
+
+    def to_json(self) -> dict:
+        return {"from_state": self.from_state, "cycles": self.cycles,
+                "dx_cm": self.dx_cm, "dy_cm": self.dy_cm, "dtheta_deg": self.dtheta_deg,
+                "covariance": None if self.covariance is None else np.asarray(self.covariance).tolist()}
 
 
 @dataclass(frozen=True)
@@ -95,6 +125,8 @@ class GaitLibrary:
                      "motion_per_cycle": {"dx_cm": g.dx_cm, "dy_cm": g.dy_cm,
                                           "dtheta_deg": g.dtheta_deg},
                      "covariance": None if g.covariance is None else g.covariance.tolist()}
+            if g.entries:
+                entry["entry_motions"] = [g.entries[k].to_json() for k in sorted(g.entries)]
             out["gaits"].append(entry)
         return out
 
@@ -165,13 +197,36 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
         cov = g.get("covariance")
         if cov is not None:
             cov = _covariance(cov, w + "covariance", path)
-        known = {"name", "kind", "states", "period_s", "motion_per_cycle", "covariance", "bits"}
+        entries = _entries(g.get("entry_motions", []), w + "entry_motions", path)
+        known = {"name", "kind", "states", "period_s", "motion_per_cycle", "covariance", "bits",
+                 "entry_motions"}
         extra = {k: v for k, v in g.items() if k not in known}
-        gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra))
+        gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra, entries))
     return GaitLibrary(name=str(name), transition_ms=transition_ms, gaits=tuple(gaits),
                        path=Path(path) if not str(path).startswith("<") else None,
                        description=str(doc.get("description", "")),
                        provenance=str(doc.get("provenance", "")))
+
+
+def _entries(raw, where: str, path) -> dict:
+    """``entry_motions``: a list of {from_state, dx_cm, dy_cm, dtheta_deg, covariance, cycles}."""
+    if not isinstance(raw, list):
+        raise GaitLibraryError(f"{path}: field '{where}' must be a list")
+    out = {}
+    for j, e in enumerate(raw):
+        w = f"{where}[{j}]."
+        s = _require(e, "from_state", w, path)
+        if not isinstance(s, int) or isinstance(s, bool) or not 0 <= s <= 15:
+            raise GaitLibraryError(f"{path}: field '{w}from_state' must be a state 0..15, got {s!r}")
+        if s in out:
+            raise GaitLibraryError(f"{path}: field '{w}from_state': state {s} appears twice")
+        n = e.get("cycles", 0)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+            raise GaitLibraryError(f"{path}: field '{w}cycles' must be a count >= 0, got {n!r}")
+        dx, dy, dth = (_number(_require(e, k, w, path), w + k, path) for k in ("dx_cm", "dy_cm", "dtheta_deg"))
+        cov = e.get("covariance")
+        out[s] = EntryMotion(s, dx, dy, dth, None if cov is None else _covariance(cov, w + "covariance", path), n)
+    return out
 
 
 PSD_ROUNDING_TOLERANCE = 1.5e-6   # [cm^2 or deg^2] what rounding each entry to 1e-6 can move an eigenvalue

@@ -51,7 +51,7 @@ def test_reaches_a_goal_learns_and_writes_the_library(tmp_path):
     lib = gaitlib.load_library(learned)
     base = gaitlib.load_library(session.SIM_LIBRARY)
     assert lib.hash == base.hash and lib.names() == base.names()
-    assert lib != base      # something was learned
+    assert [g.motion for g in lib.gaits] != [g.motion for g in base.gaits]     # something was learned
 
 
 def test_learn_out_over_the_input_library_is_refused(tmp_path):

@@ -137,8 +137,14 @@ def test_search_spread_is_propagate_with_the_horizon(age):
     lat = p.lattice
     for k, i, m in [(0, 0, 3), (3, 1, 2), (20, 1, 6), (lat.n_r, 3, lat.n_t - 1)]:
         got = child_spread(lat, node, cov, horizon - age, (np.array([k]), np.array([i]), np.array([m])))[0]
-        deltas = [lat.rot.motion] * k + [lat.trans[i].motion] * (m + 1)
-        qs = [to_rad_cov(lat.rot.covariance)] * k + [to_rad_cov(lat.trans[i].covariance)] * (m + 1)
+        # each gait's first cycle is entered from the state before it: R from the node's
+        # (state 0, where a translation ended), the T from R's last state after a rotation
+        r, t = lat.rot, lat.trans[i]
+        cycles = [r.cycle_from(0 if j == 0 else r.states[-1]) for j in range(k)]
+        cycles += [t.cycle_from((r.states[-1] if k else 0) if j == 0 else t.states[-1]) for j in range(m + 1)]
+        assert k == 0 or cycles[0][0] != r.motion          # sim.json knows R's entry from rest
+        deltas = [mo for mo, _ in cycles]
+        qs = [to_rad_cov(c) for _, c in cycles]
         _, want = propagate(node, cov, deltas, qs, horizon=max(horizon - age, 0))
         assert np.allclose(got, want[-1], rtol=1e-9, atol=1e-12), (k, i, m)
 

@@ -130,14 +130,15 @@ def cmd_sim_characterize(args) -> int:
     truth = TruthModel(args.primitives, seed=args.seed)
     runner = FirmwareRunner(truth, ref, speed=args.speed)
     lib, raw = characterize_library(
-        ref, runner, args.cycles, name="sim",
+        ref, runner, args.cycles, name="sim", switches=True,
         provenance=f"{runner.describes}; primitives {_repo_relative(truth.source)}; seed {args.seed}; "
                    f"firmware --speed {args.speed}; measured from the simulated robot's true poses")
     from dataclasses import replace
     lib = replace(lib, description=(
         "The simulator's gait library: the reference gaits' state cycles (same names and states as "
         "gaits/reference.json, so the same library hash and firmware) run on the simulated robot; "
-        "motion_per_cycle and covariance are measured there. Made by `terresoro sim-characterize`."))
+        "motion_per_cycle and covariance are measured there, and entry_motions: each gait's first cycle after "
+        "a switch. Made by `terresoro sim-characterize`."))
     lib.save(args.out)
     for g in lib.gaits:
         sd = [math.sqrt(g.covariance[i, i]) for i in range(3)]

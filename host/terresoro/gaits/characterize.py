@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from terresoro import se2
-from terresoro.gaitlib import GaitLibrary
+from terresoro.gaitlib import EntryMotion, Gait, GaitLibrary
 from terresoro.primitives import EdgeModel, path_edges
 
 from .library import covariance_deg
@@ -63,11 +63,60 @@ def characterize_gait(states: Sequence[int], runner: Runner, cycles: int, on_ste
     return cycle_motions(states, runner(sequence, on_step=on_step), cycles)
 
 
+def switch_pairs(library: GaitLibrary) -> list[tuple[Gait, Gait]]:
+    """The pairs of gaits whose last states differ: a switch between them enters each from a
+    state that is not its own (a gait's first cycle there moves otherwise, ``Gait.entries``)."""
+    gs = library.gaits
+    return [(a, b) for i, a in enumerate(gs) for b in gs[i + 1:] if a.states[-1] != b.states[-1]]
+
+
+def characterize_entries(library: GaitLibrary, runner: Runner, cycles: int,
+                         progress: Callable[[str, int], Callable] | None = None) -> dict[str, dict[int, np.ndarray]]:
+    """The first cycle after a switch, per gait and state it is entered from: for every pair of
+    ``switch_pairs``, the two gaits alternate one cycle each, ``cycles`` times. Returns
+    {gait: {from_state: (n, 3) per-cycle motions}}, pooled over the pairs that enter it from
+    the same state (the motion depends only on that state: the first edge leaves it)."""
+    out: dict[str, dict[int, list]] = {}
+    pairs = switch_pairs(library)
+    for j, (a, b) in enumerate(pairs):
+        na, nb = len(a.states), len(b.states)
+        sequence = (list(a.states) + list(b.states)) * cycles
+        label = f"{a.name}/{b.name} switches ({j + 1}/{len(pairs)})"
+        bar = progress(label, len(sequence)) if progress else None
+        poses = np.asarray(runner(sequence, on_step=bar), dtype=float)
+        if bar is not None and hasattr(bar, "close"):
+            bar.close()
+        if len(poses) != len(sequence):
+            raise ValueError(f"runner returned {len(poses)} poses for {len(sequence)} states")
+        block = na + nb
+        a_end = np.arange(cycles) * block + na - 1          # a's last state, each block
+        b_end = a_end + nb
+        # b from a's last state (every block); a from b's last state (every block but the first)
+        for g, frm, starts, ends in ((b, a.states[-1], a_end, b_end),
+                                     (a, b.states[-1], b_end[:-1], a_end[1:])):
+            out.setdefault(g.name, {}).setdefault(int(frm), []).append(se2.between(poses[starts], poses[ends]))
+    return {g: {s: np.concatenate(v) for s, v in by.items()} for g, by in out.items()}
+
+
+def entry_motions(measured: dict[int, np.ndarray]) -> dict[int, EntryMotion]:
+    """EntryMotion per from-state from the per-cycle motions of characterize_entries."""
+    out = {}
+    for s, m in sorted(measured.items()):
+        mean = m.mean(axis=0)
+        out[s] = EntryMotion(s, round(float(mean[0]), 4), round(float(mean[1]), 4),
+                             round(math.degrees(mean[2]), 3),
+                             np.round(covariance_deg(m), 6) if len(m) > 1 else None, len(m))
+    return out
+
+
 def characterize_library(library: GaitLibrary, runner: Runner, cycles: int, provenance: str,
                          progress: Callable[[str, int], Callable] | None = None,
-                         name: str | None = None) -> tuple[GaitLibrary, dict[str, np.ndarray]]:
+                         name: str | None = None,
+                         switches: bool = False) -> tuple[GaitLibrary, dict[str, np.ndarray]]:
     """Every gait of ``library`` run ``cycles`` times: a library with the measured mean and covariance.
 
+    ``switches``: also each gait's first cycle after a switch (characterize_entries, ``cycles``
+    switches per pair), as its ``entries``.
     ``progress(label, total)`` may return an ``on_step`` callable (e.g. a ProgressBar) per gait;
     it is closed afterwards if it has ``close``. Returns the library and the raw per-cycle motions.
     """
@@ -84,9 +133,17 @@ def characterize_library(library: GaitLibrary, runner: Runner, cycles: int, prov
             "dx_cm": g.dx_cm, "dy_cm": g.dy_cm, "dtheta_deg": g.dtheta_deg}}
         gaits.append(replace(g, dx_cm=round(float(mean[0]), 4), dy_cm=round(float(mean[1]), 4),
                              dtheta_deg=round(math.degrees(mean[2]), 3),
-                             covariance=np.round(covariance_deg(motions), 6), extra=extra))
+                             covariance=np.round(covariance_deg(motions), 6), extra=extra,
+                             entries={}))
+    note = ""
+    if switches:
+        measured = characterize_entries(library, runner, cycles, progress)
+        gaits = [replace(g, entries=entry_motions(measured.get(g.name, {}))) for g in gaits]
+        note = (f" entry_motions: each gait's first cycle after a switch, from the other gait's last"
+                f" state, measured over {cycles} alternations of every pair of gaits whose last"
+                f" states differ.")
     out = replace(library, name=name or library.name, gaits=tuple(gaits), path=None,
                   provenance=f"CHARACTERIZED: each gait run {cycles} cycles on {provenance}; "
-                             f"motion_per_cycle is the mean per-cycle motion, covariance over cycles. "
-                             f"Gaits from: {library.provenance}")
+                             f"motion_per_cycle is the mean per-cycle motion, covariance over cycles."
+                             f"{note} Gaits from: {library.provenance}")
     return out, raw

@@ -100,14 +100,19 @@ class UncertaintyLoop(ClosedLoop):
         planner = self._current_planner()
         g = planner.library[nxt]
         meas = np.array([s.est.pose[0], s.est.pose[1], math.radians(s.est.pose[2])])
-        q = np.zeros((3, 3)) if g.covariance is None else to_rad_cov(g.covariance)
-        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(g.motion), q)
+        # the running cycle was entered from the last state of the cycle before it (a switch's
+        # first cycle moves otherwise: Gait.cycle_from)
+        motion, q = g.cycle_from(self.prev_last_state)
+        q = np.zeros((3, 3)) if q is None else to_rad_cov(q)
+        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), q)
         start = (float(pred[0]), float(pred[1]), math.degrees(float(pred[2])))
         self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
-                   planner=planner)
+                   planner=planner, start_state=g.states[-1])
 
     def _send(self, t_s, reason, start, cov, mode, predicted_from, planner=None,
-              from_rest: bool = True) -> None:
+              from_rest: bool = True, start_state: int | None = 0) -> None:
+        """Plan from ``start`` (spread ``cov``), the robot in curl state ``start_state`` there
+        (0 at rest; the running gait's last state after_cycle), and send it."""
         s = self.s
         if s.plan is not None:
             s.replans += 1
@@ -117,7 +122,8 @@ class UncertaintyLoop(ClosedLoop):
         planner = planner or self._current_planner()
         t0 = time.perf_counter()
         try:
-            plan = planner.plan(start=start, search=self.cfg.search, start_cov=cov)
+            plan = planner.plan(start=start, search=self.cfg.search, start_cov=cov,
+                                start_state=start_state)
         except PlanningError as exc:
             if mode != "now":
                 # Planning from the predicted pose failed (it may be closer to an obstacle than
@@ -129,10 +135,11 @@ class UncertaintyLoop(ClosedLoop):
                 s.replan_reasons[reason] -= 1
                 if self.plans:
                     self.plans[-1].pop("end_reason", None)
+                # mid-cycle: the limbs go to the new plan's first state from wherever they are
                 self._send(t_s, reason, tuple(s.est.pose), self.planner.start_cov(), mode="now",
-                           predicted_from=None, planner=planner, from_rest=False)
+                           predicted_from=None, planner=planner, from_rest=False, start_state=None)
                 return
-            plan = self._plan_riskier(t_s, planner, start, cov)
+            plan = self._plan_riskier(t_s, planner, start, cov, start_state)
             if plan is None:
                 raise PlanningError(f"from the measured pose ({start[0]:.1f}, {start[1]:.1f}) cm, "
                                     f"{start[2]:.0f} deg ({reason}): {exc}") from None
@@ -189,12 +196,13 @@ class UncertaintyLoop(ClosedLoop):
     # cm clear of the touch distance, at 905afc4); logged as plan_riskier.
     RISKIER = (5.0, 25.0)
 
-    def _plan_riskier(self, t_s, planner, start, cov):
+    def _plan_riskier(self, t_s, planner, start, cov, start_state):
         eps0 = planner.params["epsilon"]
         for factor in self.RISKIER:
             eps = min(eps0 * factor, 0.45)
             try:
-                plan = planner.with_epsilon(eps).plan(start=start, search=self.cfg.search, start_cov=cov)
+                plan = planner.with_epsilon(eps).plan(start=start, search=self.cfg.search, start_cov=cov,
+                                                      start_state=start_state)
             except PlanningError:
                 continue
             self.log.write("plan_riskier", t_s, epsilon=eps, start=list(start))
@@ -279,7 +287,8 @@ class UncertaintyLoop(ClosedLoop):
             rest = self._rest_steps(k + 1, 2 * self.planner.params["spread_horizon_cycles"])
             if rest:
                 planner = self.plans_by_id[s.plan_id]["planner"]
-                _, _, prob = planner.risk(meas, rest)
+                # from the end of the cycle just done: the next is entered from its gait's last state
+                _, _, prob = planner.risk(meas, rest, start_state=planner.library[gait].states[-1])
                 worst = float(prob.max())
                 planned = plan.collision_prob[k + 1:k + 1 + len(prob)]
                 bound = np.maximum(planner.params["epsilon"], planned)   # what the plan promised

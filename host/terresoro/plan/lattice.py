@@ -172,20 +172,44 @@ def _interpolate(a: np.ndarray, b: np.ndarray, s: int) -> np.ndarray:
 
 
 def build_lattice(library: GaitLibrary, n_t: int, sample_cm: float,
-                  spread_horizon: int | None = None) -> Lattice:
+                  spread_horizon: int | None = None, prev_state: int | None = None) -> Lattice:
     """Tabulate the successors; collision samples no more than sample_cm apart along a cycle.
 
-    ``spread_horizon``: also tabulate the spread per growth budget up to it (SpreadTables)."""
+    ``spread_horizon``: also tabulate the spread per growth budget up to it (SpreadTables).
+    ``prev_state``: the curl state the robot is in at the expansion (the last state of the gait
+    before; None: unknown). A pair's first R cycle is entered from it, and its T's first cycle
+    from R's last state (or from it when n_R = 0): each moves as ``Gait.cycle_from`` says."""
     rot, trans = choose_gaits(library)
     n_r = max_rotation_cycles(rot)
     d = len(trans)
-    rot_poses = np.array([se2.power(rot.motion, k) for k in range(n_r + 1)])            # (K+1, 3)
-    t_poses = np.array([[se2.power(g.motion, m) for m in range(n_t + 1)] for g in trans])  # (d, N_T+1, 3)
-    max_step = max(math.hypot(g.dx_cm, g.dy_cm) for g in [rot, *trans])
+
+    def q(cov):
+        return np.zeros((3, 3)) if cov is None else to_rad_cov(cov)
+
+    # The motion and spread of every cycle: R's j-th (the first one entered from prev_state);
+    # T_i's j-th after no rotation (v = 0: entered from prev_state) or after some (v = 1).
+    rot_mot = np.array([rot.cycle_from(prev_state if j == 0 else rot.states[-1])[0] for j in range(n_r)]).reshape(-1, 3)
+    rot_q = np.array([q(rot.cycle_from(prev_state if j == 0 else rot.states[-1])[1]) for j in range(n_r)]).reshape(-1, 3, 3)
+    t_mot = np.empty((2, d, n_t, 3))
+    t_q = np.empty((2, d, n_t, 3, 3))
+    for i, g in enumerate(trans):
+        for v, first in enumerate((prev_state, rot.states[-1])):
+            for j in range(n_t):
+                m, c = g.cycle_from(first if j == 0 else g.states[-1])
+                t_mot[v, i, j], t_q[v, i, j] = m, q(c)
+    rot_poses = np.zeros((n_r + 1, 3))
+    for j in range(n_r):
+        rot_poses[j + 1] = se2.compose(rot_poses[j], rot_mot[j])
+    t_poses = np.zeros((2, d, n_t + 1, 3))
+    for j in range(n_t):
+        t_poses[:, :, j + 1] = se2.compose(t_poses[:, :, j], t_mot[:, :, j])
+    variant = (np.arange(n_r + 1) > 0).astype(int)          # (K+1,): which T chain follows R^k
+    max_step = float(max(np.hypot(rot_mot[:, 0], rot_mot[:, 1]).max(initial=0.0),
+                         np.hypot(t_mot[..., 0], t_mot[..., 1]).max()))
     s = max(1, math.ceil(max_step / sample_cm))
 
-    # Translation poses after the rotation prefix: compose(rot[k], t[i][m]).
-    full = se2.compose(rot_poses[:, None, None, :], t_poses[None, :, :, :])   # (K+1, d, N_T+1, 3)
+    # Translation poses after the rotation prefix: compose(rot[k], t[v(k)][i][m]).
+    full = se2.compose(rot_poses[:, None, None, :], t_poses[variant])          # (K+1, d, N_T+1, 3)
     end = full[:, :, 1:, :]
     trans_samples = _interpolate(full[:, :, :-1, :], full[:, :, 1:, :], s)     # (K+1, d, N_T, s, 2)
     rot_samples = _interpolate(rot_poses[:-1], rot_poses[1:], s)               # (K, s, 2)
@@ -195,21 +219,19 @@ def build_lattice(library: GaitLibrary, n_t: int, sample_cm: float,
     cycles = np.broadcast_to(k + m, (n_r + 1, d, n_t)).astype(int)
     periods = np.array([g.period_s for g in trans])[None, :, None]
     duration = k * rot.period_s + m * periods
-    rot_len = math.hypot(rot.dx_cm, rot.dy_cm)
-    t_len = np.array([math.hypot(g.dx_cm, g.dy_cm) for g in trans])[None, :, None]
-    length = k * rot_len + m * t_len
+    rot_len = np.concatenate([[0.0], np.cumsum(np.hypot(rot_mot[:, 0], rot_mot[:, 1]))])       # (K+1,)
+    t_len = np.cumsum(np.hypot(t_mot[..., 0], t_mot[..., 1]), axis=-1)                       # (2, d, N_T)
+    length = rot_len[:, None, None] + t_len[variant]
 
     # Spread: R's cycles chained, then each T's cycles after every rotation prefix.
-    def q(g):
-        return np.zeros((3, 3)) if g.covariance is None else to_rad_cov(g.covariance)
     rot_cov = np.zeros((n_r + 1, 3, 3))
     for j in range(n_r):
-        _, rot_cov[j + 1] = compose_cov(rot_poses[j], rot_cov[j], rot.motion, q(rot))
+        _, rot_cov[j + 1] = compose_cov(rot_poses[j], rot_cov[j], rot_mot[j], rot_q[j])
     trans_cov = np.zeros((n_r + 1, d, n_t, 3, 3))
-    for i, g in enumerate(trans):
+    for i in range(d):
         cov = rot_cov.copy()
         for j in range(n_t):
-            _, cov = compose_cov(full[:, i, j, :], cov, np.asarray(g.motion), q(g))
+            _, cov = compose_cov(full[:, i, j, :], cov, t_mot[variant, i, j], t_q[variant, i, j])
             trans_cov[:, i, j] = cov
     switches = np.broadcast_to((k > 0).astype(float), cycles.shape).copy()
     spread = None

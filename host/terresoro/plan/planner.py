@@ -22,8 +22,8 @@ from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
 from .costmap import CostMap, build_costmap, cost_to_go
-from .lattice import (Lattice, LatticeError, build_lattice, child_spread, successors,
-                      successors_chance)
+from .lattice import (Lattice, LatticeError, build_lattice, child_spread, choose_gaits,
+                      successors, successors_chance)
 from .spread import collision_probability, compose_cov, directional_var, propagate, to_rad_cov, z_of
 from .world import World, WorldError, check_planner_params
 
@@ -85,6 +85,10 @@ class Plan:
     covariances: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)), repr=False)
     collision_prob: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     gait_periods_s: dict = field(default_factory=dict)   # gait name -> period (s)
+    # The curl state the robot is in when the plan begins (0 from rest; the running gait's last
+    # state for a plan that takes over after a cycle; None unknown): its first cycle is entered
+    # from there (Gait.cycle_from).
+    start_state: int | None = 0
 
     @property
     def expected_time_s(self) -> float:
@@ -143,10 +147,14 @@ class Planner:
         t0 = time.perf_counter()
         self.costmap: CostMap = costmap or build_costmap(world, self.params)
         self.costmap_time_s = time.perf_counter() - t0
+        # Every successor but a plan's first starts where a translation gait ended: in their
+        # common last state (state 0, released, for the reference gaits), else unknown.
         try:
-            self.lattice: Lattice = build_lattice(
-                library, self.params["max_translation_cycles"], sample_cm=0.5 * self.params["cell_cm"],
-                spread_horizon=self.params["spread_horizon_cycles"] if self.chance else None)
+            _, trans = choose_gaits(library)
+            ends = {g.states[-1] for g in trans}
+            self.node_state = ends.pop() if len(ends) == 1 else None
+            self._lattices: dict = {}
+            self.lattice: Lattice = self._lattice_from(self.node_state)
         except LatticeError as exc:
             raise PlanningError(str(exc)) from None
         # the footprint may touch when the hub is closer than this (the grid's error included)
@@ -157,6 +165,29 @@ class Planner:
             self.cost_to_go(world.goal)
         except PlanningError:
             pass    # a blocked world goal is reported by plan(), which may be given another goal
+
+    def _lattice_from(self, state: int | None) -> Lattice:
+        """The lattice of successors entered from curl state ``state`` (built once per state)."""
+        if state not in self._lattices:
+            self._lattices[state] = build_lattice(
+                self.library, self.params["max_translation_cycles"], sample_cm=0.5 * self.params["cell_cm"],
+                spread_horizon=self.params["spread_horizon_cycles"] if self.chance else None,
+                prev_state=state)
+        return self._lattices[state]
+
+    def cycle_motions(self, steps, start_state: int | None = 0):
+        """Per cycle of steps [(gait, cycles)]: (N, 3) mean motions (cm, cm, rad) and (N, 3, 3)
+        covariances (cm, rad): each step's first cycle entered from the last state before it
+        (``start_state`` for the first), the others from the gait's own last state."""
+        deltas, qs, prev = [], [], start_state
+        for name, n in steps:
+            g = self.library[name]
+            for c in range(int(n)):
+                m, cov = g.cycle_from(prev if c == 0 else g.states[-1])
+                deltas.append(m)
+                qs.append(np.zeros((3, 3)) if cov is None else to_rad_cov(cov))
+            prev = g.states[-1] if int(n) > 0 else prev
+        return np.asarray(deltas, dtype=float).reshape(-1, 3), np.asarray(qs, dtype=float).reshape(-1, 3, 3)
 
     def with_library(self, library: GaitLibrary) -> "Planner":
         """The same world, cost map and cost-to-go with other gait motions (learned online)."""
@@ -265,17 +296,13 @@ class Planner:
         d, g = self.costmap.distance_at(x, y)
         return d - self.touch_cm, g
 
-    def risk(self, start, steps, start_cov=None):
-        """The chance check of a step sequence [(gait, cycles)] from a pose (x, y, theta_deg).
+    def risk(self, start, steps, start_cov=None, start_state: int | None = 0):
+        """The chance check of a step sequence [(gait, cycles)] from a pose (x, y, theta_deg),
+        the robot in curl state ``start_state`` there (``cycle_motions``).
 
         Returns (poses (N, 3) x, y, theta_rad; covariances (N, 3, 3); the collision probability
         at each cycle's end). The spread grows for spread_horizon_cycles cycles, then holds."""
-        deltas, qs = [], []
-        for name, n in steps:
-            g = self.library[name]
-            q = np.zeros((3, 3)) if g.covariance is None else to_rad_cov(g.covariance)
-            deltas += [g.motion] * int(n)
-            qs += [q] * int(n)
+        deltas, qs = self.cycle_motions(steps, start_state)
         pose0 = np.array([start[0], start[1], math.radians(start[2])])
         cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
         poses, covs = propagate(pose0, cov0, deltas, qs, horizon=self.params["spread_horizon_cycles"])
@@ -288,8 +315,10 @@ class Planner:
     # -- search -------------------------------------------------------------------------------
     def plan(self, start=None, search: str | None = None, goal=None,
              objective: str | None = None, goal_radius_cm: float | None = None,
-             start_cov=None) -> Plan:
-        """Plan from start (x_cm, y_cm, theta_deg) to the goal.
+             start_cov=None, start_state: int | None = 0) -> Plan:
+        """Plan from start (x_cm, y_cm, theta_deg) to the goal; ``start_state``: the curl state
+        the robot is in there (0: at rest; the running gait's last state when the plan takes
+        over after a cycle; None: unknown), the state its first cycle is entered from.
 
         Raises StartBlocked, GoalUnreachable or SearchExhausted (all PlanningError)."""
         # 1. The task: start, goal, search and objective.
@@ -331,17 +360,18 @@ class Planner:
         # 5. Search the lattice (SearchExhausted when it fails).
         pose0 = np.array([x0, y0, math.radians(start[2])])
         t0 = time.perf_counter()
+        root = self._lattice_from(start_state)
         if search == "greedy":
-            chain, expanded, explored = self._greedy(pose0, cov0, goal, radius, ctg)
+            chain, expanded, explored = self._greedy(pose0, cov0, goal, radius, ctg, root)
         else:
-            chain, expanded, explored = self._complete(pose0, cov0, goal, radius, ctg, objective)
+            chain, expanded, explored = self._complete(pose0, cov0, goal, radius, ctg, objective, root)
         t_search = time.perf_counter() - t0
         # 6. The plan: steps, the predicted pose and spread after every cycle.
-        steps, poses = self._unroll(pose0, chain)
+        steps, poses = self._unroll(pose0, chain, start_state)
         end_xy = (poses[-1].x_cm, poses[-1].y_cm) if poses else (x0, y0)
         c_end = self.cost_to_go_at(end_xy[0], end_xy[1], goal)
         if self.chance:
-            _, covs, prob = self.risk(start, [(st.gait, st.cycles) for st in steps], cov0)
+            _, covs, prob = self.risk(start, [(st.gait, st.cycles) for st in steps], cov0, start_state)
         else:
             covs, prob = np.zeros((0, 3, 3)), np.zeros(0)
         return Plan(world=self.world.name, start=start, goal=goal, goal_radius_cm=radius,
@@ -353,7 +383,8 @@ class Planner:
                     timings_s={"costmap": self.costmap_time_s,
                                "cost_to_go": self.cost_to_go_time_s(goal), "search": t_search},
                     params=dict(self.params), covariances=covs, collision_prob=prob,
-                    gait_periods_s={g.name: g.period_s for g in self.library.gaits})
+                    gait_periods_s={g.name: g.period_s for g in self.library.gaits},
+                    start_state=start_state)
 
     def _start_escapes(self, x0: float, y0: float) -> bool:
         """Whether the start is inside the margin but clear (it escapes); StartBlocked if the
@@ -388,9 +419,11 @@ class Planner:
         window = ctg[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         return float(window.min()) if window.size else math.inf
 
-    def _expand(self, pose, cov, budget, ctg, root: bool = False):
+    def _expand(self, pose, cov, budget, ctg, root: bool = False, lattice: Lattice | None = None):
         """Successor ends, which are free, and their cost-to-go. ``budget``: cycles the spread
-        may still grow (chance check; the plan's spread_horizon_cycles less the node's age)."""
+        may still grow (chance check; the plan's spread_horizon_cycles less the node's age).
+        ``lattice``: the successors entered from the node's state (default: self.lattice's)."""
+        lat = lattice or self.lattice
         if self.chance:
             clear, grad = self._clearance_at(np.array([pose[0]]), np.array([pose[1]]))
             own = math.sqrt(float(directional_var(cov[None, :2, :2], grad)[0]))
@@ -399,35 +432,35 @@ class Planner:
                 # the node itself breaks the constraint (a measured start, or a plan's escape
                 # from one): let it out by successors that come no closer than it is
                 floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
-            end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
+            end, ok = successors_chance(lat, pose, cov, budget, self.costmap,
                                         self.touch_cm, self._z, floor)
             if root and floor is None and not ok.any():
                 # a start that keeps the constraint itself, so close that its spread grows past
                 # it within any first cycle (world2 seed 102: 1.29 cm clear, the search
                 # exhausted at its root): it escapes like one that breaks it
                 floor = float(clear[0]) - 0.5 * self.params["cell_cm"]
-                end, ok = successors_chance(self.lattice, pose, cov, budget, self.costmap,
+                end, ok = successors_chance(lat, pose, cov, budget, self.costmap,
                                             self.touch_cm, self._z, floor)
         else:
             # the root of an escaping start is checked against the "body may touch" grid
             test = self.costmap.touching_at if (root and self._escape) else self.costmap.occupied_at
-            end, ok = successors(self.lattice, pose, test)
+            end, ok = successors(lat, pose, test)
         c = self._ctg_at(ctg, end[..., 0], end[..., 1])
         ok &= np.isfinite(c)
         return end, ok, c
 
-    def _child_cov(self, pose, cov, budget, idx):
+    def _child_cov(self, pose, cov, budget, idx, lattice: Lattice | None = None):
         """World-frame spread at the ends of the successors idx = (k, i, m) arrays."""
         if not self.chance:
             return np.broadcast_to(cov, (len(idx[0]), 3, 3))
-        return child_spread(self.lattice, pose, cov, budget, idx)
+        return child_spread(lattice or self.lattice, pose, cov, budget, idx)
 
     @staticmethod
     def _explored_rows(end, ok):
         k, i, m = np.nonzero(ok)
         return np.column_stack([end[k, i, m, 0], end[k, i, m, 1], i]).astype(np.float32)
 
-    def _greedy(self, pose, cov, goal, radius, ctg):
+    def _greedy(self, pose, cov, goal, radius, ctg, root_lattice: Lattice | None = None):
         """The paper's search: always take the free successor of least cost-to-go."""
         chain, expanded, explored = [], [], []
         horizon, age = self.params["spread_horizon_cycles"], 0
@@ -437,7 +470,8 @@ class Planner:
         self.last_search = (expanded, explored)   # what a failed search did (plan.plot.plot_failure)
         while math.hypot(pose[0] - goal[0], pose[1] - goal[1]) > radius:
             budget = horizon - age
-            end, ok, c = self._expand(pose, cov, budget, ctg, root=not expanded)
+            lat = root_lattice if not expanded else None
+            end, ok, c = self._expand(pose, cov, budget, ctg, root=not expanded, lattice=lat)
             expanded.append(pose)
             explored.append(self._explored_rows(end, ok))
             if not ok.any():
@@ -452,7 +486,7 @@ class Planner:
                           f" {current:.1f} (greedy descent is trapped; try --search complete)"))
             current = float(c[best])
             chain.append(tuple(int(v) for v in best))
-            cov = self._child_cov(pose, cov, budget, tuple(np.array([v]) for v in best))[0]
+            cov = self._child_cov(pose, cov, budget, tuple(np.array([v]) for v in best), lat)[0]
             age += int(self.lattice.cycles[best])
             pose = end[best]
         return chain, expanded, explored
@@ -461,9 +495,8 @@ class Planner:
         return (f"greedy search stuck at ({pose[0]:.1f}, {pose[1]:.1f}) cm,"
                 f" {math.degrees(pose[2]):.0f} deg: {why}")
 
-    def _step_costs(self, objective):
+    def _step_costs(self, objective, lat: Lattice):
         """(cost of each successor in the objective's unit, the cost-to-go's cm -> that unit)."""
-        lat = self.lattice
         if objective == "cycles":
             # cost-to-go (cm) -> cycles: the most cm any cycle can cover
             return lat.cycles.astype(float), 1.0 / lat.max_step_cm
@@ -472,7 +505,7 @@ class Planner:
         speed = max(math.hypot(g.dx_cm, g.dy_cm) / g.period_s for g in [lat.rot, *lat.trans])
         return lat.duration_s + self.params["gait_switch_s"] * lat.switches, 1.0 / speed
 
-    def _complete(self, pose, cov, goal, radius, ctg, objective):
+    def _complete(self, pose, cov, goal, radius, ctg, objective, root_lattice: Lattice | None = None):
         """A* over the lattice with a closed set on an (x, y, theta) grid.
 
         g counts gait cycles, path length or expected time (gait periods plus gait_switch_s at
@@ -482,7 +515,8 @@ class Planner:
         complete on the closed-set grid (every bin is expanded at most once).
         """
         lat, p = self.lattice, self.params
-        step_cost, to_units = self._step_costs(objective)
+        root_lattice = root_lattice or lat
+        step_cost, to_units = self._step_costs(objective, lat)
         switch_s = p["gait_switch_s"] if objective == "time" else 0.0
         horizon = p["spread_horizon_cycles"]
         hw = p["heuristic_weight"] * to_units
@@ -537,12 +571,13 @@ class Planner:
                     f" (max_expansions) without reaching the goal")
             # 5. Expand: every successor, checked (margin or chance), with its cost.
             budget = horizon - int(ages[n])
-            end, ok, c = self._expand(q, covs[n], budget, ctg, root=not expanded)
+            here = root_lattice if not expanded else lat       # the root is entered from the start's state
+            end, ok, c = self._expand(q, covs[n], budget, ctg, root=not expanded, lattice=here)
             expanded.append(q)
             explored.append(self._explored_rows(end, ok))
             k, i, m = np.nonzero(ok)
             kb = keys(end[k, i, m])
-            g2 = g + step_cost[k, i, m]
+            g2 = g + (step_cost if here is lat else self._step_costs(objective, here)[0])[k, i, m]
             if switch_s and moves[n][1] >= 0:
                 # a switch into the successor's first gait (R, or a different T)
                 g2 = g2 + switch_s * ((k > 0) | (i != moves[n][1]))
@@ -564,7 +599,7 @@ class Planner:
             ids = np.arange(count, count + new)
             ks, is_, ms = k[sel], i[sel], m[sel]
             poses[ids] = end[ks, is_, ms]
-            covs[ids] = self._child_cov(q, covs[n], budget, (ks, is_, ms))
+            covs[ids] = self._child_cov(q, covs[n], budget, (ks, is_, ms), here)
             ages[ids] = ages[n] + lat.cycles[ks, is_, ms]
             bins[ids], parents[ids] = kb[sel], n
             moves[ids] = np.column_stack([ks, is_, ms])
@@ -576,8 +611,9 @@ class Planner:
         raise SearchExhausted(f"complete search exhausted the gait lattice ({len(expanded)}"
                               " expansions): no sequence of gaits reaches the goal")
 
-    def _unroll(self, pose0, chain):
-        """Steps [(gait, cycles)] and the predicted pose after every cycle (exact SE(2))."""
+    def _unroll(self, pose0, chain, start_state: int | None = 0):
+        """Steps [(gait, cycles)] and the predicted pose after every cycle (exact SE(2)), each
+        step's first cycle entered from the state before it (``cycle_motions``)."""
         lat = self.lattice
         raw = []
         for k, i, m in chain:            # m indexes n_T - 1
@@ -590,12 +626,12 @@ class Planner:
                 merged[-1][1] += n
             else:
                 merged.append([gait, n])
-        steps, poses = [], []
-        pose = np.asarray(pose0, dtype=float)
-        for si, (gait, n) in enumerate(merged):
-            steps.append(PlanStep(gait.name, int(n)))
-            run = se2.compose(pose, se2.powers(gait.motion, n))      # (n, 3): after each cycle
-            poses += [PlannedPose(si, c + 1, float(x), float(y), float(math.degrees(t)))
-                      for c, (x, y, t) in enumerate(run.tolist())]
-            pose = run[-1]
+        steps = [PlanStep(gait.name, int(n)) for gait, n in merged]
+        deltas, _ = self.cycle_motions([(st.gait, st.cycles) for st in steps], start_state)
+        poses, pose, j = [], np.asarray(pose0, dtype=float), 0
+        for si, st in enumerate(steps):
+            for c in range(st.cycles):
+                pose = se2.compose(pose, deltas[j])
+                j += 1
+                poses.append(PlannedPose(si, c + 1, float(pose[0]), float(pose[1]), float(math.degrees(pose[2]))))
         return steps, poses
