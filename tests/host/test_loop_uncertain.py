@@ -48,10 +48,28 @@ def test_reaches_a_goal_learns_and_writes_the_library(tmp_path):
     assert all(p["mode"] == "after_cycle" for p in plans[1:] if p["reason"] not in
                ("plan_ended", "reacquired", "firmware_reset"))
     assert not [e for e in stops if e["reason"] not in ("REPLACED", "HOST")]
-    lib = gaitlib.load_library(learned)
     base = gaitlib.load_library(session.SIM_LIBRARY)
+    lib = gaitlib.load_library(learned)
     assert lib.hash == base.hash and lib.names() == base.names()
     assert [g.motion for g in lib.gaits] != [g.motion for g in base.gaits]     # something was learned
+
+
+def test_a_plan_after_the_running_cycle_starts_in_that_gaits_last_state(tmp_path):
+    # Its first cycle is entered from there (a switch moves otherwise: test_plan_gait_switch.py);
+    # one from rest in state 0. A replan every cycle puts replans into rotations and
+    # translations alike.
+    summary, out = run(tmp_path, "world1", goal=(12.0, 85.0), loop="uncertainty", replan_every=1)
+    assert summary["reached"], summary["failure"]
+    base = gaitlib.load_library(session.SIM_LIBRARY)
+    cycles, plans = records(out, "cycle"), records(out, "plan")
+    assert plans[0]["start_state"] == 0
+    running = {p["plan_no"]: next((c["gait"] for c in cycles if c["t"] > p["t"]), None)
+               for p in plans if p["mode"] == "after_cycle"}          # the cycle it waited for
+    running = {k: g for k, g in running.items() if g is not None}    # (not the run's last)
+    assert {"R", "T1"} <= set(running.values())
+    for p in plans:
+        if p["plan_no"] in running:
+            assert p["start_state"] == base[running[p["plan_no"]]].states[-1], (p["plan_no"], running)
 
 
 def test_learn_out_over_the_input_library_is_refused(tmp_path):

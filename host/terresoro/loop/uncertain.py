@@ -171,6 +171,7 @@ class UncertaintyLoop(ClosedLoop):
                  "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": False,
                  "margin_cm": None, "mode": mode, "predicted_from": predicted_from,
+                 "start_state": plan.start_state,
                  "expected_time_s": full_time_s,
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses],
