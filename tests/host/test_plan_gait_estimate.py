@@ -118,3 +118,45 @@ def test_a_glitch_pair_does_not_reseed():
         est.update("T2", rng.normal(before, [0.05, 0.05, 0.5]))
     assert est.snapshot("T2")["reseeded"] == 0
     assert np.allclose(est.mean("T2"), before, atol=[0.1, 0.1, 1.0])
+
+
+def measured_entries(truth, states, from_state, n, rng, noise_cm=0.15, noise_deg=0.5):
+    """n first cycles of a gait entered from ``from_state`` (the edge from_state -> states[0],
+    then the gait's own), measured like measured_cycles."""
+    out = []
+    for _ in range(n):
+        pose = np.zeros(3)
+        seq = [from_state] + list(states)
+        for a, b in zip(seq[:-1], seq[1:]):
+            pose = se2.compose(pose, truth.draw(a, b))
+        end = pose + rng.normal(0, [noise_cm, noise_cm, math.radians(noise_deg)])
+        start = rng.normal(0, [noise_cm, noise_cm, math.radians(noise_deg)])
+        tw = se2.between(start, end)
+        out.append((tw[0], tw[1], math.degrees(tw[2])))
+    return np.array(out)
+
+
+def test_first_cycles_after_a_switch_are_learned_apart_and_carried_to_the_next_run(tmp_path):
+    # The reference library knows no switches: R entered from rest (state 0, where every
+    # translation ends) turns 12.4 deg on the simulated robot, its own cycle 3.3. The first
+    # cycles are learned as their own estimate and leave the gait's own cycle alone.
+    truth = TruthModel(seed=4)
+    r = REF["R"]
+    true = truth.model.chain([0] + list(r.states), closed=False)
+    true = np.array([true[0], true[1], math.degrees(true[2])])
+    est = GaitEstimator(REF)
+    rng = np.random.default_rng(3)
+    for tw in measured_entries(truth, r.states, 0, 40, rng):
+        est.update("R", tw, from_state=0)
+    for tw in measured_cycles(truth, r.states, 40, rng):
+        est.update("R", tw, from_state=r.states[-1])
+    lib = est.library()
+    got, _ = lib["R"].cycle_from(0)
+    got = np.array([got[0], got[1], math.degrees(got[2])])
+    assert np.abs(got - true)[:2].max() < 0.25 and abs(got[2] - true[2]) < 1.5, (got, true)
+    own = truth.mean_cycle(r.states)
+    assert abs(lib["R"].dtheta_deg - math.degrees(own[2])) < 1.5       # not pulled by the switches
+    assert 30 <= lib["R"].entries[0].cycles <= 40 and not lib["T1"].entries
+    lib.save(tmp_path / "learned.json")
+    again = load_library(tmp_path / "learned.json")
+    assert again["R"].cycle_from(0)[0] == pytest.approx(lib["R"].cycle_from(0)[0])
