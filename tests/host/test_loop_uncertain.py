@@ -58,7 +58,9 @@ def test_a_plan_after_the_running_cycle_starts_in_that_gaits_last_state(tmp_path
     # Its first cycle is entered from there (a switch moves otherwise: test_plan_gait_switch.py);
     # one from rest in state 0. A replan every cycle puts replans into rotations and
     # translations alike.
-    summary, out = run(tmp_path, "world1", goal=(12.0, 85.0), loop="uncertainty", replan_every=1)
+    # (learning off: what is checked is where a plan starts, not what it learned)
+    summary, out = run(tmp_path, "world1", goal=(12.0, 85.0), loop="uncertainty", replan_every=1,
+                       learn=False)
     assert summary["reached"], summary["failure"]
     base = gaitlib.load_library(session.SIM_LIBRARY)
     cycles, plans = records(out, "cycle"), records(out, "plan")
