@@ -70,8 +70,7 @@ class UncertaintyLoop(ClosedLoop):
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:
-        est = self.estimator
-        if not self.learn or not any(p.n for p in [*est.post.values(), *est.entry_post.values()]):
+        if not self.learn or not any(p.n for p in self.estimator.post.values()):
             return self.base_planner
         return self.base_planner.with_library(self.estimator.library())
 
@@ -300,16 +299,12 @@ class UncertaintyLoop(ClosedLoop):
                     trigger = "collision_risk"
         # learning: the twist of the cycle that just ended, from its two measured ends
         if self.learn and meas is not None and self.cycle_start and self.cycle_start.get("pose"):
-            # a gait's own cycle, or its first after a switch (an estimate of its own, per state
-            # it was entered from); not one entered from an unknown state (mid-cycle switch)
-            frm = self.prev_last_state
-            if frm is not None:
+            if self._pure_cycle(gait):
                 a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
                 b = np.array([meas[0], meas[1], math.radians(meas[2])])
                 tw = se2.between(a, b)
-                ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])), from_state=frm)
-                own = frm == self.library[gait].states[-1]
-                rec["learned"] = {**self.estimator.snapshot(gait, None if own else frm), "accepted": ok,
+                ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])))
+                rec["learned"] = {**self.estimator.snapshot(gait), "accepted": ok,
                                   "twist": [round(float(tw[0]), 4), round(float(tw[1]), 4),
                                             round(math.degrees(float(tw[2])), 3)]}
         self.cycle_start = {"pose": meas}
@@ -336,6 +331,12 @@ class UncertaintyLoop(ClosedLoop):
             cut.append((g, min(n, left)))
             left -= n
         return cut
+
+    def _pure_cycle(self, gait: str) -> bool:
+        """Whether the completed cycle was its gait's own: its first transition came from the
+        gait's own last state (a switch from a gait that ends elsewhere, or a start from rest
+        in state 0, makes that transition another one, of another motion)."""
+        return self.prev_last_state is not None and self.prev_last_state == self.library[gait].states[-1]
 
     def _check_frame(self, frame) -> bool:
         est, s = self.s.est, self.s

@@ -15,12 +15,6 @@ Forgetting: before each update the evidence is discounted by ``forgetting`` (kap
 Psi scaled by it), so the estimate remembers about 1 / (1 - forgetting) cycles and follows a
 change of substrate. The planner uses the posterior predictive (mean mu, covariance
 Psi (kappa + 1) / (kappa (nu - 2))): the motion's spread plus the remaining doubt about its mean.
-
-A gait's first cycle after a switch (entered from another state than its own last one) is
-another motion (gaitlib.Gait.entries): it is learned as an estimate of its own per (gait,
-from-state), with the library's entry motion as prior, or the gait's own cycle where the
-library has none (the reference library: then the first run learns what its switches do and
-``library()`` carries it as ``entry_motions`` into the next).
 """
 from __future__ import annotations
 
@@ -28,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from terresoro.gaitlib import EntryMotion, GaitLibrary
+from terresoro.gaitlib import GaitLibrary
 
 D = 3
 GATE_D2 = 25.0     # a "cycle" 5 sigma off the current estimate is a localizer glitch, not a twist
@@ -65,35 +59,18 @@ class GaitEstimator:
             raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
         self.base = library
         self.forgetting = float(forgetting)
-        self.prior_cycles = float(prior_cycles)
-        self.default_cov = default_cov if default_cov is not None else np.diag([0.1, 0.1, 4.0])
         self.post: dict[str, _NIW] = {}
-        self.entry_post: dict[tuple[str, int], _NIW] = {}     # (gait, from_state): first cycles
         for g in library.gaits:
-            self.post[g.name] = self._prior(g.dx_cm, g.dy_cm, g.dtheta_deg, g.covariance)
+            cov = g.covariance if g.covariance is not None else (
+                default_cov if default_cov is not None else np.diag([0.1, 0.1, 4.0]))
+            nu = prior_cycles + D + 1.0
+            self.post[g.name] = _NIW(np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float),
+                                     float(prior_cycles), nu, np.asarray(cov, float) * (nu - D - 1.0))
 
-    def _prior(self, dx, dy, dth, cov) -> _NIW:
-        cov = cov if cov is not None else self.default_cov
-        nu = self.prior_cycles + D + 1.0
-        return _NIW(np.array([dx, dy, dth], float), self.prior_cycles, nu,
-                    np.asarray(cov, float) * (nu - D - 1.0))
-
-    def _post_of(self, gait: str, from_state: int | None) -> _NIW:
-        g = self.base[gait]
-        if from_state is None or from_state == g.states[-1]:
-            return self.post[gait]
-        key = (gait, int(from_state))
-        if key not in self.entry_post:
-            e = g.entries.get(int(from_state))
-            self.entry_post[key] = (self._prior(e.dx_cm, e.dy_cm, e.dtheta_deg, e.covariance) if e
-                                    else self._prior(g.dx_cm, g.dy_cm, g.dtheta_deg, g.covariance))
-        return self.entry_post[key]
-
-    def update(self, gait: str, twist, from_state: int | None = None) -> bool:
-        """Learn from one measured cycle of ``gait`` (dx_cm, dy_cm, dtheta_deg) entered from
-        ``from_state`` (None or the gait's own last state: its own cycle; else a first cycle
-        after a switch); False when the cycle is gated out as an outlier."""
-        p = self._post_of(gait, from_state)
+    def update(self, gait: str, twist) -> bool:
+        """Learn from one measured cycle of ``gait`` (dx_cm, dy_cm, dtheta_deg); False when the
+        cycle is gated out as an outlier."""
+        p = self.post[gait]
         x = np.asarray(twist, dtype=float)
         e = x - p.mu
         cov = p.predictive_cov()
@@ -141,33 +118,24 @@ class GaitEstimator:
         return self.post[gait].predictive_cov()
 
     def library(self) -> GaitLibrary:
-        """The library with the estimated motions and covariances (same gaits, states, hash),
-        first cycles after a switch included (``entries``)."""
+        """The library with the estimated motions and covariances (same gaits, states, hash)."""
         gaits = []
         for g in self.base.gaits:
             p = self.post[g.name]
-            entries = dict(g.entries)
-            for (name, frm), e in self.entry_post.items():
-                if name == g.name and e.n:
-                    old = g.entries.get(frm)
-                    entries[frm] = EntryMotion(frm, *(round(float(v), 4) for v in e.mu[:2]),
-                                               round(float(e.mu[2]), 3), np.round(e.predictive_cov(), 6),
-                                               (old.cycles if old else 0) + e.n)
             if p.n == 0:
-                gaits.append(replace(g, entries=entries))
+                gaits.append(g)
                 continue
             dx, dy, dth = (float(v) for v in p.mu)
             gaits.append(replace(g, dx_cm=round(dx, 4), dy_cm=round(dy, 4), dtheta_deg=round(dth, 3),
-                                 covariance=np.round(p.predictive_cov(), 6), entries=entries))
+                                 covariance=np.round(p.predictive_cov(), 6)))
         learned = {n: p.n for n, p in self.post.items() if p.n}
-        learned.update({f"{n} from {s}": p.n for (n, s), p in self.entry_post.items() if p.n})
         note = (f" Learned online (terresoro.plan.gait_estimate, forgetting {self.forgetting}):"
                 f" cycles per gait {learned}.") if learned else ""
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
 
-    def snapshot(self, gait: str, from_state: int | None = None) -> dict:
-        """The estimate of one gait (its first cycle from ``from_state``), for the run log."""
-        p = self._post_of(gait, from_state)
-        return {"gait": gait, "from_state": from_state, "mean": [round(float(v), 4) for v in p.mu],
+    def snapshot(self, gait: str) -> dict:
+        """The estimate of one gait, for the run log."""
+        p = self.post[gait]
+        return {"gait": gait, "mean": [round(float(v), 4) for v in p.mu],
                 "cov": np.round(p.predictive_cov(), 5).tolist(), "cycles": p.n,
                 "rejected": p.rejected, "reseeded": p.reseeded}
