@@ -35,7 +35,7 @@ def read_rows(path):
         return list(csv.DictReader(fh))
 
 
-def check_rows(rows):
+def check_rows(rows, min_visible=4):
     assert list(rows[0]) == ["frame", "t_s", "x_cm", "y_cm", "theta_deg", "markers_visible", "status"]
     assert [r["status"] for r in rows] == (["reacquired"] + ["tracking"] * 5 + ["lost"] * 2
                                            + ["reacquired"] + ["tracking"] * 3)
@@ -48,7 +48,7 @@ def check_rows(rows):
         x, y, th = truth_at(k)
         assert math.hypot(float(r["x_cm"]) - x, float(r["y_cm"]) - y) < 0.3
         assert abs((float(r["theta_deg"]) - th + 180) % 360 - 180) < 1.5
-        assert r["markers_visible"] == "4"
+        assert min_visible <= int(r["markers_visible"]) <= 4
 
 
 def test_localize_frames_folder_to_csv_and_preview(frames, tmp_path, capsys):
@@ -65,7 +65,10 @@ def test_localize_frames_folder_to_csv_and_preview(frames, tmp_path, capsys):
 
 
 def test_localize_a_video_file(frames, tmp_path, capsys):
-    """The same frames through a lossy MJPG video: compression shifts colours a little."""
+    """The same frames through a lossy MJPG video: compression shifts colours a little. At
+    4.7 px/cm a marker is a 2.8 px disc, and after MJPG about 1 % of marker blobs fall under the
+    segmenter's area gate (7 of 720 over 15 camera seeds), so a frame may fit on three markers,
+    the fourth rebuilt; the pose must still be as exact."""
     video = tmp_path / "run.avi"
     w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (W, H))
     for f in sorted(frames.iterdir()):
@@ -73,7 +76,7 @@ def test_localize_a_video_file(frames, tmp_path, capsys):
     w.release()
     out = tmp_path / "poses.csv"
     assert main(["localize", "--video", str(video), "--px-per-cm", str(S), "--out", str(out)]) == 0
-    check_rows(read_rows(out))
+    check_rows(read_rows(out), min_visible=3)
 
 
 def test_calibrate_plane_then_localize_with_the_file(frames, tmp_path, capsys):

@@ -37,7 +37,6 @@ _SHIFT = 4                      # sub-pixel drawing: coordinates in 1/16 px
 _NOISE_PAD = 64
 NOISY_FRAMES = 8                # noisy backgrounds precomputed: a frame starts from one, not from an add
 MAX_SUBPOSES = 16               # motion blur: one sub-pose per pixel of blur, at most this many
-_TRUNC = 0.4999                 # float -> uint8 by rounding x - _TRUNC: truncation, as astype
 _TETHER_N = 24                  # points on the tether's polyline
 _S = np.linspace(0, 1, _TETHER_N)[:, None]
 _BEZIER = np.hstack([(1 - _S) ** 3, 3 * (1 - _S) ** 2 * _S, 3 * (1 - _S) * _S ** 2, _S ** 3])
@@ -101,7 +100,8 @@ class OverheadCamera:
         self._albedo = self._make_albedo()
         self._noise_tile = self._make_noise_tile()
         self.set_light(light)
-        self.last_visible_fraction = np.ones(self.robot.n_markers)
+        self._visible = np.ones(self.robot.n_markers)   # per marker; None: not measured yet
+        self._hidden_args = None                        # what measuring it takes (render)
         self.last_roi = (0, 0, 0, 0)
         self._geometry: dict[int, tuple] = {}
         self._static = self._drawing_constants()
@@ -186,12 +186,18 @@ class OverheadCamera:
         ramp = ((u / w - 0.5) * math.cos(a) + (v / h - 0.5) * math.sin(a))
         r2 = ((u / w - 0.5) ** 2 + (v / h - 0.5) ** 2) * 2.0
         field = light.gain * (1.0 + light.gradient * ramp) * (1.0 - light.vignette * r2)
-        self._light3 = np.stack([field * t for t in light.tint_bgr], axis=-1).astype(np.float32)
-        lit = self._albedo * self._light3
+        light3 = np.stack([field * t for t in light.tint_bgr], axis=-1).astype(np.float32)
+        lit = self._albedo * light3
         np.clip(lit, 0, 255, out=lit)
         self._background = lit.astype(np.uint8)
+        # The light in 8-bit fixed point for the robot's composite: light3 ~ light_q * scale,
+        # with the largest unit that keeps the brightest pixel's light within 255.
+        one = max(1, min(255, int(255.0 / max(float(light3.max()), 1e-6))))
+        self._light_q = np.clip(np.rint(light3 * one), 0, 255).astype(np.uint8)
+        self._light_scale = 1.0 / one
         if self._noise_tile is not None:
-            self._background_low = cv2.subtract(self._background, self._noise_offset)
+            off = self._noise_offset
+            self._background_low = cv2.subtract(self._background, (off, off, off, 0))
             self._noisy = []
             for _ in range(NOISY_FRAMES):
                 oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
@@ -255,47 +261,47 @@ class OverheadCamera:
         if dirty is not None:
             dirty.append((x0, y0, x1, y1))
         if x1 <= x0 or y1 <= y0:
-            self.last_visible_fraction = np.zeros(self.robot.n_markers)
+            self._visible = np.zeros(self.robot.n_markers)
             return frame
         rw, rh = x1 - x0, y1 - y0
         # The robot layer: colour in channels 0-2 and coverage (alpha) in channel 3, drawn in
-        # one pass (OpenCV blends an anti-aliased edge in all four channels alike). ``cov`` is
-        # what lies over the markers (tether, occluders), of the last sub-pose, as it always was.
-        cov = np.zeros((rh, rw), np.uint8)
+        # one pass (OpenCV blends an anti-aliased edge in all four channels alike), so its colour
+        # is premultiplied by its coverage. Over an exposure the sub-poses' layers are averaged.
         n = len(poses)
+        lay4 = np.zeros((rh, rw, 4), np.uint8)
         if n == 1:
-            lay4 = np.zeros((rh, rw, 4), np.uint8)
-            self._draw_robot(lay4, cov, poses[0], state, (x0, y0), tether_px, occlude)
-            layer, alpha = cv2.cvtColor(lay4, cv2.COLOR_BGRA2BGR), cv2.extractChannel(lay4, 3)
-            # albedo * (1 - alpha) + layer, the alpha as 0..255
-            inv3 = cv2.cvtColor(cv2.bitwise_not(alpha), cv2.COLOR_GRAY2BGR)
-            lit = cv2.multiply(self._albedo[y0:y1, x0:x1], inv3, scale=1.0 / 255.0, dtype=cv2.CV_32F)
-            lit = cv2.add(lit, layer, dtype=cv2.CV_32F)
+            self._draw_robot(lay4, poses[0], state, (x0, y0), tether_px, occlude)
         else:
             acc = np.zeros((rh, rw, 4), np.float32)
-            lay4 = np.empty((rh, rw, 4), np.uint8)
             for i, p in enumerate(poses):
-                lay4[:] = 0
-                self._draw_robot(lay4, cov if i == n - 1 else None, p, state, (x0, y0),
-                                 tether_px, occlude)
+                if i:
+                    lay4[:] = 0
+                self._draw_robot(lay4, p, state, (x0, y0), tether_px, occlude)
                 cv2.accumulate(lay4, acc)
-            layer, alpha = cv2.cvtColor(acc, cv2.COLOR_BGRA2BGR), cv2.extractChannel(acc, 3)
-            inv3 = cv2.cvtColor(cv2.subtract(255.0 * n, alpha), cv2.COLOR_GRAY2BGR)
-            lit = cv2.multiply(self._albedo[y0:y1, x0:x1], inv3, scale=1.0 / (255.0 * n),
-                               dtype=cv2.CV_32F)
-            lit = cv2.scaleAdd(layer, 1.0 / n, lit)
-        lit = cv2.multiply(lit, self._light3[y0:y1, x0:x1])
-        # To uint8 as the background was made (clip, then truncate: x - 0.5 rounded), minus the
-        # noise offset (saturating), then the noise tile added straight into the frame.
-        off = (self._noise_offset if self._noise_tile is not None else 0) + _TRUNC
-        roi = cv2.subtract(lit, (off, off, off, 0.0), dtype=cv2.CV_8U)
-        if self._noise_tile is not None:
-            oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
-            cv2.add(roi, self._noise_tile[oy:oy + rh, ox:ox + rw], dst=frame[y0:y1, x0:x1])
-        else:
-            frame[y0:y1, x0:x1] = roi
-        self._measure_hidden(cov, (x, y, th_deg), (x0, y0))
+            lay4 = cv2.convertScaleAbs(acc, alpha=1.0 / n)
+        self._composite(frame, lay4, (x0, y0, x1, y1))
+        # What covers the markers (tether, occluders) at the last sub-pose, measured when asked.
+        self._visible = None
+        self._hidden_args = (poses[-1], (x0, y0), (rh, rw), tether_px, tuple(occlude))
         return frame
+
+    def _composite(self, frame, lay4, roi):
+        """The robot layer over the lit background in roi, plus fresh noise, into frame; all in
+        8-bit fixed point (a third of the float pipeline's cost at 1080p):
+        lit = background * (1 - alpha) + layer * light, the light as ``light_q`` / ``_LIGHT_ONE``."""
+        x0, y0, x1, y1 = roi
+        layer, alpha = cv2.cvtColor(lay4, cv2.COLOR_BGRA2BGR), cv2.extractChannel(lay4, 3)
+        inv3 = cv2.cvtColor(cv2.bitwise_not(alpha), cv2.COLOR_GRAY2BGR)
+        lit = cv2.multiply(self._background[y0:y1, x0:x1], inv3, scale=1.0 / 255.0)
+        cv2.add(lit, cv2.multiply(layer, self._light_q[y0:y1, x0:x1], scale=self._light_scale), dst=lit)
+        if self._noise_tile is None:
+            frame[y0:y1, x0:x1] = lit
+            return
+        # As the background was noised: minus the noise offset (saturating), plus the noise tile.
+        oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
+        off = self._noise_offset
+        cv2.subtract(lit, (off, off, off, 0), dst=lit)
+        cv2.add(lit, self._noise_tile[oy:oy + (y1 - y0), ox:ox + (x1 - x0)], dst=frame[y0:y1, x0:x1])
 
     def _blank_frame(self, i):
         """Noisy background i to draw a frame on, and the list to note what the frame changes in
@@ -322,6 +328,18 @@ class OverheadCamera:
         hi = np.minimum(hi, (self.w, self.h))
         return [(int(x0), int(y0), int(x1), int(y1))
                 for (x0, y0), (x1, y1) in zip(lo.tolist(), hi.tolist()) if x1 > x0 and y1 > y0]
+
+    @property
+    def last_visible_fraction(self) -> np.ndarray:
+        """Per marker of the last frame, the fraction of its disc not under the tether or an
+        occluder (at the last sub-pose of a blurred frame). Measured when first asked for: the
+        simulator's loop never asks, so its frames do not pay for the coverage mask."""
+        if self._visible is None:
+            pose, origin, shape, tether_px, occlude = self._hidden_args
+            cov = np.zeros(shape, np.uint8)
+            self._draw_cover(cov, 255, pose, origin, tether_px, occlude)
+            self._visible = self._measure_hidden(cov, pose, origin)
+        return self._visible
 
     @property
     def hidden_markers(self) -> tuple[int, ...]:
@@ -366,11 +384,24 @@ class OverheadCamera:
             g = self._geometry[state] = tips
         return g
 
-    def _draw_robot(self, lay4, cov, pose, state, origin, tether_px, occlude):
-        """The robot at one pose into ``lay4`` (BGR + alpha), and what covers its markers into
-        ``cov`` (None: not needed for this sub-pose)."""
+    def _draw_robot(self, lay4, pose, state, origin, tether_px, occlude):
+        """The robot at one pose into ``lay4`` (BGR + alpha), with what lies on top of its
+        markers: the tether and scraps of cable placed on purpose."""
         x, y, th_deg = pose
-        body, s = self.robot.body, self.s
+        px = self._body_to_roi_px(pose, origin)
+        st = self._static
+        hub = px(0.0, 0.0)
+        limbs = [np.array([hub, px(*tip)], np.int32) for tip in self._robot_geometry(state)]
+        cv2.polylines(lay4, limbs, False, st["limb_colour"], st["limb_w"], cv2.LINE_AA, _SHIFT)
+        cv2.circle(lay4, hub, st["r_hub"], st["hub_colour"], -1, cv2.LINE_AA, _SHIFT)
+        for mx, my in st["markers"]:
+            cv2.circle(lay4, px(mx, my), st["r_m"], st["marker_colour"], -1, cv2.LINE_AA, _SHIFT)
+        self._draw_cover(lay4, st["tether_colour"], pose, origin, tether_px, occlude)
+
+    def _body_to_roi_px(self, pose, origin):
+        """Body-frame cm -> fixed-point pixels of the region whose top-left pixel is origin."""
+        x, y, th_deg = pose
+        s = self.s
         th = math.radians(th_deg)
         c, sn = math.cos(th), math.sin(th)
         ox, oy = origin[0] + 0.5, origin[1] - self.h + 0.5      # world_to_px minus the origin
@@ -380,34 +411,28 @@ class OverheadCamera:
             wx = x + c * bx - sn * by
             wy = y + sn * bx + c * by
             return (int(round((wx * s - ox) * 16)), int(round((-wy * s - oy) * 16)))
+        return px
 
+    def _draw_cover(self, img, colour, pose, origin, tether_px, occlude):
+        """What lies on top of the markers, into img: the tether (its start moves with the robot:
+        it leaves the hub centre) and the scraps of cable in ``occlude``. Drawn straight onto the
+        robot's layer (OpenCV blends the anti-aliased edge), and into a coverage mask when the
+        hidden markers are asked for."""
         st = self._static
-        hub = px(0.0, 0.0)
-        limbs = [np.array([hub, px(*tip)], np.int32) for tip in self._robot_geometry(state)]
-        cv2.polylines(lay4, limbs, False, st["limb_colour"], st["limb_w"], cv2.LINE_AA, _SHIFT)
-        cv2.circle(lay4, hub, st["r_hub"], st["hub_colour"], -1, cv2.LINE_AA, _SHIFT)
-        for mx, my in st["markers"]:
-            cv2.circle(lay4, px(mx, my), st["r_m"], st["marker_colour"], -1, cv2.LINE_AA, _SHIFT)
-        # What lies on top of the markers: the tether, and scraps of cable placed on purpose.
-        # Drawn straight onto the layer (OpenCV blends the anti-aliased edge) and into ``cov``,
-        # the coverage mask that tells which markers are hidden.
-        targets = ((lay4, st["tether_colour"]),) if cov is None else \
-            ((lay4, st["tether_colour"]), (cov, 255))
         if tether_px is not None:
-            # The tether's start moves with the robot (it leaves the hub centre).
-            sx = x * s - 0.5 - tether_px[0, 0]
-            sy = self.h - 0.5 - y * s - tether_px[0, 1]
+            x, y, _ = pose
+            sx = x * self.s - 0.5 - tether_px[0, 0]
+            sy = self.h - 0.5 - y * self.s - tether_px[0, 1]
             fixed = tether_px - (origin[0], origin[1])
             fixed += _TETHER_PULL * (sx, sy)
-            fixed = np.round(fixed[:self._tether_reach(fixed, lay4.shape)] * 16)
+            fixed = np.round(fixed[:self._tether_reach(fixed, img.shape)] * 16)
             fixed = fixed.astype(np.int32).reshape(-1, 1, 2)
-            for img, col in targets:
-                cv2.polylines(img, [fixed], False, col, st["tether_w"], cv2.LINE_AA, _SHIFT)
-        for i in occlude:
-            mx, my = st["markers"][int(i)]
-            mc = px(mx, my)
-            for img, col in targets:
-                cv2.circle(img, mc, st["r_occ"], col, -1, cv2.LINE_AA, _SHIFT)
+            cv2.polylines(img, [fixed], False, colour, st["tether_w"], cv2.LINE_AA, _SHIFT)
+        if occlude:
+            px = self._body_to_roi_px(pose, origin)
+            for i in occlude:
+                mx, my = st["markers"][int(i)]
+                cv2.circle(img, px(mx, my), st["r_occ"], colour, -1, cv2.LINE_AA, _SHIFT)
 
     def _tether_reach(self, pts, shape):
         """How many of the tether's points (ROI pixels) to draw in the ROI: the run is cut where
@@ -426,7 +451,8 @@ class OverheadCamera:
         return len(pts) if not len(j) else max(2, int(j[0]) + 1)
 
     def _measure_hidden(self, cov, pose, origin):
-        """Fraction of each marker's disc not covered by the tether or an occluder."""
+        """Fraction of each marker's disc not covered in cov (the coverage mask of the region
+        whose top-left pixel is origin)."""
         x, y, th_deg = pose
         th = math.radians(th_deg)
         c, sn = math.cos(th), math.sin(th)
@@ -442,4 +468,4 @@ class OverheadCamera:
         covered[ok] = cov[vv[ok], uu[ok]] > 127
         vis = 1.0 - covered.sum(axis=1) / du.size
         vis[~ok.any(axis=1)] = 0.0
-        self.last_visible_fraction = vis
+        return vis
