@@ -22,6 +22,14 @@ def compose(a, b):
     """a * b: apply body-frame motion b at pose a. Works on (3,) or broadcast (..., 3) arrays."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    if a.shape == (3,) and b.shape == (3,):
+        # one pose: scalar arithmetic, a tenth of the array path's cost (the simulator and the
+        # localizer compose one pose per camera frame)
+        ax, ay, at = a.tolist()
+        bx, by, bt = b.tolist()
+        c, s = math.cos(at), math.sin(at)
+        th = (at + bt + math.pi) % (2.0 * math.pi) - math.pi
+        return np.array([ax + c * bx - s * by, ay + s * bx + c * by, th])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
