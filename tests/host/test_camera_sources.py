@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-import cv2
 import numpy as np
 import pytest
+from clips import write_mjpg
 
 from terresoro.localize.capture import SourceError, camera_kind, open_camera
 from terresoro.localize.plane import CalibrationError, load_calibration, save_calibration, CameraModel
@@ -31,10 +31,7 @@ def test_a_source_that_cannot_be_opened_is_named(src, words):
 
 def test_a_video_file_is_read_frame_by_frame_not_live(tmp_path):
     path = tmp_path / "clip.avi"
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48))
-    for k in range(5):
-        w.write(np.full((48, 64, 3), 40 * k, np.uint8))
-    w.release()
+    write_mjpg(path, (np.full((48, 64, 3), 40 * k, np.uint8) for k in range(5)), fps=10)
     src = open_camera(str(path))
     assert not src.live
     frames = list(src)

@@ -4,6 +4,7 @@ import time
 import cv2
 import numpy as np
 import pytest
+from clips import write_mjpg
 
 from terresoro.localize.capture import (FolderSource, LatestFrameGrabber, SourceError, VideoSource,
                                         open_source)
@@ -46,10 +47,7 @@ def test_sources_name_what_is_wrong(tmp_path):
 
 def test_video_file_frames_and_times(tmp_path):
     path = tmp_path / "clip.avi"
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (64, 48))
-    for i in range(10):
-        w.write(np.full((48, 64, 3), 20 * i, np.uint8))
-    w.release()
+    write_mjpg(path, (np.full((48, 64, 3), 20 * i, np.uint8) for i in range(10)), fps=25.0)
     items = list(VideoSource(video=path))
     assert len(items) == 10
     assert [round(f.mean() / 20) for _, _, f in items] == list(range(10))

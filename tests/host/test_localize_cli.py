@@ -5,6 +5,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from clips import write_mjpg
 
 from terresoro.cli import main
 from terresoro.localize import ScaleMapping, load_robot
@@ -70,10 +71,7 @@ def test_localize_a_video_file(frames, tmp_path, capsys):
     segmenter's area gate (7 of 720 over 15 camera seeds), so a frame may fit on three markers,
     the fourth rebuilt; the pose must still be as exact."""
     video = tmp_path / "run.avi"
-    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (W, H))
-    for f in sorted(frames.iterdir()):
-        w.write(cv2.imread(str(f)))
-    w.release()
+    write_mjpg(video, (cv2.imread(str(f)) for f in sorted(frames.iterdir())), fps=10.0)
     out = tmp_path / "poses.csv"
     assert main(["localize", "--video", str(video), "--px-per-cm", str(S), "--out", str(out)]) == 0
     check_rows(read_rows(out), min_visible=3)
