@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from terresoro.localize import load_robot
-from terresoro.sim.camera import GREEN_BGR, PINK_BGR, OverheadCamera
+from terresoro.sim.camera import GREEN_BGR, PINK_BGR, Lighting, OverheadCamera
 
 S = 9.40609
 ROBOT = load_robot()
@@ -122,6 +122,23 @@ def test_light_change_dims_the_frame():
     cam.set_light(0.5)
     dim = cam.render((30, 25, 0), tether=False).mean()
     assert dim < 0.6 * bright
+
+
+@pytest.mark.parametrize("gain, tint", [(1.0, (1.0, 1.0, 1.0)), (0.5, (1.0, 1.0, 1.0)),
+                                        (1.6, (0.7, 1.0, 1.3))])
+def test_the_robot_is_lit_as_the_light_says(gain, tint):
+    """Under an even light (no gradient, no vignette) the hub and a marker show the robot file's
+    colours times the light's gain and tint (saturating at 255), within a grey level."""
+    light = Lighting(gain=gain, gradient=0.0, vignette=0.0, tint_bgr=tint)
+    cam = OverheadCamera(ROBOT, px_per_cm=S, size=(640, 480), seed=4, noise=0.0, light=light)
+    pose = (30.0, 25.0, 0.0)
+    frame = cam.render(pose, tether=False).astype(int)
+    lit = lambda bgr: np.minimum(255, np.floor(np.array(bgr) * gain * np.array(tint)))  # noqa: E731
+    u, v = cam.world_to_px(pose[:2])[0]
+    assert np.abs(frame[int(round(v)), int(round(u))] - lit(ROBOT.body.colour_bgr)).max() <= 1
+    mx, my = ROBOT.markers_cm[0]
+    u, v = cam.world_to_px((pose[0] + mx, pose[1] + my))[0]
+    assert np.abs(frame[int(round(v)), int(round(u))] - lit(ROBOT.marker_colour_bgr)).max() <= 1
 
 
 def test_bad_input_is_named():
