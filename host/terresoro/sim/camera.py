@@ -288,7 +288,7 @@ class OverheadCamera:
     def _composite(self, frame, lay4, roi):
         """The robot layer over the lit background in roi, plus fresh noise, into frame; all in
         8-bit fixed point (a third of the float pipeline's cost at 1080p):
-        lit = background * (1 - alpha) + layer * light, the light as ``light_q`` / ``_LIGHT_ONE``."""
+        lit = background * (1 - alpha) + layer * light, the light as ``_light_q * _light_scale``."""
         x0, y0, x1, y1 = roi
         layer, alpha = cv2.cvtColor(lay4, cv2.COLOR_BGRA2BGR), cv2.extractChannel(lay4, 3)
         inv3 = cv2.cvtColor(cv2.bitwise_not(alpha), cv2.COLOR_GRAY2BGR)
@@ -387,7 +387,6 @@ class OverheadCamera:
     def _draw_robot(self, lay4, pose, state, origin, tether_px, occlude):
         """The robot at one pose into ``lay4`` (BGR + alpha), with what lies on top of its
         markers: the tether and scraps of cable placed on purpose."""
-        x, y, th_deg = pose
         px = self._body_to_roi_px(pose, origin)
         st = self._static
         hub = px(0.0, 0.0)
