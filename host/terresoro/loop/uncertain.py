@@ -103,8 +103,7 @@ class UncertaintyLoop(ClosedLoop):
         # the running cycle was entered from the last state of the cycle before it (a switch's
         # first cycle moves otherwise: Gait.cycle_from)
         motion, q = g.cycle_from(self.prev_last_state)
-        q = np.zeros((3, 3)) if q is None else to_rad_cov(q)
-        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), q)
+        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), to_rad_cov(q))
         start = (float(pred[0]), float(pred[1]), math.degrees(float(pred[2])))
         self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
                    planner=planner, start_state=g.states[-1])

@@ -108,6 +108,12 @@ class SpreadTables:
         return min(int(budget), self.max_budget)
 
 
+def _budget_row(tab: SpreadTables | None, budget: int) -> int:
+    """The SpreadTables row for a node's growth budget; 0: the spread holds at the node's
+    (no budget left, or nothing tabulated)."""
+    return 0 if budget <= 0 or tab is None or tab.max_budget == 0 else tab.at(budget)
+
+
 def _spread_tables(rot_poses, rot_cov_full, full, trans_cov, rot_samples, trans_samples,
                    horizon: int) -> SpreadTables:
     """Tabulate SpreadTables for budgets 1..min(horizon, N_R + N_T) (vectorised)."""
@@ -183,20 +189,18 @@ def build_lattice(library: GaitLibrary, n_t: int, sample_cm: float,
     n_r = max_rotation_cycles(rot)
     d = len(trans)
 
-    def q(cov):
-        return np.zeros((3, 3)) if cov is None else to_rad_cov(cov)
-
     # The motion and spread of every cycle: R's j-th (the first one entered from prev_state);
     # T_i's j-th after no rotation (v = 0: entered from prev_state) or after some (v = 1).
-    rot_mot = np.array([rot.cycle_from(prev_state if j == 0 else rot.states[-1])[0] for j in range(n_r)]).reshape(-1, 3)
-    rot_q = np.array([q(rot.cycle_from(prev_state if j == 0 else rot.states[-1])[1]) for j in range(n_r)]).reshape(-1, 3, 3)
+    rot_cycles = [rot.cycle_from(prev_state if j == 0 else rot.states[-1]) for j in range(n_r)]
+    rot_mot = np.array([m for m, _ in rot_cycles]).reshape(-1, 3)
+    rot_q = np.array([to_rad_cov(c) for _, c in rot_cycles]).reshape(-1, 3, 3)
     t_mot = np.empty((2, d, n_t, 3))
     t_q = np.empty((2, d, n_t, 3, 3))
     for i, g in enumerate(trans):
         for v, first in enumerate((prev_state, rot.states[-1])):
             for j in range(n_t):
                 m, c = g.cycle_from(first if j == 0 else g.states[-1])
-                t_mot[v, i, j], t_q[v, i, j] = m, q(c)
+                t_mot[v, i, j], t_q[v, i, j] = m, to_rad_cov(c)
     rot_poses = np.zeros((n_r + 1, 3))
     for j in range(n_r):
         rot_poses[j + 1] = se2.compose(rot_poses[j], rot_mot[j])
@@ -301,7 +305,7 @@ def successors_chance(lattice: Lattice, pose, cov, budget: int, costmap, touch_c
     cxx, cxy, cyy = cov[0, 0], cov[0, 1], cov[1, 1]
     lam_node = 0.5 * (cxx + cyy) + math.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
     tab = lattice.spread
-    b = 0 if budget <= 0 or tab is None or tab.max_budget == 0 else tab.at(budget)
+    b = _budget_row(tab, budget)
     # Upper bound of any directional variance at a sample (1e-9: rounding of the unit gradient):
     # without growth the node's largest eigenvalue; with growth, along a unit n the spread is
     # Var(n.x + (n.u) theta) + n^T B n <= (sqrt(lam_node) + |v| sd_theta)^2 + lam(B), with v the
@@ -345,7 +349,7 @@ def child_spread(lattice: Lattice, pose, cov, budget: int, idx):
     node with spread ``cov`` and growth ``budget`` (as in successors_chance)."""
     tab = lattice.spread
     n = len(idx[0])
-    b = 0 if budget <= 0 or tab is None or tab.max_budget == 0 else tab.at(budget)
+    b = _budget_row(tab, budget)
     if not b:
         return np.broadcast_to(cov, (n, 3, 3))
     _, out = compose_cov(pose, cov, tab.end_off[b][idx], tab.end_cov[b][idx])

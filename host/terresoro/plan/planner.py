@@ -185,20 +185,23 @@ class Planner:
             for c in range(int(n)):
                 m, cov = g.cycle_from(prev if c == 0 else g.states[-1])
                 deltas.append(m)
-                qs.append(np.zeros((3, 3)) if cov is None else to_rad_cov(cov))
+                qs.append(to_rad_cov(cov))
             prev = g.states[-1] if int(n) > 0 else prev
         return np.asarray(deltas, dtype=float).reshape(-1, 3), np.asarray(qs, dtype=float).reshape(-1, 3, 3)
 
     def with_library(self, library: GaitLibrary) -> "Planner":
         """The same world, cost map and cost-to-go with other gait motions (learned online)."""
         return Planner(self.world, library, costmap=self.costmap, ctg_cache=self._ctg,
-                       **{k: v for k, v in self.params.items() if self.world.planner.get(k) != v})
+                       **self._own_params())
 
     def with_epsilon(self, epsilon: float) -> "Planner":
         """The same planner with another chance bound (the loop's riskier fallback)."""
-        own = {k: v for k, v in self.params.items() if self.world.planner.get(k) != v}
         return Planner(self.world, self.library, costmap=self.costmap, ctg_cache=self._ctg,
-                       **{**own, "epsilon": float(epsilon)})
+                       **{**self._own_params(), "epsilon": float(epsilon)})
+
+    def _own_params(self) -> dict:
+        """The parameters this planner was given over the world's (its overrides)."""
+        return {k: v for k, v in self.params.items() if self.world.planner.get(k) != v}
 
     # -- maps ---------------------------------------------------------------------------------
     def cost_to_go(self, goal=None, band_cm: float = 0.0) -> np.ndarray:

@@ -33,7 +33,10 @@ _TO_RAD = np.diag([1.0, 1.0, DEG])
 
 
 def to_rad_cov(cov_deg) -> np.ndarray:
-    """A covariance over (cm, cm, deg) as one over (cm, cm, rad)."""
+    """A covariance over (cm, cm, deg) as one over (cm, cm, rad); None (a gait whose spread is
+    unknown) as zero spread."""
+    if cov_deg is None:
+        return np.zeros((3, 3))
     c = np.asarray(cov_deg, dtype=float)
     return _TO_RAD @ c @ _TO_RAD
 
