@@ -112,3 +112,22 @@ def test_a_mismatched_library_is_replanned_on_evidence(tmp_path):
                   np.radians((tru[2] - exp[2] + 180.0) % 360.0 - 180.0)])
     d2_truth = float(e @ np.linalg.solve(np.array(cyc["pred_cov"]), e))
     assert d2_truth > chi2.ppf(0.999, 3), (d2_truth, cyc)
+
+
+def test_an_evidence_replan_no_better_than_the_rest_keeps_the_running_plan(tmp_path, monkeypatch):
+    # A Mahalanobis threshold of 0 asks "is there a better plan?" after every cycle. Most
+    # answers are no (the new plan from the same predicted pose is no safer and not a cycle
+    # faster than what remains of the running one), and then the robot walks on with the plan
+    # it has. Judged by the firmware: the plans that ran are the plan ids its events carry.
+    from terresoro.loop.uncertain import UncertaintyLoop
+    monkeypatch.setattr(UncertaintyLoop, "MAHALANOBIS_D2", 0.0)
+    summary, out = run(tmp_path, "world1", goal=(30.0, 90.0), loop="uncertainty", learn=False)
+    assert summary["reached"], summary["failure"]
+    assert summary["collisions"] == 0
+    asked = [c for c in records(out, "cycle") if c.get("mahalanobis_d2", 0.0) > 0.0]
+    ran = {e["plan_id"] for e in records(out, "event") if e["kind"] == "CYCLE_DONE"}
+    assert len(asked) >= 20
+    assert len(ran) <= len(asked) / 3, (len(ran), len(asked))
+    assert summary["replans_declined"] >= len(asked) / 2
+    declined = records(out, "replan_declined")
+    assert declined and all(d["why"] in ("not safer", "not faster") for d in declined)

@@ -15,7 +15,13 @@ Differences from the classic loop (closed_loop.ClosedLoop, kept as ``--loop clas
   cycles) remain as options, off by default.
 - Replan without stopping: the new plan starts from the predicted pose at the end of the cycle
   that is running (measured pose (+) that cycle's learned motion, its spread added) and is sent
-  with replace mode ``after_cycle``: the firmware switches at that cycle's end.
+  with replace mode ``after_cycle``: the firmware switches at that cycle's end. An evidence
+  replan's plan replaces the running one only when it is better than what remains of it, scored
+  from the same pose (plan_choice.choose); otherwise the loop walks on with the old rest and
+  tracks it from there.
+- Long plans are streamed: the firmware holds ``Info.max_steps`` steps, and the rest of a
+  longer plan is appended (mode ``append``, the same plan) as steps complete, so a long route
+  is one plan, not one per 32 steps with a stop and a replan from rest between them.
 - Learning: each completed cycle's measured twist (between the measured poses at its two
   ends) updates that gait's estimate (plan.gait_estimate, NIW with forgetting); replans use the
   learned library. The log's ``cycle`` records carry the estimate; session writes it with
@@ -35,6 +41,7 @@ from terresoro.plan.planner import Planner, PlanningError
 from terresoro.plan.spread import compose_cov, to_rad_cov
 
 from .closed_loop import ClosedLoop, LoopFailure
+from .plan_choice import Prospect, choose
 
 CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every ~1000 cycles
 # A plan is made to pass obstacles at collision probability epsilon, and one standard deviation
@@ -47,13 +54,18 @@ CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every
 # trigger at RISK_FACTOR x epsilon (z 2.33 -> 1.28 sigma at epsilon 0.01).
 IMMINENT_CYCLES = 3
 RISK_FACTOR = 10.0
+# The triggers whose replan is a question (is there a better plan?) answered by
+# plan_choice.choose; the fixed ones (threshold, every_n_cycles: the paper's settings) replace.
+EVIDENCE = ("mahalanobis", "collision_risk")
 
 
 class UncertaintyLoop(ClosedLoop):
     """``ClosedLoop`` with evidence-driven, non-stopping replans and online gait learning."""
 
+    MAHALANOBIS_D2 = CHI2_3_999      # the tracking trigger's default threshold
+
     def __init__(self, rig, world, library, robot, *, planner: Planner, learn: bool = True,
-                 mahalanobis_d2: float = CHI2_3_999, **kw):
+                 mahalanobis_d2: float | None = None, **kw):
         super().__init__(rig, world, library, robot, planner=planner, **kw)
         self.cfg = replace(self.cfg, guard_cm=-math.inf)     # the chance check subsumes the guard
         if not planner.chance:
@@ -61,8 +73,14 @@ class UncertaintyLoop(ClosedLoop):
         self.base_planner = planner
         self.estimator = GaitEstimator(library)
         self.learn = learn
-        self.mahalanobis_d2 = float(mahalanobis_d2)
-        self.plans_by_id: dict[int, dict] = {}      # plan_id -> {"plan", "track_cov"}
+        self.mahalanobis_d2 = float(self.MAHALANOBIS_D2 if mahalanobis_d2 is None else mahalanobis_d2)
+        # plan_id -> {"plan" (the whole plan, streamed), "sent" (its steps sent), "planner",
+        # "track_pose" (N, 3) x, y, theta_deg, "track_cov" (N, 3, 3), "promised" (N,): what
+        # each cycle is tracked and its rest's risk judged against (re-anchored when a replan
+        # keeps the plan)}
+        self.plans_by_id: dict[int, dict] = {}
+        self.compare = True                          # False: every replan replaces (the old rule)
+        self.replans_declined = 0                    # evidence replans whose plan was not better
         self.pending_id: int | None = None          # a plan sent after_cycle, not running yet
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
         self.prev_last_state: int | None = None     # the state the running cycle was entered from
@@ -105,19 +123,59 @@ class UncertaintyLoop(ClosedLoop):
         motion, q = g.cycle_from(self.prev_last_state)
         pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), to_rad_cov(q))
         start = (float(pred[0]), float(pred[1]), math.degrees(float(pred[2])))
+        old_rest = None
+        if self.compare and reason in EVIDENCE:
+            old_rest = self._old_rest(planner, start, cov, g.states[-1])
         self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
-                   planner=planner, start_state=g.states[-1])
+                   planner=planner, start_state=g.states[-1], old_rest=old_rest)
+
+    def _window(self) -> int:
+        """Cycles of a rest the risk trigger and the plan comparison look at: two spread horizons
+        (beyond them the loop will have looked again)."""
+        return 2 * self.planner.params["spread_horizon_cycles"]
+
+    def _old_rest(self, planner: Planner, start, cov, start_state) -> dict:
+        """What remains of the running plan after the running cycle, re-evaluated from the
+        predicted pose at that cycle's end (``start``, spread ``cov``) with ``planner``'s gaits:
+        its steps, predicted poses, spreads, collision probabilities and Prospect."""
+        rest = self._rest_steps(self.s.cycles_since_plan + 1, math.inf)
+        poses, covs, prob = planner.risk(start, rest, cov, start_state=start_state)
+        end = poses[-1] if len(poses) else np.array([start[0], start[1], math.radians(start[2])])
+        periods = sum(planner.library[gname].period_s * n for gname, n in rest)
+        prospect = Prospect(risk=float(prob[:self._window()].max()) if len(prob) else 0.0,
+                            time_s=periods + planner.time_bound_s(float(end[0]), float(end[1])))
+        return {"poses": poses, "covs": covs, "prob": prob, "prospect": prospect, "start": start,
+                "cov": cov, "planner": planner}
+
+    def _keep(self, t_s: float, reason: str, old_rest: dict, new_prospect: Prospect, why: str) -> None:
+        """Walk on with the running plan: from now on it is tracked and its rest's risk judged
+        against its re-evaluation from the predicted pose (``_old_rest``), not its first
+        prediction, so the same evidence does not ask the same question again next cycle."""
+        s = self.s
+        entry = self.plans_by_id[s.plan_id]
+        r = s.cycles_since_plan                     # the running cycle
+        n = len(old_rest["prob"])
+        st = old_rest["start"]
+        entry["track_pose"][r] = st
+        entry["track_cov"][r] = old_rest["cov"]
+        if n:
+            p = old_rest["poses"]
+            entry["track_pose"][r + 1:r + 1 + n] = np.column_stack([p[:, 0], p[:, 1], np.degrees(p[:, 2])])
+            entry["track_cov"][r + 1:r + 1 + n] = old_rest["covs"]
+            entry["promised"][r + 1:r + 1 + n] = old_rest["prob"]
+        entry["planner"] = old_rest["planner"]
+        self.replans_declined += 1
+        old = old_rest["prospect"]
+        self.log.write("replan_declined", t_s, reason=reason, why=why, plan_no=s.plan_no,
+                       old_risk=old.risk, old_time_s=old.time_s, new_risk=new_prospect.risk,
+                       new_time_s=new_prospect.time_s)
 
     def _send(self, t_s, reason, start, cov, mode, predicted_from, planner=None,
-              from_rest: bool = True, start_state: int | None = 0) -> None:
+              from_rest: bool = True, start_state: int | None = 0, old_rest: dict | None = None) -> None:
         """Plan from ``start`` (spread ``cov``), the robot in curl state ``start_state`` there
-        (0 at rest; the running gait's last state after_cycle), and send it."""
+        (0 at rest; the running gait's last state after_cycle), and send it; with ``old_rest``
+        (an evidence replan) only if it is better than that (plan_choice.choose)."""
         s = self.s
-        if s.plan is not None:
-            s.replans += 1
-            s.replan_reasons[reason] = s.replan_reasons.get(reason, 0) + 1
-            self.plans[-1]["abandoned_at_cycle"] = s.cycles_since_plan
-            self.plans[-1]["end_reason"] = reason
         planner = planner or self._current_planner()
         t0 = time.perf_counter()
         try:
@@ -130,10 +188,6 @@ class UncertaintyLoop(ClosedLoop):
                 # the limbs go straight to the new plan's state). Walking on with a plan found
                 # unsafe is what drove the robot into the wall in world1 seed 100, exp2 truth.
                 self.log.write("plan_fallback", t_s, error=str(exc), start=list(start))
-                s.replans -= 1
-                s.replan_reasons[reason] -= 1
-                if self.plans:
-                    self.plans[-1].pop("end_reason", None)
                 # mid-cycle: the limbs go to the new plan's first state from wherever they are
                 self._send(t_s, reason, tuple(s.est.pose), self.planner.start_cov(), mode="now",
                            predicted_from=None, planner=planner, from_rest=False, start_state=None)
@@ -148,30 +202,50 @@ class UncertaintyLoop(ClosedLoop):
                 raise LoopFailure(f"the planner returned an empty plan from ({start[0]:.1f},"
                                   f" {start[1]:.1f}) cm outside the goal radius")
             return            # the running cycle ends inside the goal radius
+        choice = None
+        if old_rest is not None:
+            new = Prospect(risk=float(plan.collision_prob[:self._window()].max()),
+                           time_s=plan.expected_time_s + planner.time_bound_s(*plan.end[:2]))
+            longest = max(gt.period_s for gt in planner.library.gaits)
+            take, why = choose(old_rest["prospect"], new, planner.params["epsilon"], longest)
+            if not take:
+                self._keep(t_s, reason, old_rest, new, why)
+                return
+            old = old_rest["prospect"]
+            choice = {"why": why, "old_risk": old.risk, "old_time_s": old.time_s,
+                      "new_risk": new.risk, "new_time_s": new.time_s}
+        if s.plan is not None:
+            s.replans += 1
+            s.replan_reasons[reason] = s.replan_reasons.get(reason, 0) + 1
+            self.plans[-1]["abandoned_at_cycle"] = s.cycles_since_plan
+            self.plans[-1]["end_reason"] = reason
         if hasattr(self.rig, "catch_up"):
             self.rig.catch_up()
-        full_time_s = plan.expected_time_s      # the whole plan's, before any truncation
         cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(plan.steps)
         if mode != "now":
             cap -= 1          # the running step stays in the firmware's queue
         if len(plan.steps) > cap:
-            self.log.write("plan_truncated", t_s, steps=len(plan.steps), sent=cap)
-            plan = plan.head(cap)
+            # the rest is appended as steps complete (_top_up)
+            self.log.write("plan_streamed", t_s, steps=len(plan.steps), sent=cap)
         steps = [(st.gait, st.cycles) for st in plan.steps]
-        plan_id = self.rig.link.send_plan(steps, mode=mode)
+        plan_id = self.rig.link.send_plan(steps[:cap], mode=mode)
         # Tracking compares with the plan's own spread, the one its chance check used: it grows
         # for spread_horizon_cycles and then holds, so a robot that keeps drifting is replanned
         # from where it is (with the spread grown over the whole plan, world1 seed 100 drifted
         # for 116 s without a replan and took 1.3x its predicted time).
-        track_cov = plan.covariances
-        self.plans_by_id[plan_id] = {"plan": plan, "track_cov": track_cov, "planner": planner}
+        self.plans_by_id[plan_id] = {
+            "plan": plan, "sent": min(cap, len(steps)), "planner": planner,
+            "track_pose": np.array([[p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]).reshape(-1, 3),
+            "track_cov": np.array(plan.covariances, dtype=float),
+            "promised": np.array(plan.collision_prob, dtype=float)}
         s.plan_no += 1
         entry = {"plan_no": s.plan_no, "plan_id": plan_id, "reason": reason, "t": t_s,
-                 "start": list(plan.start), "steps": steps, "length_cm": plan.length_cm,
+                 "start": list(plan.start), "steps": steps, "sent": min(cap, len(steps)),
+                 "choice": choice, "length_cm": plan.length_cm,
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": False,
                  "margin_cm": None, "mode": mode, "predicted_from": predicted_from,
                  "start_state": plan.start_state,
-                 "expected_time_s": full_time_s,
+                 "expected_time_s": plan.expected_time_s,
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses],
                  "pose_cov": np.round(plan.covariances, 5).tolist(),
@@ -220,6 +294,23 @@ class UncertaintyLoop(ClosedLoop):
         for old in [k for k in self.plans_by_id if k != plan_id]:
             del self.plans_by_id[old]
 
+    def _top_up(self, done: int, t_s: float) -> None:
+        """Append the running plan's next steps to the firmware's queue as far as they fit,
+        ``done`` of its steps completed. Not while a replacement waits (the firmware appends
+        only to the latest plan)."""
+        if self.pending_id is not None:
+            return
+        track = self.plans_by_id[self.s.plan_id]
+        plan, sent = track["plan"], track["sent"]
+        cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(plan.steps)
+        free = cap - (sent - done)
+        more = [(st.gait, st.cycles) for st in plan.steps[sent:sent + max(free, 0)]]
+        if not more:
+            return
+        self.rig.link.send_plan(more, mode="append", plan_id=self.s.plan_id)
+        track["sent"] = sent + len(more)
+        self.log.write("plan_appended", t_s, plan_no=self.s.plan_no, steps=more, sent=track["sent"])
+
     def _next_cycle(self) -> str | None:
         """The gait of the plan's cycle after the last one completed (running now)."""
         s = self.s
@@ -246,6 +337,7 @@ class UncertaintyLoop(ClosedLoop):
         elif ev.kind == "CYCLE_DONE":
             self._on_cycle(ev, frame, t)
         elif ev.kind == "STEP_DONE":
+            self._top_up(ev.step_index + 1, t)
             last = ev.step_index + 1 >= len(s.plan.steps)
             self.log.write("gait_switch", t, step=ev.step_index, pos_err_cm=s.last_err_cm,
                            measured=s.last_pose, last_step=last)
@@ -264,19 +356,20 @@ class UncertaintyLoop(ClosedLoop):
         s.cycles_since_plan += 1
         k = s.cycles_since_plan - 1
         plan = s.plan
-        pp = plan.poses[k] if k < len(plan.poses) else None
+        track = self.plans_by_id[s.plan_id]
+        pp = track["track_pose"][k] if k < len(plan.poses) else None
         gait = plan.steps[ev.step_index].gait if ev.step_index < len(plan.steps) else s.gait
         meas = s.est.pose if s.est.ok else None
         rec = {"cycle": s.cycles, "plan_no": s.plan_no, "step": ev.step_index,
                "step_cycle": ev.cycle_index, "gait": gait,
-               "expected": [pp.x_cm, pp.y_cm, pp.theta_deg] if pp else None,
+               "expected": [float(v) for v in pp] if pp is not None else None,
                "measured": meas, "truth": list(frame.truth) if frame.truth else None}
         trigger = None
         if pp is not None and meas is not None:
-            e = np.array([meas[0] - pp.x_cm, meas[1] - pp.y_cm,
-                          math.radians((meas[2] - pp.theta_deg + 180.0) % 360.0 - 180.0)])
+            e = np.array([meas[0] - pp[0], meas[1] - pp[1],
+                          math.radians((meas[2] - pp[2] + 180.0) % 360.0 - 180.0)])
             s.last_err_cm = math.hypot(e[0], e[1])
-            cov = self.plans_by_id[s.plan_id]["track_cov"][k] + self.planner.start_cov()
+            cov = track["track_cov"][k] + self.planner.start_cov()
             d2 = float(e @ np.linalg.solve(cov, e))
             rec.update(pos_err_cm=s.last_err_cm, heading_err_deg=math.degrees(e[2]),
                        mahalanobis_d2=d2, pred_cov=np.round(cov, 5).tolist())
@@ -284,13 +377,13 @@ class UncertaintyLoop(ClosedLoop):
                 trigger = "mahalanobis"
             # the rest of the plan from the measured pose: the running cycle and after
             # the next two spread horizons: beyond them the loop will have looked again
-            rest = self._rest_steps(k + 1, 2 * self.planner.params["spread_horizon_cycles"])
+            rest = self._rest_steps(k + 1, self._window())
             if rest:
-                planner = self.plans_by_id[s.plan_id]["planner"]
+                planner = track["planner"]
                 # from the end of the cycle just done: the next is entered from its gait's last state
                 _, _, prob = planner.risk(meas, rest, start_state=planner.library[gait].states[-1])
                 worst = float(prob.max())
-                planned = plan.collision_prob[k + 1:k + 1 + len(prob)]
+                planned = track["promised"][k + 1:k + 1 + len(prob)]
                 bound = np.maximum(planner.params["epsilon"], planned)   # what the plan promised
                 bound[IMMINENT_CYCLES:] *= RISK_FACTOR
                 rec.update(collision_prob_rest=worst)
@@ -356,5 +449,6 @@ class UncertaintyLoop(ClosedLoop):
     def _summary(self, t0: float, t1: float, wall_s: float) -> dict:
         out = super()._summary(t0, t1, wall_s)
         out["loop"] = "uncertainty"
+        out["replans_declined"] = self.replans_declined
         out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
         return out

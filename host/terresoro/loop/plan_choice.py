@@ -1,0 +1,54 @@
+"""Whether a replan's new plan replaces the plan the robot walks (the uncertainty loop).
+
+An evidence replan (Mahalanobis distance, the rest's collision risk) is a question, not an
+answer: the new plan is made from the same predicted pose as what remains of the old one, and
+it replaces the old rest only when it is better. Without that rule every trigger replaced the
+plan, and a new plan no better than the old rest (an escape whose own first cycles were over
+epsilon, re-evaluated one cycle later over its bound again) replaced its predecessor cycle
+after cycle: World 1 seed 119 dithered with 12 ``collision_risk`` replans in 40 s and ended
+"no progress" (docs/closed-loop.md).
+
+Both candidates are scored on the same footing, from the same start and spread and with the
+same (learned) gait model (``Prospect``):
+
+- ``risk``: the largest per-cycle collision probability in the window the trigger watches
+  (the next two spread horizons; beyond it the loop looks again with a smaller spread);
+- ``time_s``: the expected time to the goal: the gait periods of its cycles, plus, for a rest
+  whose predicted end is outside the goal radius, the cost-to-go from there at the fastest
+  gait's speed (a lower bound, so the old rest is not judged worse than it is).
+
+The rule (``choose``), lexicographic, safety first:
+
+1. A rest that breaks the chance constraint (risk over epsilon) is worse than one that keeps
+   it; between two that break it, the less risky is better. So a new plan replaces an unsafe
+   rest whenever it is safer, and never when it is not (the dithering case: both unsafe, the
+   new one no less).
+2. Between two that keep it (risk within epsilon: both are as safe as a plan is made to be),
+   the new plan replaces the old rest only when it is faster by more than one gait cycle
+   (``min_gain_s``, the longest period): the lattice plans in whole cycles, and the old rest's
+   time carries a continuous cost-to-go tail, so a smaller difference is below what the two
+   estimates resolve.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Prospect:
+    """What a plan (or what is left of one) promises from a start: its worst collision
+    probability in the watched window and its expected time to the goal (s)."""
+    risk: float
+    time_s: float
+
+
+def choose(old: Prospect, new: Prospect, epsilon: float, min_gain_s: float) -> tuple[bool, str]:
+    """(replace?, why): whether ``new`` replaces ``old`` (module docstring)."""
+    old_unsafe, new_unsafe = old.risk > epsilon, new.risk > epsilon
+    if old_unsafe or new_unsafe:
+        if new.risk < old.risk:
+            return True, "safer"
+        return False, "not safer"
+    if new.time_s < old.time_s - min_gain_s:
+        return True, "faster"
+    return False, "not faster"
