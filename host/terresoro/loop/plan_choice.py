@@ -24,14 +24,20 @@ The rule (``choose``), lexicographic, safety first:
    rest whenever it is safer, and never when it is not (the dithering case: both unsafe, the
    new one no less).
 2. Between two that keep it (risk within epsilon: both are as safe as a plan is made to be),
-   the new plan replaces the old rest only when it is faster by more than one gait cycle
-   (``min_gain_s``, the longest period): the lattice plans in whole cycles, and the old rest's
-   time carries a continuous cost-to-go tail, so a smaller difference is below what the two
-   estimates resolve.
+   the new plan replaces the old rest only when it is faster by more than the two estimates
+   resolve: more than one gait cycle (``min_gain_s``, the longest period: the lattice plans in
+   whole cycles) and more than ``TIME_ERROR`` of the old rest's time. TIME_ERROR is the
+   prediction's own error, measured: over world2 seeds 100-119 (uncertainty loop, 1e20575)
+   a run's time over its first plan's prediction was 1.07 +- 0.088 (standard deviation), so
+   a gain under 9 % of the time is within what the prediction gets wrong anyway.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+
+TIME_ERROR = 0.09     # relative standard deviation of an expected time to the goal (above)
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,8 @@ def choose(old: Prospect, new: Prospect, epsilon: float, min_gain_s: float) -> t
         if new.risk < old.risk:
             return True, "safer"
         return False, "not safer"
-    if new.time_s < old.time_s - min_gain_s:
+    if math.isinf(old.time_s):
+        return (True, "faster") if math.isfinite(new.time_s) else (False, "not faster")
+    if new.time_s < old.time_s - max(min_gain_s, TIME_ERROR * old.time_s):
         return True, "faster"
     return False, "not faster"

@@ -44,6 +44,7 @@ from .closed_loop import ClosedLoop, LoopFailure
 from .plan_choice import Prospect, choose
 
 CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every ~1000 cycles
+CHI2_3_99 = 11.34       # chi-square quantile, 3 dof, 0.99
 # A plan is made to pass obstacles at collision probability epsilon, and one standard deviation
 # of ordinary tracking noise moves the rest of it across that line about half the time: with
 # the trigger at epsilon itself, world1 seed 100 replanned 16 times for risk in its first 80 s
@@ -63,6 +64,12 @@ class UncertaintyLoop(ClosedLoop):
     """``ClosedLoop`` with evidence-driven, non-stopping replans and online gait learning."""
 
     MAHALANOBIS_D2 = CHI2_3_999      # the tracking trigger's default threshold
+    # Replans plan with a gait's learned estimate only when it rules out the library's mean at
+    # this level (GaitEstimator.library): in the matched case (world2 seed 115) six T1 cycles
+    # moved the estimate's turn from the library's -0.40 to -0.86 deg a cycle, about one
+    # standard error of that mean, and the rest of the plan re-evaluated with it went from a
+    # collision probability of 0.15 to 0.69: a replan for noise.
+    LEARNED_D2 = CHI2_3_99
 
     def __init__(self, rig, world, library, robot, *, planner: Planner, learn: bool = True,
                  mahalanobis_d2: float | None = None, **kw):
@@ -90,7 +97,10 @@ class UncertaintyLoop(ClosedLoop):
     def _current_planner(self) -> Planner:
         if not self.learn or not any(p.n for p in self.estimator.post.values()):
             return self.base_planner
-        return self.base_planner.with_library(self.estimator.library())
+        learned = self.estimator.library(evidence_d2=self.LEARNED_D2)
+        if all(a is b for a, b in zip(learned.gaits, self.library.gaits)):
+            return self.base_planner
+        return self.base_planner.with_library(learned)
 
     def _new_plan(self, t_s: float, reason: str, running: bool = False, settle_from=None) -> None:
         """Plan from the measured pose of a robot standing still (start, plan end, reacquired,
@@ -143,9 +153,27 @@ class UncertaintyLoop(ClosedLoop):
         end = poses[-1] if len(poses) else np.array([start[0], start[1], math.radians(start[2])])
         periods = sum(planner.library[gname].period_s * n for gname, n in rest)
         prospect = Prospect(risk=float(prob[:self._window()].max()) if len(prob) else 0.0,
-                            time_s=periods + planner.time_bound_s(float(end[0]), float(end[1])))
+                            time_s=periods + self._time_after_s(planner, end))
         return {"poses": poses, "covs": covs, "prob": prob, "prospect": prospect, "start": start,
                 "cov": cov, "planner": planner}
+
+    def _time_after_s(self, planner: Planner, end) -> float:
+        """The expected time (s) from a plan's predicted end (x, y, theta_rad) to the goal: 0
+        inside the goal radius; else what the loop would do there: the plan ends, the limbs
+        are released and it plans from rest (plan_ended), so the release's settling time plus
+        the expected time of that plan (inf if there is none). Without it a rest that drifted
+        off the goal was judged by a lower bound on what it still needs and kept, and then
+        ended outside the goal and was replanned from rest anyway (world2 seed 104)."""
+        x, y = float(end[0]), float(end[1])
+        gx, gy = self.world.goal
+        if math.hypot(x - gx, y - gy) <= self.world.goal_radius_cm:
+            return 0.0
+        settle_s = (self.library.transition_ms + 60) / 1000.0       # as ClosedLoop._settle
+        try:
+            after = self._plan_to_goal(planner, (x, y, math.degrees(float(end[2]))), None, 0)
+        except PlanningError:
+            return math.inf
+        return settle_s + after.expected_time_s
 
     def _keep(self, t_s: float, reason: str, old_rest: dict, new_prospect: Prospect, why: str) -> None:
         """Walk on with the running plan: from now on it is tracked and its rest's risk judged
@@ -179,8 +207,7 @@ class UncertaintyLoop(ClosedLoop):
         planner = planner or self._current_planner()
         t0 = time.perf_counter()
         try:
-            plan = planner.plan(start=start, search=self.cfg.search, start_cov=cov,
-                                start_state=start_state)
+            plan = self._plan_to_goal(planner, start, cov, start_state)
         except PlanningError as exc:
             if mode != "now":
                 # Planning from the predicted pose failed (it may be closer to an obstacle than
@@ -205,7 +232,8 @@ class UncertaintyLoop(ClosedLoop):
         choice = None
         if old_rest is not None:
             new = Prospect(risk=float(plan.collision_prob[:self._window()].max()),
-                           time_s=plan.expected_time_s + planner.time_bound_s(*plan.end[:2]))
+                           time_s=plan.expected_time_s + self._time_after_s(
+                               planner, np.array([plan.end[0], plan.end[1], math.radians(plan.end[2])])))
             longest = max(gt.period_s for gt in planner.library.gaits)
             take, why = choose(old_rest["prospect"], new, planner.params["epsilon"], longest)
             if not take:
@@ -263,6 +291,10 @@ class UncertaintyLoop(ClosedLoop):
         label = f"replan #{s.replans} ({reason}, {mode})" if reason != "start" else "plan"
         self.progress.say(f"t={t_s:.1f}s {label}: {' '.join(f'{g}x{n}' for g, n in steps)} "
                           f"({plan.n_cycles} cycles, {plan.expected_time_s:.0f} s)")
+
+    def _plan_to_goal(self, planner: Planner, start, cov, start_state):
+        """The plan from ``start`` (spread ``cov``, curl state ``start_state``) to the goal."""
+        return planner.plan(start=start, search=self.cfg.search, start_cov=cov, start_state=start_state)
 
     # Epsilon x these when no plan from the measured pose meets the bound (the robot is close
     # to an obstacle and any first cycle's spread reaches it): the least risky plan there is

@@ -47,6 +47,10 @@ class _NIW:
     def predictive_cov(self) -> np.ndarray:
         return self.psi * (self.kappa + 1.0) / (self.kappa * (self.nu - D + 1.0))
 
+    def mean_cov(self) -> np.ndarray:
+        """The posterior spread of the mean itself (the scale of its Student-t marginal)."""
+        return self.psi / (self.kappa * (self.nu - D + 1.0))
+
 
 class GaitEstimator:
     """Per-gait NIW estimates seeded by a library; ``library()`` gives the updated library."""
@@ -117,12 +121,26 @@ class GaitEstimator:
     def cov(self, gait: str) -> np.ndarray:
         return self.post[gait].predictive_cov()
 
-    def library(self) -> GaitLibrary:
-        """The library with the estimated motions and covariances (same gaits, states, hash)."""
+    def differs(self, gait: str) -> float:
+        """How far the base library's mean motion of ``gait`` lies from the estimate, in the
+        estimate's own doubt about its mean: a squared Mahalanobis distance (chi-square, 3 dof,
+        when the base is right)."""
+        p = self.post[gait]
+        g = self.base[gait]
+        e = np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float) - p.mu
+        return float(e @ np.linalg.solve(p.mean_cov(), e))
+
+    def library(self, evidence_d2: float | None = None) -> GaitLibrary:
+        """The library with the estimated motions and covariances (same gaits, states, hash).
+
+        ``evidence_d2``: only gaits whose base mean the estimate rules out (``differs`` above
+        it) take the estimate; the others keep the base's motion and covariance. A library
+        measured over hundreds of cycles is then not replaced by the mean of the last few
+        dozen, which carries their noise, when those cycles agree with it."""
         gaits = []
         for g in self.base.gaits:
             p = self.post[g.name]
-            if p.n == 0:
+            if p.n == 0 or (evidence_d2 is not None and not self.differs(g.name) > evidence_d2):
                 gaits.append(g)
                 continue
             dx, dy, dth = (float(v) for v in p.mu)
