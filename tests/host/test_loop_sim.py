@@ -55,7 +55,9 @@ def test_no_replan_when_the_error_never_passes_the_threshold(tmp_path):
 
 
 def test_replans_when_the_error_passes_a_tiny_threshold(tmp_path):
-    summary, out = run(tmp_path, replan_threshold_cm=0.05, replan_every=0, goal=(13.0, 76.0))
+    # The classic loop's trigger (the paper's): the uncertainty loop may replan on evidence first.
+    summary, out = run(tmp_path, replan_threshold_cm=0.05, replan_every=0, goal=(13.0, 76.0),
+                       loop="classic")
     assert summary["replan_reasons"].get("threshold", 0) >= 1, summary
     recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
     # Every gait switch (error above 0.05 cm, as measured) is followed by a threshold replan

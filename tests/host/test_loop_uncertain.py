@@ -79,6 +79,25 @@ def test_learn_out_over_the_input_library_is_refused(tmp_path):
         run(tmp_path, loop="uncertainty", learn_out=str(session.SIM_LIBRARY))
 
 
+@pytest.mark.parametrize("options, refused", [
+    ({"margin_cm": 2.0}, "--margin-cm is the classic loop's"),            # the default loop's run
+    ({"loop": "classic", "epsilon": 0.05}, "--epsilon is the uncertainty loop's"),
+    ({"loop": "classic", "learn": False}, "--no-learn: the classic loop does not learn"),
+])
+def test_an_option_of_the_other_loop_is_refused_before_the_run(tmp_path, options, refused):
+    with pytest.raises(session.SessionError, match=refused):
+        run(tmp_path, **options)
+    assert not (tmp_path / "world1").exists()
+
+
+def test_plan_and_send_runs_the_uncertainty_loop_unless_told_classic():
+    from terresoro.cli import build_parser
+    parse = build_parser().parse_args
+    base = ["plan-and-send", "--world", "worlds/world1.yaml", "--sim"]
+    assert session.Options(world="w").loop == parse(base).loop == "uncertainty"
+    assert parse(base + ["--loop", "classic"]).loop == "classic"
+
+
 @pytest.mark.parametrize("loop", ["classic", "uncertainty"])
 def test_no_progress_fails_on_a_robot_that_cannot_move(tmp_path, loop):
     # every transition of the truth model moves the robot by nothing

@@ -170,9 +170,27 @@ def test_world_scene_obstacles_goal_and_margins(run):
     assert free > 100
     goal = scene["world/goal"].cylinders[0].pose.position
     assert (goal.x * 100, goal.y * 100) == pytest.approx(GOAL, abs=1e-6)
-    assert any(i.startswith("world/outline/planning margin") for i in scene)
-    assert "world/outline/world c-space" in scene
+    # The default (uncertainty) loop plans in the world's own c-space: its outline, no margins.
+    assert [i for i in scene if i.startswith("world/outline/")] == ["world/outline/world c-space"]
     assert {"robot/body", "robot_true/body"} <= set(scene)
+
+
+def test_the_classic_loops_scene_outlines_its_largest_margin_and_the_world_c_space():
+    from terresoro.gaitlib import load_library
+    from terresoro.loop.scene import run_scene
+    world = load_world(WORLD)
+    planners = session.make_planners(world, load_library(session.SIM_LIBRARY), 2.0)
+    outlines = run_scene(world, planners).outlines_cm
+    assert list(outlines) == ["planning margin +2 cm", "world c-space"]
+    # the judge: the world image. The margin's border lies 2 cm farther from the obstacle pixels
+    # than the c-space's (within a planner cell); the 10th percentile leaves out the stretches
+    # along the world's edges, which are far from every obstacle pixel.
+    v, u = np.nonzero(world.obstacle_mask)
+    xs, ys = world.px_to_world(u, v)
+    near = {k: np.percentile([np.min(np.hypot(xs - x, ys - y)) for x, y in np.vstack(p)[::5]], 10)
+            for k, p in outlines.items()}
+    cell = world.planner["cell_cm"]
+    assert near["planning margin +2 cm"] - near["world c-space"] == pytest.approx(2.0, abs=cell)
 
 
 def test_events_and_loop_numbers(run):

@@ -96,9 +96,10 @@ def test_same_seed_gives_the_same_log_and_summary_side_by_side_under_load(tmp_pa
         runs = []
         for name in ("a", "b"):
             out = tmp_path / name
+            # every 4 cycles a replan: the default loop would walk this short task on one plan
             cmd = [str(TERRESORO), "plan-and-send", "--world", "worlds/world2.yaml", "--sim",
                    "--seed", "7", "--camera-scale", "0.4", "--goal", "28", "36", "--out", str(out),
-                   "--quiet", "--no-report"]
+                   "--quiet", "--no-report", "--replan-every", "4"]
             runs.append((out, subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
                                                stderr=subprocess.PIPE)))
         for out, proc in runs:

@@ -59,7 +59,7 @@ def cmd_plan_and_send(args) -> int:
         robot=args.robot, seed=args.seed, goal=args.goal, out=str(out), speed=args.speed, fps=args.fps,
         camera_scale=args.camera_scale, primitives=args.primitives,
         replan_threshold_cm=args.replan_threshold_cm, replan_every=args.replan_every,
-        search=args.search, margin_cm=session.DEFAULT_MARGIN_CM if args.margin_cm is None else args.margin_cm,
+        search=args.search, margin_cm=args.margin_cm,
         lost_timeout_s=args.lost_timeout_s, max_duration_s=args.max_sim_s,
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
@@ -194,10 +194,11 @@ def add_commands(sub) -> None:
                    help="simulated camera resolution relative to the world image (1 = 1920x1080)")
     p.add_argument("--primitives", action="append",
                    help="primitives CSV of the simulator's truth model (default data/primitives/terresoro-ns.csv)")
-    p.add_argument("--loop", choices=("classic", "uncertainty"), default="classic",
-                   help="classic: graded margins, clearance guard, stop and replan on a threshold and"
-                        " every N cycles; uncertainty: chance-constrained plans, replans on evidence"
-                        " without stopping, gaits learned while walking (docs/closed-loop.md)")
+    p.add_argument("--loop", choices=("uncertainty", "classic"), default="uncertainty",
+                   help="uncertainty (the default): chance-constrained plans, replans on evidence"
+                        " without stopping, gaits learned while walking; classic: graded margins,"
+                        " clearance guard, stop and replan on a threshold and every N cycles, the"
+                        " paper's settings (docs/closed-loop.md)")
     p.add_argument("--epsilon", type=argtypes.float_range(0.0, 1.0, lo_open=True), help="--loop uncertainty: collision probability allowed"
                    " per gait cycle (default: the world's planner epsilon, 0.01)")
     p.add_argument("--no-learn", action="store_true", help="--loop uncertainty: do not learn the gaits")
@@ -209,8 +210,8 @@ def add_commands(sub) -> None:
     p.add_argument("--replan-every", type=argtypes.seed, default=None, help="also replan every N gait cycles"
                    " (0: off; default 10 classic, 0 uncertainty)")
     p.add_argument("--margin-cm", type=argtypes.non_negative, default=None,
-                   help="extra clearance from obstacles the loop plans with (default: the replan"
-                        " threshold 3 cm + localisation noise 0.5 cm; 0: the world's c-space as is)")
+                   help="--loop classic: extra clearance from obstacles it plans with (default: the"
+                        " replan threshold 3 cm + localisation noise 0.5 cm; 0: the world's c-space as is)")
     p.add_argument("--search", choices=("complete", "greedy"), help="planner search (default: the world's)")
     p.add_argument("--lost-timeout-s", type=argtypes.positive, default=20.0, help="give up when the robot is lost this long")
     p.add_argument("--max-sim-s", type=argtypes.positive, default=1800.0, help="give up after this much (simulated) time")

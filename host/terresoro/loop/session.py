@@ -131,7 +131,7 @@ class Options:
     video: bool = False
     report: bool = True
     progress: bool = True
-    margin_cm: float = DEFAULT_MARGIN_CM  # extra clearance the loop plans with (see make_planners)
+    margin_cm: float | None = None      # classic: extra clearance it plans with (None: DEFAULT_MARGIN_CM)
     start: tuple | None = None          # sim: true start pose (default: the world's)
     goal: tuple | None = None           # override the world's goal (x_cm, y_cm)
     firmware_resets_s: list = field(default_factory=list)   # sim: the board resets at these times
@@ -143,8 +143,8 @@ class Options:
     # False: stop the robot and let the KeyboardInterrupt through at once (a sweep's worker,
     # whose driver cancels the task and redoes the run).
     record_interrupt: bool = True
-    loop: str = "classic"               # "classic" (graded margins, guard, stop to replan) or
-                                        # "uncertainty" (loop/uncertain.py)
+    loop: str = "uncertainty"           # "uncertainty" (loop/uncertain.py, the default) or "classic"
+                                        # (graded margins, guard, stop to replan: the paper's settings)
     epsilon: float | None = None        # uncertainty: collision probability per cycle (None: the world's)
     learn: bool = True                  # uncertainty: learn the gaits while walking
     learn_out: str | None = None        # uncertainty: write the learned library here
@@ -215,6 +215,7 @@ def _run(opts: Options) -> dict:
               f" (one per safety margin): this takes a while...", file=sys.stderr, flush=True)
     if opts.loop not in LOOPS:
         raise SessionError(f"--loop must be one of {', '.join(LOOPS)}, got {opts.loop!r}")
+    _check_loop_options(opts)
     if opts.learn_out is not None:
         if opts.loop != "uncertainty":
             raise SessionError("--learn-out needs --loop uncertainty (the classic loop does not learn)")
@@ -234,7 +235,8 @@ def _run(opts: Options) -> dict:
             extra = {} if opts.epsilon is None else {"epsilon": opts.epsilon}
             planner = Planner(world, library, collision_check="chance", objective="time", **extra)
         else:
-            planner = make_planners(world, library, opts.margin_cm)
+            margin = DEFAULT_MARGIN_CM if opts.margin_cm is None else opts.margin_cm
+            planner = make_planners(world, library, margin)
     except PlanningError as exc:
         raise SessionError(str(exc)) from None
     config = LoopConfig(replan_threshold_cm=threshold, replan_every=every,
@@ -376,7 +378,20 @@ def _rig_words(opts, rig) -> str:
 
 
 MARGIN_STEP_CM = 0.5
-LOOPS = ("classic", "uncertainty")
+LOOPS = ("uncertainty", "classic")
+
+
+def _check_loop_options(opts: Options) -> None:
+    """An option of one loop given to the other is refused: silently ignored, it would make the
+    user believe a run was made with settings it never had."""
+    if opts.loop == "uncertainty" and opts.margin_cm is not None:
+        raise SessionError("--margin-cm is the classic loop's planning margin (add --loop classic);"
+                           " the uncertainty loop keeps clear by --epsilon")
+    if opts.loop == "classic" and opts.epsilon is not None:
+        raise SessionError("--epsilon is the uncertainty loop's collision probability; the classic"
+                           " loop keeps clear by --margin-cm")
+    if opts.loop == "classic" and not opts.learn:
+        raise SessionError("--no-learn: the classic loop does not learn (the uncertainty loop does)")
 
 
 def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP_CM) -> list:

@@ -38,7 +38,7 @@ NOT_SWEEPABLE = {
 POSITIVE = {"camera_scale", "fps", "lost_timeout_s", "max_duration_s"}
 NON_NEGATIVE = {"replan_every", "replan_threshold_cm", "margin_cm", "max_resets",
                 "frame_latency_ms", "plan_latency_ms"}
-CHOICES = {"search": ("complete", "greedy")}
+CHOICES = {"search": ("complete", "greedy"), "loop": session.LOOPS}
 TUPLE_LENGTH = {"goal": 2, "start": 3}      # (x_cm, y_cm); (x_cm, y_cm, theta_deg)
 FLOAT_LISTS = {"firmware_resets_s"}          # list fields whose items are numbers
 PATH_FIELDS = {"gaits", "robot", "elf", "primitives"}   # files: must exist, passed on absolute
