@@ -100,6 +100,19 @@ def test_trace_tail_keeps_partial_lines(tmp_path):
     with open(p, "a") as f:
         f.write(" 2\n460 L 2 F\n")
     assert tail.read() == [(460, "S", (2,)), (460, "L", (2, "F"))]
+    assert tail.read() == []
+    with open(p, "a") as f:                 # the file stays open between reads: still followed
+        f.write("900 S 3\n")
+    assert tail.read() == [(900, "S", (3,))]
+    tail.close()
+
+
+def test_trace_tail_waits_for_a_file_not_written_yet(tmp_path):
+    tail = TraceTail(tmp_path / "trace.txt")
+    assert tail.read() == []
+    (tmp_path / "trace.txt").write_text("0 S 1\n")
+    assert tail.read() == [(0, "S", (1,))]
+    tail.close()
 
 
 def test_collisions_use_the_raw_obstacles_and_the_body():

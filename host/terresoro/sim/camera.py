@@ -38,6 +38,7 @@ _NOISE_PAD = 64
 NOISY_FRAMES = 8                # noisy backgrounds precomputed: a frame starts from one, not from an add
 MAX_SUBPOSES = 16               # motion blur: one sub-pose per pixel of blur, at most this many
 _TETHER_N = 24                  # points on the tether's polyline
+_SEGMENTS_PER_BOX = 4           # tether segments per rectangle put back in a reused frame
 _S = np.linspace(0, 1, _TETHER_N)[:, None]
 _BEZIER = np.hstack([(1 - _S) ** 3, 3 * (1 - _S) ** 2 * _S, 3 * (1 - _S) * _S ** 2, _S ** 3])
 _TETHER_PULL = np.linspace(1, 0, _TETHER_N)[:, None] ** 2   # how much of the hub's shift each point takes
@@ -319,11 +320,17 @@ class OverheadCamera:
     def _segment_boxes(self, pts, half_width):
         """Pixel rectangles (x0, y0, x1, y1), clipped to the frame, covering every pixel a
         polyline through pts (pixel coordinates) of that half width, anti-aliased with round
-        caps, can touch: each segment's bounding box, padded by the half width and two pixels."""
+        caps, can touch: the bounding box of each run of _SEGMENTS_PER_BOX segments, padded by
+        the half width and two pixels (a few boxes a little larger than the segments' own are
+        cheaper to put back than one per segment)."""
         pad = half_width + 2.0
-        a, b = pts[:-1], pts[1:]
-        lo = np.floor(np.minimum(a, b) - pad).astype(int)
-        hi = np.ceil(np.maximum(a, b) + pad).astype(int) + 1
+        starts = np.arange(0, len(pts) - 1, _SEGMENTS_PER_BOX)
+        ends = np.minimum(starts + _SEGMENTS_PER_BOX, len(pts) - 1)
+        lo = np.minimum.reduceat(pts, starts)
+        hi = np.maximum.reduceat(pts, starts)
+        # reduceat stops a run before the next start: the run's last point is the next's first
+        lo = np.floor(np.minimum(lo, pts[ends]) - pad).astype(int)
+        hi = np.ceil(np.maximum(hi, pts[ends]) + pad).astype(int) + 1
         lo = np.maximum(lo, 0)
         hi = np.minimum(hi, (self.w, self.h))
         return [(int(x0), int(y0), int(x1), int(y1))

@@ -39,7 +39,9 @@ class FirmwareRunner:
                     plan_id = link.send_states(states)
                     timeout = 10 + 2 * len(states) * tms / 1000.0 / self.speed
                     link.wait_plan_end(plan_id, timeout=timeout)
-            records = TraceTail(trace).read()
+            tail = TraceTail(trace)
+            records = tail.read()
+            tail.close()
         robot = SimRobot(self.truth, (0.0, 0.0, 0.0), transition_ms=tms, state=0)
         robot.feed(records)
         robot.flush()

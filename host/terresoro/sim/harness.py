@@ -133,6 +133,7 @@ class SimRig:
         self._k = 0
         self._judged_tick = None        # the last JUDGE_PERIOD_MS tick the collision judge saw
         self._pending_trace: deque = deque()
+        self._tail: TraceTail | None = None     # the current boot's trace, opened on first read
         self._events: list = []
         self.time = None                # sim/clock.py: LockstepTime or WallClockTime
         self.lag_s_max = 0.0
@@ -254,6 +255,8 @@ class SimRig:
         trace = self.fw.reboot()
         # The fresh firmware's clock starts now: its time 0 is the reset's simulated time.
         self.time.rebooted(getattr(self.fw, "clock", None), rx_dead)
+        if self._tail is not None:
+            self._tail.close()
         self._tail = TraceTail(trace)
         self.resets_done += 1
 
@@ -282,6 +285,9 @@ class SimRig:
         if self.fw is not None:
             self.fw.stop()
             self.fw = None
+        if self._tail is not None:
+            self._tail.close()
+            self._tail = None
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
@@ -336,7 +342,7 @@ class SimRig:
 
     def _trace_records(self):
         """New trace lines of the current boot, on the simulated clock."""
-        if not hasattr(self, "_tail"):
+        if self._tail is None:
             self._tail = TraceTail(self.trace_path)
         recs = self._tail.read()
         if self.time.epoch_ms:

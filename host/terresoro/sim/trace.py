@@ -14,25 +14,31 @@ from terresoro.link.native import parse_trace
 
 
 class TraceTail:
-    """``read() -> [(t_ms, 'L', (limb, drive)) | (t_ms, 'S', (state,))]`` new since the last read."""
+    """``read() -> [(t_ms, 'L', (limb, drive)) | (t_ms, 'S', (state,))]`` new since the last read.
+
+    The file stays open between reads once it exists (a read is then one system call, not an
+    open, seek and close: it runs every simulated frame); ``close()`` lets it go."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self._pos = 0
+        self._f = None
         self._partial = b""
         self.lines = 0
 
     def read(self) -> list[tuple[int, str, tuple]]:
-        try:
-            with open(self.path, "rb") as f:
-                f.seek(self._pos)
-                data = f.read()
-        except FileNotFoundError:
-            return []
-        self._pos += len(data)
-        data = self._partial + data
+        if self._f is None:
+            try:
+                self._f = open(self.path, "rb", buffering=0)
+            except FileNotFoundError:
+                return []
+        data = self._partial + self._f.readall()
         cut = data.rfind(b"\n") + 1
         self._partial = data[cut:]
         text = data[:cut].decode(errors="replace")
         self.lines += text.count("\n")
         return parse_trace(text)
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None

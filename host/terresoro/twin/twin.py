@@ -148,6 +148,9 @@ class Twin:
             self._thread.join(timeout=3.0)
         self.server.stop()
         self.board.stop()
+        if self._tail is not None:
+            self._tail.close()
+            self._tail = None
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
