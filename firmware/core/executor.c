@@ -198,6 +198,18 @@ void exec_poll(exec_t *e, uint32_t now)
     limbs_poll(&e->limbs, now);
 }
 
+bool exec_next_deadline(const exec_t *e, uint32_t *t)
+{
+    uint32_t pulse;
+    bool any = e->run != RUN_KIND_IDLE;
+    if (any) *t = e->t_state + e->transition_ms;
+    if (limbs_next_deadline(&e->limbs, &pulse) && (!any || (int32_t)(pulse - *t) < 0)) {
+        *t = pulse;
+        any = true;
+    }
+    return any;
+}
+
 uint8_t exec_latest_kind(const exec_t *e)
 {
     return e->pending ? e->next_run : e->run;

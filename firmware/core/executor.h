@@ -88,6 +88,9 @@ void exec_end(exec_t *e, uint32_t now);
 void exec_stop(exec_t *e, uint8_t reason, uint32_t now);
 /* Advance through every deadline up to now. Call often. */
 void exec_poll(exec_t *e, uint32_t now);
+/* The earliest moment exec_poll has something to do (a state's end, an unspool pulse's end)
+ * into *t; false when nothing is scheduled (idle, every pulse over). */
+bool exec_next_deadline(const exec_t *e, uint32_t *t);
 
 uint16_t exec_queued(const exec_t *e); /* steps (or states) still to run, the current one included */
 /* What is accepted: the queue depth for the latest plan (pending one if any). */

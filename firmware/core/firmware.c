@@ -198,15 +198,34 @@ void fw_rx(fw_t *fw, const uint8_t *data, size_t len)
         if (frame_rx_byte(&fw->rx, data[i])) on_frame(fw);
 }
 
+/* The watchdog fires at a moment of its own, like every other event: 1 ms after the host has
+ * been silent for watchdog_ms, while a plan runs. False when it cannot fire. */
+static bool watchdog_fire(const fw_t *fw, uint32_t *fire)
+{
+    uint32_t wd;
+    if (!fw->watchdog_ms || fw->exec.run == RUN_KIND_IDLE) return false;
+    wd = fw->watchdog_ms < WATCHDOG_MAX_MS ? fw->watchdog_ms : WATCHDOG_MAX_MS;
+    *fire = fw->last_host_ms + wd + 1;
+    return true;
+}
+
+bool fw_next_deadline(const fw_t *fw, uint32_t *t)
+{
+    uint32_t fire;
+    bool any = exec_next_deadline(&fw->exec, t);
+    if (watchdog_fire(fw, &fire) && (!any || (int32_t)(fire - *t) < 0)) {
+        *t = fire;
+        any = true;
+    }
+    return any;
+}
+
 void fw_poll(fw_t *fw)
 {
     uint32_t now = now_ms(fw);
-    if (fw->watchdog_ms && fw->exec.run != RUN_KIND_IDLE) {
-        /* The watchdog fires at a moment of its own, like every other event: 1 ms after the
-         * host has been silent for watchdog_ms. What was due before it runs first; nothing
-         * scheduled after it does. */
-        uint32_t wd = fw->watchdog_ms < WATCHDOG_MAX_MS ? fw->watchdog_ms : WATCHDOG_MAX_MS;
-        uint32_t fire = fw->last_host_ms + wd + 1;
+    uint32_t fire;
+    if (watchdog_fire(fw, &fire)) {
+        /* What was due before the watchdog fires runs first; nothing scheduled after it does. */
         if ((int32_t)(now - fire) >= 0) {
             exec_poll(&fw->exec, fire);
             if (fw->exec.run != RUN_KIND_IDLE) exec_stop(&fw->exec, STOPR_WATCHDOG, fire);

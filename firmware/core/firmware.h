@@ -49,6 +49,11 @@ typedef struct fw {
 void fw_init(fw_t *fw, const fw_hal_t *hal, uint32_t clock_speed);
 void fw_rx(fw_t *fw, const uint8_t *data, size_t len);
 void fw_poll(fw_t *fw);
+/* The earliest moment fw_poll has something to do (the executor's next deadline, or the
+ * watchdog's firing) into *t; false when nothing is scheduled. Until then, and until a byte
+ * arrives, the firmware writes nothing and changes no output: a host that owns the clock
+ * (the native program's lockstep mode) need not move it there millisecond by millisecond. */
+bool fw_next_deadline(const fw_t *fw, uint32_t *t);
 void fw_set_watchdog(fw_t *fw, uint32_t watchdog_ms);
 
 #ifdef __cplusplus

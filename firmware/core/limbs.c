@@ -36,6 +36,18 @@ void limbs_apply(limbs_t *l, uint8_t state, uint32_t t)
     l->curled = (uint8_t)(state & 0x0F);
 }
 
+bool limbs_next_deadline(const limbs_t *l, uint32_t *t)
+{
+    uint8_t i;
+    bool any = false;
+    for (i = 0; i < FW_LIMBS; i++) {
+        if (!(l->unspooling & LIMB_BIT(i))) continue;
+        if (!any || (int32_t)(l->unspool_end[i] - *t) < 0) *t = l->unspool_end[i];
+        any = true;
+    }
+    return any;
+}
+
 void limbs_poll(limbs_t *l, uint32_t now)
 {
     uint8_t i;

@@ -3,6 +3,7 @@
  * is driven in reverse for unspool_ms (to unwind the tendon) and then coasted. */
 #ifndef FW_LIMBS_H
 #define FW_LIMBS_H
+#include <stdbool.h>
 #include <stdint.h>
 #include "hal.h"
 #ifdef __cplusplus
@@ -23,6 +24,8 @@ typedef struct {
 void limbs_init(limbs_t *l, const fw_hal_t *hal, uint16_t unspool_ms, uint32_t now); /* all coast */
 void limbs_apply(limbs_t *l, uint8_t state, uint32_t t);  /* enter a curl state at time t */
 void limbs_poll(limbs_t *l, uint32_t now);                 /* end unspool pulses that are due */
+/* The end of the earliest unspool pulse into *t; false when no limb is unspooling. */
+bool limbs_next_deadline(const limbs_t *l, uint32_t *t);
 
 #ifdef __cplusplus
 }

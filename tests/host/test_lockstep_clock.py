@@ -55,8 +55,10 @@ def test_an_advance_below_now_gets_the_boards_time(pair):
 
 @pytest.mark.parametrize("reply, match", [
     (b"OK\n", r"answered b'OK' to 'ADVANCE 5'"),
-    (b"AT 5\n", r"not 'AT <ms> <tx bytes>'"),
-    (b"AT -5 0\n", r"not 'AT <ms> <tx bytes>'"),
+    (b"AT 5\n", r"not 'AT <ms> <tx bytes> \[<next ms> \| -\]'"),
+    (b"AT -5 0\n", r"not 'AT <ms> <tx bytes>"),
+    (b"AT 5 0 soon\n", r"not 'AT <ms> <tx bytes>"),
+    (b"AT 5 0 9 9\n", r"not 'AT <ms> <tx bytes>"),
     (b"AT 4 0\n", r"time 4 < 5"),
     (b"x" * 300, r"no line end"),
 ])
@@ -65,6 +67,18 @@ def test_garbage_is_one_clear_error(pair, reply, match):
     board.sendall(reply)
     with pytest.raises(LockstepError, match=match):
         clock.advance(5)
+
+
+def test_the_next_deadline_is_read_when_the_board_tells_it(pair):
+    clock, board = pair
+    board.sendall(b"AT 450 12 900\nAT 900 20 -\nAT 950 20\n")
+    assert clock.advance(450) == (450, 12) and clock.next_ms == 900
+    assert clock.advance(900) == (900, 20) and clock.next_ms == float("inf")   # nothing scheduled
+    assert clock.advance(950) == (950, 20) and clock.next_ms is None           # not told
+    board.sendall(b"AT 950 20 1400\n")
+    clock.now()
+    clock.written_to()                   # the host wrote to the board: it may have changed plans
+    assert clock.next_ms is None
 
 
 def test_a_clock_going_back_is_refused(pair):

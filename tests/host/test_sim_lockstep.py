@@ -122,3 +122,47 @@ def test_same_seed_gives_the_same_log_and_summary_side_by_side_under_load(tmp_pa
     # the wall-time fields are there, and they are the only ones left out
     assert {"duration_wall_s", "realtime_factor"} <= set(sa)
     assert (a / "trace.txt").read_bytes() == (b / "trace.txt").read_bytes()
+
+
+def test_time_passed_without_moving_the_board_gives_the_same_run(tmp_path, monkeypatch):
+    """The native program tells its next deadline (AT's fourth word), so simulated time short
+    of it passes without a round trip (sim/clock.py). The judge is the same run with the board
+    moved to every frame's time, as if it never told: the log, summary and limb trace must be
+    the same, with far fewer moves. The run replans every 4 cycles without stopping, so the
+    host writes to a board that stands behind simulated time (it is brought there first)."""
+    from terresoro.link.lockstep import LockstepClock
+    from terresoro.loop import session
+    moves = {}
+    advance = LockstepClock.advance
+
+    def counted(self, t_ms):
+        moves[mode] = moves.get(mode, 0) + 1
+        return advance(self, t_ms)
+
+    monkeypatch.setattr(LockstepClock, "advance", counted)
+    ask = LockstepClock._ask
+    runs = {}
+    for mode in ("told", "never told"):
+        if mode == "never told":
+            def untold(self, line):
+                reply = ask(self, line)
+                self.next_ms = None
+                return reply
+            monkeypatch.setattr(LockstepClock, "_ask", untold)
+        out = tmp_path / mode.replace(" ", "_")
+        summary = session.run(session.Options(
+            world="worlds/world2.yaml", sim=True, seed=7, out=str(out), camera_scale=0.4,
+            goal=(28.0, 36.0), replan_every=4, progress=False, report=False, mcap=False))
+        runs[mode] = (out, summary)
+    (a, sa), (b, sb) = runs["told"], runs["never told"]
+    assert sa["replans"] >= 2 and sa["gait_cycles"] > 5
+    log_a = [json.loads(line) for line in (a / "log.jsonl").read_text().splitlines()]
+    log_b = [json.loads(line) for line in (b / "log.jsonl").read_text().splitlines()]
+    assert len(log_a) == len(log_b) > 100
+    for i, (ra, rb) in enumerate(zip(log_a, log_b)):
+        assert without_wall_time(ra) == without_wall_time(rb), f"log.jsonl line {i + 1} differs"
+    assert without_wall_time(sa) == without_wall_time(sb)
+    assert (a / "trace.txt").read_bytes() == (b / "trace.txt").read_bytes()
+    frames = sum(1 for r in log_a if r["type"] == "frame")
+    assert moves["never told"] >= frames
+    assert moves["told"] < 0.3 * frames

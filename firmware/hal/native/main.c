@@ -9,7 +9,9 @@
  * --trace FILE: line-buffered limb trace (docs/protocol.md, "Trace format").
  * --lockstep-fd N: the clock is the host's: it stands still until a line "ADVANCE T" on fd N
  *        moves it to T ms (one millisecond at a time, so every deadline is met on time), then
- *        "AT T TX" answers (TX: serial bytes written so far). "NOW" answers without moving.
+ *        "AT T TX NEXT" answers (TX: serial bytes written so far; NEXT: the firmware's next
+ *        deadline in ms, "-" if none: until then it writes nothing unless sent something, so
+ *        the host may let time pass without moving it). "NOW" answers without moving.
  *        Serial input is handled at the standing time. EOF on fd N ends the program.
  *        docs/simulator.md, "The clock".
  */
@@ -118,11 +120,12 @@ typedef struct {
     size_t len;
 } control_t;
 
-/* One control line: "ADVANCE T" or "NOW". Answers "AT T TX". 0, or -1 on a malformed line. */
+/* One control line: "ADVANCE T" or "NOW". Answers "AT T TX NEXT". 0, or -1 on a malformed line. */
 static int control_line(const char *line, fw_t *fw, native_hal_t *nh, int ctl_fd, int in_fd,
                         int use_pty)
 {
     unsigned long target;
+    uint32_t next;
     char *end;
     if (!strncmp(line, "ADVANCE ", 8)) {
         target = strtoul(line + 8, &end, 10);
@@ -140,7 +143,11 @@ static int control_line(const char *line, fw_t *fw, native_hal_t *nh, int ctl_fd
     if (take_input(fw, in_fd, use_pty, 0) < 0) return -1;
     fw_poll(fw);
     native_hal_flush(nh);
-    dprintf(ctl_fd, "AT %lu %llu\n", (unsigned long)nh->virt_ms, nh->tx_bytes);
+    if (fw_next_deadline(fw, &next))
+        dprintf(ctl_fd, "AT %lu %llu %lu\n", (unsigned long)nh->virt_ms, nh->tx_bytes,
+                (unsigned long)next);
+    else
+        dprintf(ctl_fd, "AT %lu %llu -\n", (unsigned long)nh->virt_ms, nh->tx_bytes);
     return 0;
 }
 

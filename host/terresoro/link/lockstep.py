@@ -7,14 +7,19 @@ has been written, with the board's count of serial bytes sent so far (so the hos
 its reader has them all). The native program and the AVR emulator runner speak the same lines:
 
     host -> board   ADVANCE <t_ms>\\n    |   NOW\\n
-    board -> host   AT <t_ms> <tx_bytes>\\n
+    board -> host   AT <t_ms> <tx_bytes> [<next_ms> | -]\\n
 
-One request is answered before the next is sent, so a reply always belongs to the last request.
+The native program adds its next deadline (``next_ms``; ``-``: none): until then it writes
+nothing and changes no output unless it is sent something, so the host may let simulated time
+pass without moving it (sim/clock.py). The emulator runner leaves it out (unknown: the host
+moves the board every time). One request is answered before the next is sent, so a reply
+always belongs to the last request.
 A board that ended (EOF), went silent, answered garbage, or whose clock or byte count went back
 raises LockstepError naming what came; close() gives the board EOF, and it exits.
 """
 from __future__ import annotations
 
+import math
 import operator
 import socket
 
@@ -36,6 +41,9 @@ class LockstepClock:
         self._buf = b""
         self.t_ms = 0      # the board's time at its last reply
         self.tx_bytes = 0  # the serial bytes it had written by then
+        # Its next deadline then: ms, math.inf (none), or None (not told, or stale: the host
+        # has written to the board since, which may have scheduled something).
+        self.next_ms: float | None = None
         sock.settimeout(timeout)
 
     def advance(self, t_ms: int) -> tuple[int, int]:
@@ -76,15 +84,21 @@ class LockstepClock:
             raise LockstepError(f"{self.who}: lockstep clock: {exc} (after {request!r})") from None
         reply, _, self._buf = self._buf.partition(b"\n")
         words = reply.decode(errors="replace").split()
-        if len(words) != 3 or words[0] != "AT" or not words[1].isdigit() or not words[2].isdigit():
+        if (len(words) not in (3, 4) or words[0] != "AT" or not words[1].isdigit()
+                or not words[2].isdigit() or (len(words) == 4 and not (words[3] == "-" or words[3].isdigit()))):
             raise LockstepError(f"{self.who}: lockstep clock answered {reply!r} to {request!r},"
-                                f" not 'AT <ms> <tx bytes>'")
+                                f" not 'AT <ms> <tx bytes> [<next ms> | -]'")
         t, tx = int(words[1]), int(words[2])
         if t < self.t_ms or tx < self.tx_bytes:
             raise LockstepError(f"{self.who}: lockstep clock went back: {reply!r} after"
                                 f" AT {self.t_ms} {self.tx_bytes}")
         self.t_ms, self.tx_bytes = t, tx
+        self.next_ms = None if len(words) == 3 else math.inf if words[3] == "-" else int(words[3])
         return t, tx
+
+    def written_to(self) -> None:
+        """The host is writing to the board: what it knew of the next deadline is stale."""
+        self.next_ms = None
 
     def close(self) -> None:
         try:

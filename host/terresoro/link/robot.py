@@ -85,6 +85,8 @@ class RobotLink:
         self.stray: collections.deque[pb.Envelope] = collections.deque(maxlen=64)
         self.rx_bad_frames = 0
         self.rx_bytes = 0                      # bytes read from the port (all dispatched)
+        # Called before every write (a lockstep clock brings the board to the simulated time).
+        self.before_write = None
         self._lost: PortLost | None = None     # sticky: the port is gone
         self._reset: FirmwareReset | None = None  # raised once, then cleared
         self._active_plan: int | None = None
@@ -262,6 +264,8 @@ class RobotLink:
 
     # ---- commands ----------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
+        if self.before_write is not None:
+            self.before_write()
         try:
             self.port.write(data)
         except (serial.SerialException, OSError) as exc:

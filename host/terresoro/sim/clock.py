@@ -47,7 +47,13 @@ class LockstepTime:
     ``epoch_ms`` is the simulated time of the current boot's clock 0 (a board that resets starts
     its clock again). ``rx_base`` ties the board's count of bytes written (its ``AT`` reply) to the
     link's count of bytes read: the reader has everything of a time when
-    ``link.rx_bytes == rx_base + tx``."""
+    ``link.rx_bytes == rx_base + tx``.
+
+    A board that says when its next deadline is (the native program: terresoro.link.lockstep)
+    writes nothing and changes no output before it unless it is sent something, so time short
+    of it passes without a round trip to the board: ``at_ms`` (the current boot's time) runs
+    ahead of the board's clock, and the board is brought there before the host writes to it
+    (the link's ``before_write``), so every command lands at its simulated time."""
 
     lockstep = True
 
@@ -56,23 +62,44 @@ class LockstepTime:
         self.link = link
         self.epoch_ms = 0
         self.rx_base = 0
+        self.at_ms = 0
+        self.board_moves = 0        # round trips to the board's clock (for the speed bench)
 
     def attach(self, link) -> None:
         """After the handshake (the board's clock stands still, nothing is in flight)."""
         self.link = link
         _, tx = self.clock.now()
         self.rx_base = link.rx_bytes - tx
+        self.at_ms = self.clock.t_ms
+        link.before_write = self._before_write
 
     def now_ms(self) -> float:
-        return self.epoch_ms + self.clock.t_ms
+        return self.epoch_ms + self.at_ms
 
     def run_to(self, t_ms: float) -> float:
-        """Move the board to t_ms (simulated) and take in all it wrote; 0 s lag, always."""
+        """Bring simulated time to t_ms, the board and all it wrote up to then with it (the
+        board itself only when something of it is due by then); 0 s lag, always."""
         target = int(math.floor(t_ms - self.epoch_ms + 1e-9))
+        due = self.clock.next_ms
+        if due is not None and target < due:
+            self.at_ms = max(self.at_ms, target)
+        else:
+            self._move_board(target)
+        return 0.0
+
+    def _move_board(self, target: int) -> None:
         _, tx = self.clock.advance(target)
+        self.board_moves += 1
+        self.at_ms = max(self.at_ms, self.clock.t_ms)
         if self.link is not None:
             self.link.wait_rx_bytes(self.rx_base + tx, RX_TIMEOUT_S)
-        return 0.0
+
+    def _before_write(self) -> None:
+        """The host is about to write to the board: the board must stand at the simulated time
+        (the command lands then), and what it said of its next deadline no longer holds."""
+        if self.at_ms > self.clock.t_ms:
+            self._move_board(self.at_ms)
+        self.clock.written_to()
 
     def elapse(self, ms: float) -> None:
         self.run_to(self.now_ms() + ms)
@@ -83,6 +110,7 @@ class LockstepTime:
         already be read by now); the new boot's bytes follow them."""
         self.epoch_ms = self.now_ms()
         self.clock = clock
+        self.at_ms = 0
         self.rx_base = self.link.rx_bytes if rx_dead is None else rx_dead
 
     def on_event(self, ev) -> None:

@@ -405,3 +405,53 @@ TEST(Queue, PushBeyondCapacityIsRefusedNotDropped) {
     EXPECT_EQ(e.st_count, TSR_MAX_STATES);
     static_assert(sizeof e.states == (TSR_MAX_STATES + 1) / 2, "two states per byte");
 }
+
+// fw_next_deadline (what the native program's lockstep mode tells the host, so the host may let
+// time pass without moving the board): after every millisecond's poll it is the time of the next
+// thing the firmware does by itself, a limb output changing or an event written. The judge is
+// the board's own record of both over the whole run, polled every millisecond. Covers state
+// ends, unspool pulses, a plan's end and, with the watchdog on, its firing; and "nothing" once
+// everything is over.
+namespace {
+
+void expect_deadlines_are_the_next_outputs(Board &b, uint32_t span) {
+    std::vector<std::pair<uint32_t, int64_t>> told;   // (now, deadline told, -1: none)
+    size_t limb0 = b.limbs.size(), msg0 = b.msgs.size();
+    for (uint32_t k = 0; k < span; k++) {
+        uint32_t t = 0;
+        told.push_back({b.now, fw_next_deadline(&b.fw, &t) ? (int64_t)t : -1});
+        b.advance(1);
+    }
+    std::vector<uint32_t> outputs;
+    for (size_t i = limb0; i < b.limbs.size(); i++) outputs.push_back(b.limbs[i].t);
+    for (size_t i = msg0; i < b.msgs.size(); i++)
+        if (b.msgs[i].is(terresoro_Envelope_event_tag)) outputs.push_back(b.msgs[i].ev().time_ms);
+    ASSERT_GT(outputs.size(), 10u);
+    for (const auto &nd : told) {
+        int64_t first = -1;
+        for (uint32_t o : outputs)
+            if (o > nd.first && (first < 0 || o < first)) first = o;
+        ASSERT_EQ(nd.second, first) << "at t=" << nd.first;
+    }
+    EXPECT_EQ(told.back().second, -1);      // all over: nothing scheduled
+}
+
+}  // namespace
+
+TEST(NextDeadline, IsTheNextOutputThroughAPlanToItsEnd) {
+    Board b;
+    expect_ack(b.command(configure_msg(1, 0)), 1);           // watchdog off
+    expect_ack(b.command(plan_msg(2, 3, 0, {{"R", 2}, {"T1", 3}})), 2);
+    expect_deadlines_are_the_next_outputs(b, 22 * T);
+    EXPECT_EQ(b.events(terresoro_EventKind_EVENT_PLAN_DONE).size(), 1u);
+}
+
+TEST(NextDeadline, IsTheWatchdogWhenItFiresFirst) {
+    Board b;
+    expect_ack(b.command(configure_msg(1, 1000)), 1);
+    expect_ack(b.command(plan_msg(2, 3, 0, {{"R", 100}})), 2);
+    expect_deadlines_are_the_next_outputs(b, 1000 + 4 * T);
+    auto st = b.events(terresoro_EventKind_EVENT_STOPPED);
+    ASSERT_EQ(st.size(), 1u);
+    EXPECT_EQ(st[0].reason, terresoro_StopReason_STOP_WATCHDOG);
+}
