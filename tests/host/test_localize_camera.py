@@ -141,6 +141,18 @@ def test_the_robot_is_lit_as_the_light_says(gain, tint):
     assert np.abs(frame[int(round(v)), int(round(u))] - lit(ROBOT.marker_colour_bgr)).max() <= 1
 
 
+def test_the_robot_is_lit_under_noise_as_without():
+    """Noise is added after the light, round zero: the mean of the hub's middle 7 x 7 pixels in
+    a noisy frame is the noise-free colour (sigma 3 grey levels: the mean's is 0.43)."""
+    light = Lighting(gain=0.5, gradient=0.0, vignette=0.0)
+    cam = OverheadCamera(ROBOT, px_per_cm=S, size=(640, 480), seed=4, noise=3.0, light=light)
+    pose = (30.0, 25.0, 0.0)
+    frame = cam.render(pose, tether=False).astype(float)
+    u, v = (int(round(c)) for c in cam.world_to_px(pose[:2])[0])
+    patch = frame[v - 3:v + 4, u - 3:u + 4].reshape(-1, 3).mean(axis=0)
+    assert np.abs(patch - np.floor(np.array(ROBOT.body.colour_bgr) * 0.5)).max() <= 1.5
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="obstacle_mask"):
         OverheadCamera(ROBOT, obstacle_mask=np.zeros((10, 10), bool), size=(640, 480))

@@ -115,7 +115,7 @@ class OverheadCamera:
         du, dv = np.meshgrid(g, g)
         inside = du ** 2 + dv ** 2 <= r * r
         self._disc = (du[inside].astype(float), dv[inside].astype(float))
-        a = lambda bgr: tuple(int(v) for v in bgr) + (255,)   # noqa: E731 - colour + alpha
+        a = lambda bgr: tuple(int(v) for v in bgr)     # noqa: E731 - a BGR colour for cv2
         return {
             "limb_w": max(2, int(round(body.limb_width_cm * s))),
             "limb_colour": a(int(0.9 * v) for v in body.colour_bgr),
@@ -188,14 +188,13 @@ class OverheadCamera:
         r2 = ((u / w - 0.5) ** 2 + (v / h - 0.5) ** 2) * 2.0
         field = light.gain * (1.0 + light.gradient * ramp) * (1.0 - light.vignette * r2)
         light3 = np.stack([field * t for t in light.tint_bgr], axis=-1).astype(np.float32)
-        lit = self._albedo * light3
-        np.clip(lit, 0, 255, out=lit)
-        self._background = lit.astype(np.uint8)
-        # The light in 8-bit fixed point for the robot's composite: light3 ~ light_q * scale,
-        # with the largest unit that keeps the brightest pixel's light within 255.
+        # The light in 8-bit fixed point: light3 ~ light_q * scale, with the largest unit that
+        # keeps the brightest pixel's light within 255 (a gain above 1 stays exact). The
+        # background and the robot's region each frame are lit by it alike (_light_and_noise).
         one = max(1, min(255, int(255.0 / max(float(light3.max()), 1e-6))))
         self._light_q = np.clip(np.rint(light3 * one), 0, 255).astype(np.uint8)
         self._light_scale = 1.0 / one
+        self._background = cv2.multiply(self._albedo, self._light_q, scale=self._light_scale)
         if self._noise_tile is not None:
             off = self._noise_offset
             self._background_low = cv2.subtract(self._background, (off, off, off, 0))
@@ -265,40 +264,38 @@ class OverheadCamera:
             self._visible = np.zeros(self.robot.n_markers)
             return frame
         rw, rh = x1 - x0, y1 - y0
-        # The robot layer: colour in channels 0-2 and coverage (alpha) in channel 3, drawn in
-        # one pass (OpenCV blends an anti-aliased edge in all four channels alike), so its colour
-        # is premultiplied by its coverage. Over an exposure the sub-poses' layers are averaged.
+        # The robot is drawn onto the unlit substrate of its region (OpenCV blends the
+        # anti-aliased edges), then the region is lit and noised: light and noise act on robot
+        # and floor alike, as on a real camera. Over an exposure the sub-poses' drawings are
+        # averaged before the light.
         n = len(poses)
-        lay4 = np.zeros((rh, rw, 4), np.uint8)
+        albedo = self._albedo[y0:y1, x0:x1]
         if n == 1:
-            self._draw_robot(lay4, poses[0], state, (x0, y0), tether_px, occlude)
+            roi = albedo.copy()
+            self._draw_robot(roi, poses[0], state, (x0, y0), tether_px, occlude)
         else:
-            acc = np.zeros((rh, rw, 4), np.float32)
-            for i, p in enumerate(poses):
-                if i:
-                    lay4[:] = 0
-                self._draw_robot(lay4, p, state, (x0, y0), tether_px, occlude)
-                cv2.accumulate(lay4, acc)
-            lay4 = cv2.convertScaleAbs(acc, alpha=1.0 / n)
-        self._composite(frame, lay4, (x0, y0, x1, y1))
+            acc = np.zeros((rh, rw, 3), np.float32)
+            for p in poses:
+                roi = albedo.copy()
+                self._draw_robot(roi, p, state, (x0, y0), tether_px, occlude)
+                cv2.accumulate(roi, acc)
+            roi = cv2.convertScaleAbs(acc, alpha=1.0 / n)
+        self._light_and_noise(frame, roi, (x0, y0, x1, y1))
         # What covers the markers (tether, occluders) at the last sub-pose, measured when asked.
         self._visible = None
         self._hidden_args = (poses[-1], (x0, y0), (rh, rw), tether_px, tuple(occlude))
         return frame
 
-    def _composite(self, frame, lay4, roi):
-        """The robot layer over the lit background in roi, plus fresh noise, into frame; all in
-        8-bit fixed point (a third of the float pipeline's cost at 1080p):
-        lit = background * (1 - alpha) + layer * light, the light as ``_light_q * _light_scale``."""
-        x0, y0, x1, y1 = roi
-        layer, alpha = cv2.cvtColor(lay4, cv2.COLOR_BGRA2BGR), cv2.extractChannel(lay4, 3)
-        inv3 = cv2.cvtColor(cv2.bitwise_not(alpha), cv2.COLOR_GRAY2BGR)
-        lit = cv2.multiply(self._background[y0:y1, x0:x1], inv3, scale=1.0 / 255.0)
-        cv2.add(lit, cv2.multiply(layer, self._light_q[y0:y1, x0:x1], scale=self._light_scale), dst=lit)
+    def _light_and_noise(self, frame, roi, box):
+        """The drawn region ``roi`` (unlit colours) lit and noised into frame[box], in 8-bit
+        fixed point: roi * light, the light as ``_light_q * _light_scale`` (as the background
+        was lit: where nothing was drawn the region is the background), minus the noise offset
+        (saturating), plus fresh noise from the tile."""
+        x0, y0, x1, y1 = box
         if self._noise_tile is None:
-            frame[y0:y1, x0:x1] = lit
+            cv2.multiply(roi, self._light_q[y0:y1, x0:x1], dst=frame[y0:y1, x0:x1], scale=self._light_scale)
             return
-        # As the background was noised: minus the noise offset (saturating), plus the noise tile.
+        lit = cv2.multiply(roi, self._light_q[y0:y1, x0:x1], scale=self._light_scale)
         oy, ox = self.rng.integers(0, _NOISE_PAD, size=2)
         off = self._noise_offset
         cv2.subtract(lit, (off, off, off, 0), dst=lit)
@@ -391,18 +388,18 @@ class OverheadCamera:
             g = self._geometry[state] = tips
         return g
 
-    def _draw_robot(self, lay4, pose, state, origin, tether_px, occlude):
-        """The robot at one pose into ``lay4`` (BGR + alpha), with what lies on top of its
+    def _draw_robot(self, img, pose, state, origin, tether_px, occlude):
+        """The robot at one pose onto ``img`` (the unlit region), with what lies on top of its
         markers: the tether and scraps of cable placed on purpose."""
         px = self._body_to_roi_px(pose, origin)
         st = self._static
         hub = px(0.0, 0.0)
         limbs = [np.array([hub, px(*tip)], np.int32) for tip in self._robot_geometry(state)]
-        cv2.polylines(lay4, limbs, False, st["limb_colour"], st["limb_w"], cv2.LINE_AA, _SHIFT)
-        cv2.circle(lay4, hub, st["r_hub"], st["hub_colour"], -1, cv2.LINE_AA, _SHIFT)
+        cv2.polylines(img, limbs, False, st["limb_colour"], st["limb_w"], cv2.LINE_AA, _SHIFT)
+        cv2.circle(img, hub, st["r_hub"], st["hub_colour"], -1, cv2.LINE_AA, _SHIFT)
         for mx, my in st["markers"]:
-            cv2.circle(lay4, px(mx, my), st["r_m"], st["marker_colour"], -1, cv2.LINE_AA, _SHIFT)
-        self._draw_cover(lay4, st["tether_colour"], pose, origin, tether_px, occlude)
+            cv2.circle(img, px(mx, my), st["r_m"], st["marker_colour"], -1, cv2.LINE_AA, _SHIFT)
+        self._draw_cover(img, st["tether_colour"], pose, origin, tether_px, occlude)
 
     def _body_to_roi_px(self, pose, origin):
         """Body-frame cm -> fixed-point pixels of the region whose top-left pixel is origin."""
@@ -422,7 +419,7 @@ class OverheadCamera:
     def _draw_cover(self, img, colour, pose, origin, tether_px, occlude):
         """What lies on top of the markers, into img: the tether (its start moves with the robot:
         it leaves the hub centre) and the scraps of cable in ``occlude``. Drawn straight onto the
-        robot's layer (OpenCV blends the anti-aliased edge), and into a coverage mask when the
+        robot's region (OpenCV blends the anti-aliased edge), and into a coverage mask when the
         hidden markers are asked for."""
         st = self._static
         if tether_px is not None:
@@ -447,14 +444,18 @@ class OverheadCamera:
         (what is drawn is pixel for pixel what the whole polyline draws there)."""
         pad = 0.5 * self._static["tether_w"] + 2.0
         h, w = shape[:2]
-        rev = pts[::-1]
-        lo = np.minimum.accumulate(rev, axis=0)[::-1]      # per index: min over it and later
-        hi = np.maximum.accumulate(rev, axis=0)[::-1]
-        off = ((lo[:, 0] > w + pad) | (hi[:, 0] < -pad) | (lo[:, 1] > h + pad) | (hi[:, 1] < -pad))
-        # off[j]: points j.. all off the ROI on one side. Keep points 0..m with m the first j
-        # such that off[j] (segment j-1 -> j is then drawn up to its end cap, as it would be).
-        j = np.flatnonzero(off)
-        return len(pts) if not len(j) else max(2, int(j[0]) + 1)
+        # off(j): points j.. all off the ROI on one side; if off(j) then off(j + 1), so scan from
+        # the far end for the first j with off(j). Keep points 0..j (segment j-1 -> j is then
+        # drawn up to its end cap, as it would be). Plain floats: 24 points.
+        lo_x = lo_y = math.inf
+        hi_x = hi_y = -math.inf
+        first = None
+        for j, (x, y) in zip(range(len(pts) - 1, -1, -1), reversed(pts.tolist())):
+            lo_x, hi_x, lo_y, hi_y = min(lo_x, x), max(hi_x, x), min(lo_y, y), max(hi_y, y)
+            if not (lo_x > w + pad or hi_x < -pad or lo_y > h + pad or hi_y < -pad):
+                break
+            first = j
+        return len(pts) if first is None else max(2, first + 1)
 
     def _measure_hidden(self, cov, pose, origin):
         """Fraction of each marker's disc not covered in cov (the coverage mask of the region
