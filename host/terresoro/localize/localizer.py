@@ -272,14 +272,12 @@ class Localizer:
 
 def _greedy_match(expected, world, gate):
     """Marker index -> blob index, nearest pairs first, each used once, within the gate."""
-    d = np.hypot(*(expected[:, None, :] - world[None, :, :]).transpose(2, 0, 1))
-    nb = d.shape[1]
-    dl = d.ravel().tolist()                 # plain floats: a handful of pairs per frame
+    # plain floats: a handful of pairs per frame, where numpy's per-call cost would dominate
+    world_xy = world.tolist()
+    pairs = sorted((d, i, b) for i, (ex, ey) in enumerate(expected.tolist())
+                   for b, (wx, wy) in enumerate(world_xy) if (d := math.hypot(ex - wx, ey - wy)) <= gate)
     assigned, used = {}, set()
-    for flat in np.argsort(d, axis=None).tolist():
-        if dl[flat] > gate:
-            break
-        i, b = divmod(flat, nb)
+    for _, i, b in pairs:
         if i in assigned or b in used:
             continue
         assigned[i] = b

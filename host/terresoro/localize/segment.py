@@ -10,6 +10,8 @@ import numpy as np
 
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 _RING_KERNELS: dict[int, np.ndarray] = {}     # ring_px -> square dilation kernel
+_DARK_OF_MEAN = 0.4                           # a pixel this much darker than a blob is dark
+_DARK_BOUND = math.ceil(_DARK_OF_MEAN * 255)  # no pixel at or above this is dark next to any blob
 
 
 @dataclass
@@ -91,6 +93,11 @@ class MarkerSegmenter:
         hh, ww = labels.shape
         xa, ya = max(0, x - ring_px), max(0, y - ring_px)
         xb, yb = min(ww, x + w + ring_px), min(hh, y + h + ring_px)
+        v = value[ya:yb, xa:xb]
+        # A dark pixel is darker than 0.4 x the blob's mean, which is at most DARK_BOUND: a box
+        # with none under that (a marker the tether is not near) is decided with one call.
+        if cv2.minMaxLoc(v)[0] >= _DARK_BOUND:
+            return False
         # cv2 calls on the blob's little box: numpy's per-call cost would be most of the work.
         blob = cv2.compare(labels[ya:yb, xa:xb], label, cv2.CMP_EQ)          # 0 / 255
         kernel = _RING_KERNELS.get(ring_px)
@@ -100,9 +107,8 @@ class MarkerSegmenter:
         n_ring = cv2.countNonZero(ring)
         if not n_ring:
             return False
-        v = value[ya:yb, xa:xb]
         # v < t for integer v is v < ceil(t); compare against that integer exactly
-        limit = math.ceil(0.4 * cv2.mean(v, mask=blob)[0])
+        limit = math.ceil(_DARK_OF_MEAN * cv2.mean(v, mask=blob)[0])
         dark = cv2.countNonZero(cv2.bitwise_and(cv2.compare(v, limit, cv2.CMP_LT), ring))
         return dark / n_ring > dark_frac
 

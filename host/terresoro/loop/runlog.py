@@ -10,6 +10,12 @@ from terresoro.outfile import atomic_write
 
 
 def _clean(v):
+    # Exact types first (a record a frame, a score of values each): plain floats, ints, strings.
+    t = type(v)
+    if t is float:
+        return round(v, 4) if math.isfinite(v) else None
+    if t is int or t is str or t is bool or v is None:
+        return v
     if isinstance(v, float):
         return None if not math.isfinite(v) else round(v, 4)
     if isinstance(v, (list, tuple)):
