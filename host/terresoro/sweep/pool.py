@@ -60,7 +60,11 @@ class RayPool:
 
     def __exit__(self, *exc) -> None:
         if self._started:
-            self.ray.shutdown()
+            try:
+                self.ray.shutdown()
+            except Exception:               # noqa: BLE001 - see _cancel
+                if exc[0] is None:
+                    raise
 
     def map(self, fn: Callable, items: Iterable, on_done: Callable, on_error: Callable) -> None:
         """fn(item) as a task for every item, at most `workers` at once; on_done(item, result)
@@ -91,5 +95,16 @@ class RayPool:
                     flight[task.remote(nxt)] = nxt
         except KeyboardInterrupt:
             for ref in flight:
-                ray.cancel(ref, force=True)
+                _cancel(ray, ref)
             raise
+
+
+def _cancel(ray, ref) -> None:
+    """Cancel a task on the way out of a Ctrl-C. A terminal's Ctrl-C reaches the whole process
+    group, a local Ray's own processes too: when they are already going down, the task goes down
+    with them and cancelling it can only fail. That failure must not replace the interrupt
+    (the sweep's finished runs are written, and it exits 130)."""
+    try:
+        ray.cancel(ref, force=True)
+    except Exception:                       # noqa: BLE001 - Ray's errors when it is gone vary
+        pass
