@@ -321,17 +321,17 @@ class OverheadCamera:
         the half width and two pixels (a few boxes a little larger than the segments' own are
         cheaper to put back than one per segment)."""
         pad = half_width + 2.0
-        starts = np.arange(0, len(pts) - 1, _SEGMENTS_PER_BOX)
-        ends = np.minimum(starts + _SEGMENTS_PER_BOX, len(pts) - 1)
-        lo = np.minimum.reduceat(pts, starts)
-        hi = np.maximum.reduceat(pts, starts)
-        # reduceat stops a run before the next start: the run's last point is the next's first
-        lo = np.floor(np.minimum(lo, pts[ends]) - pad).astype(int)
-        hi = np.ceil(np.maximum(hi, pts[ends]) + pad).astype(int) + 1
-        lo = np.maximum(lo, 0)
-        hi = np.minimum(hi, (self.w, self.h))
-        return [(int(x0), int(y0), int(x1), int(y1))
-                for (x0, y0), (x1, y1) in zip(lo.tolist(), hi.tolist()) if x1 > x0 and y1 > y0]
+        xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()     # plain floats: 24 points
+        boxes = []
+        for a in range(0, len(xs) - 1, _SEGMENTS_PER_BOX):
+            b = min(a + _SEGMENTS_PER_BOX, len(xs) - 1) + 1     # the run's points a..b-1
+            x0 = max(0, math.floor(min(xs[a:b]) - pad))
+            y0 = max(0, math.floor(min(ys[a:b]) - pad))
+            x1 = min(self.w, math.ceil(max(xs[a:b]) + pad) + 1)
+            y1 = min(self.h, math.ceil(max(ys[a:b]) + pad) + 1)
+            if x1 > x0 and y1 > y0:
+                boxes.append((x0, y0, x1, y1))
+        return boxes
 
     @property
     def last_visible_fraction(self) -> np.ndarray:
