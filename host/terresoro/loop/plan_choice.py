@@ -14,8 +14,8 @@ same (learned) gait model (``Prospect``):
 - ``risk``: the largest per-cycle collision probability in the window the trigger watches
   (the next two spread horizons; beyond it the loop looks again with a smaller spread);
 - ``time_s``: the expected time to the goal: the gait periods of its cycles, plus, for a rest
-  whose predicted end is outside the goal radius, the cost-to-go from there at the fastest
-  gait's speed (a lower bound, so the old rest is not judged worse than it is).
+  whose predicted end is outside the goal radius, what the loop would do there: the limbs'
+  release and the expected time of the plan from rest (UncertaintyLoop._time_after_s).
 
 The rule (``choose``), lexicographic, safety first:
 

@@ -289,16 +289,6 @@ class Planner:
         """True where the hub is in this planner's c-space obstacle (vectorised)."""
         return self.costmap.occupied_at(np.asarray(x_cm, dtype=float), np.asarray(y_cm, dtype=float))
 
-    def time_bound_s(self, x_cm: float, y_cm: float, goal=None, goal_radius_cm: float | None = None) -> float:
-        """A lower bound on the time (s) from a point to the goal: 0 inside the goal radius,
-        else the cost-to-go at the fastest gait's speed (inf where unreachable)."""
-        goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
-        radius = float(goal_radius_cm if goal_radius_cm is not None else self.world.goal_radius_cm)
-        if math.hypot(x_cm - goal[0], y_cm - goal[1]) <= radius:
-            return 0.0
-        speed = max(math.hypot(g.dx_cm, g.dy_cm) / g.period_s for g in self.library.gaits)
-        return self.cost_to_go_at(x_cm, y_cm, goal) / speed
-
     def start_cov(self) -> np.ndarray:
         """The spread of a measured start pose (cm, rad): the planner's start_sigma_* params."""
         sc, sd = self.params["start_sigma_cm"], math.radians(self.params["start_sigma_deg"])
