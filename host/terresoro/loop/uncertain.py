@@ -82,9 +82,8 @@ class UncertaintyLoop(ClosedLoop):
         self.learn = learn
         self.mahalanobis_d2 = float(self.MAHALANOBIS_D2 if mahalanobis_d2 is None else mahalanobis_d2)
         # plan_id -> {"plan" (the whole plan, streamed), "sent" (its steps sent), "planner",
-        # "track_pose" (N, 3) x, y, theta_deg, "track_cov" (N, 3, 3), "promised" (N,): what
-        # each cycle is tracked and its rest's risk judged against (re-anchored when a replan
-        # keeps the plan)}
+        # "track_pose" (N, 3) x, y, theta_deg, "track_cov" (N, 3, 3): what each cycle is
+        # tracked against (re-anchored when a replan keeps the plan)}
         self.plans_by_id: dict[int, dict] = {}
         self.compare = True                          # False: every replan replaces (the old rule)
         self.replans_declined = 0                    # evidence replans whose plan was not better
@@ -176,9 +175,13 @@ class UncertaintyLoop(ClosedLoop):
         return settle_s + after.expected_time_s
 
     def _keep(self, t_s: float, reason: str, old_rest: dict, new_prospect: Prospect, why: str) -> None:
-        """Walk on with the running plan: from now on it is tracked and its rest's risk judged
-        against its re-evaluation from the predicted pose (``_old_rest``), not its first
-        prediction, so the same evidence does not ask the same question again next cycle."""
+        """Walk on with the running plan: from now on it is tracked against its re-evaluation
+        from the predicted pose (``_old_rest``), not its first prediction, so the same
+        Mahalanobis evidence does not ask the same question again next cycle. Its rest's risk
+        stays judged against the plan's own bound: a rest kept because no plan was safer asks
+        again at the next cycle, and is replaced as soon as a safer one exists. (Raising the
+        bound to the kept rest's risk silenced the trigger: world2_long seed 110 walked 30
+        cycles with the rest's risk at 0.6-0.999 and touched the box 3 times.)"""
         s = self.s
         entry = self.plans_by_id[s.plan_id]
         r = s.cycles_since_plan                     # the running cycle
@@ -190,7 +193,6 @@ class UncertaintyLoop(ClosedLoop):
             p = old_rest["poses"]
             entry["track_pose"][r + 1:r + 1 + n] = np.column_stack([p[:, 0], p[:, 1], np.degrees(p[:, 2])])
             entry["track_cov"][r + 1:r + 1 + n] = old_rest["covs"]
-            entry["promised"][r + 1:r + 1 + n] = old_rest["prob"]
         entry["planner"] = old_rest["planner"]
         self.replans_declined += 1
         old = old_rest["prospect"]
@@ -264,8 +266,7 @@ class UncertaintyLoop(ClosedLoop):
         self.plans_by_id[plan_id] = {
             "plan": plan, "sent": min(cap, len(steps)), "planner": planner,
             "track_pose": np.array([[p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses]).reshape(-1, 3),
-            "track_cov": np.array(plan.covariances, dtype=float),
-            "promised": np.array(plan.collision_prob, dtype=float)}
+            "track_cov": np.array(plan.covariances, dtype=float)}
         s.plan_no += 1
         entry = {"plan_no": s.plan_no, "plan_id": plan_id, "reason": reason, "t": t_s,
                  "start": list(plan.start), "steps": steps, "sent": min(cap, len(steps)),
@@ -415,7 +416,7 @@ class UncertaintyLoop(ClosedLoop):
                 # from the end of the cycle just done: the next is entered from its gait's last state
                 _, _, prob = planner.risk(meas, rest, start_state=planner.library[gait].states[-1])
                 worst = float(prob.max())
-                planned = track["promised"][k + 1:k + 1 + len(prob)]
+                planned = plan.collision_prob[k + 1:k + 1 + len(prob)]
                 bound = np.maximum(planner.params["epsilon"], planned)   # what the plan promised
                 bound[IMMINENT_CYCLES:] *= RISK_FACTOR
                 rec.update(collision_prob_rest=worst)
