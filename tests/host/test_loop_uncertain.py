@@ -150,3 +150,21 @@ def test_an_evidence_replan_no_better_than_the_rest_keeps_the_running_plan(tmp_p
     assert summary["replans_declined"] >= len(asked) / 2
     declined = records(out, "replan_declined")
     assert declined and all(d["why"] in ("not safer", "not faster") for d in declined)
+
+
+def test_a_plan_longer_than_the_firmwares_queue_is_streamed(tmp_path, monkeypatch):
+    # With a queue of 3 steps every plan of more is sent in parts: the rest is appended to the
+    # same plan as its steps complete. Judged by the firmware: its events report steps of one
+    # plan id beyond the third, and every plan it reports done (PLAN_DONE) ran all its steps.
+    from terresoro.loop.uncertain import UncertaintyLoop
+    monkeypatch.setattr(UncertaintyLoop, "_queue_steps", lambda self: 3)
+    summary, out = run(tmp_path, "world1", goal=(60.0, 80.0), loop="uncertainty", learn=False)
+    assert summary["reached"], summary["failure"]
+    assert records(out, "plan_streamed") and records(out, "plan_appended")
+    steps = [e["step"] for e in records(out, "event") if e["kind"] == "STEP_DONE"]
+    assert max(steps) >= 3, steps
+    plans = {p["plan_id"]: p for p in records(out, "plan")}
+    events = records(out, "event")
+    for done in [e for e in events if e["kind"] == "PLAN_DONE"]:
+        ran = [e["step"] for e in events if e["kind"] == "STEP_DONE" and e["plan_id"] == done["plan_id"]]
+        assert max(ran) + 1 == len(plans[done["plan_id"]]["steps"]), (done, ran)

@@ -251,7 +251,7 @@ class UncertaintyLoop(ClosedLoop):
             self.plans[-1]["end_reason"] = reason
         if hasattr(self.rig, "catch_up"):
             self.rig.catch_up()
-        cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(plan.steps)
+        cap = self._queue_steps() or len(plan.steps)
         if mode != "now":
             cap -= 1          # the running step stays in the firmware's queue
         if len(plan.steps) > cap:
@@ -327,6 +327,10 @@ class UncertaintyLoop(ClosedLoop):
         for old in [k for k in self.plans_by_id if k != plan_id]:
             del self.plans_by_id[old]
 
+    def _queue_steps(self) -> int:
+        """The steps the firmware's queue holds (``Info.max_steps``; 0 unknown)."""
+        return getattr(getattr(self.rig.link, "info", None), "max_steps", 0)
+
     def _top_up(self, done: int, t_s: float) -> None:
         """Append the running plan's next steps to the firmware's queue as far as they fit,
         ``done`` of its steps completed. Not while a replacement waits (the firmware appends
@@ -335,7 +339,7 @@ class UncertaintyLoop(ClosedLoop):
             return
         track = self.plans_by_id[self.s.plan_id]
         plan, sent = track["plan"], track["sent"]
-        cap = getattr(getattr(self.rig.link, "info", None), "max_steps", 0) or len(plan.steps)
+        cap = self._queue_steps() or len(plan.steps)
         free = cap - (sent - done)
         more = [(st.gait, st.cycles) for st in plan.steps[sent:sent + max(free, 0)]]
         if not more:
