@@ -63,7 +63,6 @@ class LockstepTime:
         self.epoch_ms = 0
         self.rx_base = 0
         self.at_ms = 0
-        self.board_moves = 0        # round trips to the board's clock (for the speed bench)
 
     def attach(self, link) -> None:
         """After the handshake (the board's clock stands still, nothing is in flight)."""
@@ -89,7 +88,6 @@ class LockstepTime:
 
     def _move_board(self, target: int) -> None:
         _, tx = self.clock.advance(target)
-        self.board_moves += 1
         self.at_ms = max(self.at_ms, self.clock.t_ms)
         if self.link is not None:
             self.link.wait_rx_bytes(self.rx_base + tx, RX_TIMEOUT_S)
