@@ -43,6 +43,11 @@ WALL_TIME_FIELDS = frozenset({
 })
 
 
+# One encoder for every line (json.dumps with options builds a new one per call; a frame's line
+# is written 30 times a second). Records are plain values after _clean: no cycles to check.
+_LINE = json.JSONEncoder(separators=(",", ":"), check_circular=False)
+
+
 class RunLog:
     """``write(type, t_s, **fields)`` appends one JSON object per line to DIR/log.jsonl and keeps
     it in memory (``records``) for the summary and the report figure.
@@ -76,7 +81,7 @@ class RunLog:
     def _append(self, rec: dict) -> None:
         self.records.append(rec)
         if self._f is not None:
-            self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
+            self._f.write(_LINE.encode(rec) + "\n")
 
     def of(self, *types: str) -> list[dict]:
         return [r for r in self.records if r["type"] in types]
