@@ -3,7 +3,7 @@
 A local Ray on this machine's cores by default (`ray.init(address="local", num_cpus=N)`: always a
 fresh instance of our own, never someone else's cluster found on the machine), or an existing
 cluster with `address`. One run = one task of one CPU. At most `workers` tasks are in flight, so
-stopping (Ctrl-C) only has to cancel those: the rest were never scheduled.
+stopping (Ctrl-C) leaves only those to end (RayPool.map): the rest were never scheduled.
 
 On a cluster every node must have this repository set up at the same path (worlds, gait
 libraries and the native firmware are read there) and see the sweep's output folder at the same
@@ -62,49 +62,43 @@ class RayPool:
         if self._started:
             try:
                 self.ray.shutdown()
-            except Exception:               # noqa: BLE001 - see _cancel
+            except Exception:               # noqa: BLE001 - Ray's errors when it is gone vary
+                # On the way out of a Ctrl-C Ray's own processes took the same SIGINT: a
+                # failing shutdown must not replace the interrupt (exit 130, the runs written).
                 if exc[0] is None:
                     raise
 
     def map(self, fn: Callable, items: Iterable, on_done: Callable, on_error: Callable) -> None:
         """fn(item) as a task for every item, at most `workers` at once; on_done(item, result)
         for each finished task (in the order they finish), on_error(item, exc) for a task whose
-        worker died or that Ray could not run. KeyboardInterrupt: the tasks in flight are
-        cancelled, no more are scheduled, and the interrupt goes on to the caller."""
+        worker died or that Ray could not run. KeyboardInterrupt: no more are scheduled and the
+        interrupt goes on to the caller; the tasks in flight are not cancelled. A terminal's
+        Ctrl-C reaches the whole process group, so a local Ray's tasks are being interrupted
+        themselves, and its workers end at ray.shutdown() (SIGTERM, which only the driver
+        gets, ends them there too); on a cluster they run to their end and their runs count as
+        done at the next call. Why not ray.cancel: cancelling a task (forced or not) that is
+        ending at that moment aborted the driver inside Ray, "Check failed: ... Tried to
+        complete task that was not pending" (task_manager.cc): exit 1 instead of 130, in CI with
+        a forced cancel and here in 2 of 8 Ctrl-C tests with an unforced one; 0 of 8 without."""
         ray = self.ray
         task = ray.remote(num_cpus=1, max_retries=0)(fn)
         pending = iter(items)
         flight: dict = {}
-        try:
-            for item in pending:
-                flight[task.remote(item)] = item
-                if len(flight) >= self.workers:
-                    break
-            while flight:
-                ready, _ = ray.wait(list(flight), num_returns=1)
-                ref = ready[0]
-                item = flight.pop(ref)
-                try:
-                    result = ray.get(ref)
-                except ray.exceptions.RayError as exc:
-                    on_error(item, exc)
-                else:
-                    on_done(item, result)
-                nxt = next(pending, None)
-                if nxt is not None:
-                    flight[task.remote(nxt)] = nxt
-        except KeyboardInterrupt:
-            for ref in flight:
-                _cancel(ray, ref)
-            raise
+        for item in pending:
+            flight[task.remote(item)] = item
+            if len(flight) >= self.workers:
+                break
+        while flight:
+            ready, _ = ray.wait(list(flight), num_returns=1)
+            ref = ready[0]
+            item = flight.pop(ref)
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.RayError as exc:
+                on_error(item, exc)
+            else:
+                on_done(item, result)
+            nxt = next(pending, None)
+            if nxt is not None:
+                flight[task.remote(nxt)] = nxt
 
-
-def _cancel(ray, ref) -> None:
-    """Cancel a task on the way out of a Ctrl-C. A terminal's Ctrl-C reaches the whole process
-    group, a local Ray's own processes too: when they are already going down, the task goes down
-    with them and cancelling it can only fail. That failure must not replace the interrupt
-    (the sweep's finished runs are written, and it exits 130)."""
-    try:
-        ray.cancel(ref, force=True)
-    except Exception:                       # noqa: BLE001 - Ray's errors when it is gone vary
-        pass
