@@ -227,7 +227,7 @@ class ClosedLoop:
         self.rig.link.stop()
         t0 = self.s.est.t_s if self.s.est else 0.0
         t_stop = None
-        settle = (self.library.transition_ms + 60) / 1000.0
+        settle = self._settle_s()
         while True:
             frame = self._frame()
             for ev in self.rig.events_until(frame.t_s):
@@ -244,9 +244,17 @@ class ClosedLoop:
                 raise LoopFailure(f"the robot could not be seen after stopping it for a replan"
                                   f" ({frame.t_s - t0:.1f} s)")
 
+    # After a release the limbs unwind for one transition; the loop waits this much longer
+    # before it takes the robot as standing (the wait it has always had, now in one place).
+    SETTLE_MARGIN_MS = 60.0   # [ms]
+
+    def _settle_s(self) -> float:
+        """Seconds from a release (Stop, a plan's end) until the robot stands still."""
+        return (self.library.transition_ms + self.SETTLE_MARGIN_MS) / 1000.0
+
     def _settle(self, t_from: float, recheck_boot: bool = True) -> None:
         """Consume frames until the limbs' release after t_from is over and the robot is seen."""
-        settle = (self.library.transition_ms + 60) / 1000.0
+        settle = self._settle_s()
         while not (self.s.est.t_s >= t_from + settle and self.s.est.ok):
             frame = self._frame()
             for ev in self.rig.events_until(frame.t_s):

@@ -85,7 +85,6 @@ class UncertaintyLoop(ClosedLoop):
         # "track_pose" (N, 3) x, y, theta_deg, "track_cov" (N, 3, 3): what each cycle is
         # tracked against (re-anchored when a replan keeps the plan)}
         self.plans_by_id: dict[int, dict] = {}
-        self.compare = True                          # False: every replan replaces (the old rule)
         self.replans_declined = 0                    # evidence replans whose plan was not better
         self.pending_id: int | None = None          # a plan sent after_cycle, not running yet
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
@@ -133,7 +132,7 @@ class UncertaintyLoop(ClosedLoop):
         pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), to_rad_cov(q))
         start = (float(pred[0]), float(pred[1]), math.degrees(float(pred[2])))
         old_rest = None
-        if self.compare and reason in EVIDENCE:
+        if reason in EVIDENCE:
             old_rest = self._old_rest(planner, start, cov, g.states[-1])
         self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
                    planner=planner, start_state=g.states[-1], old_rest=old_rest)
@@ -167,12 +166,11 @@ class UncertaintyLoop(ClosedLoop):
         gx, gy = self.world.goal
         if math.hypot(x - gx, y - gy) <= self.world.goal_radius_cm:
             return 0.0
-        settle_s = (self.library.transition_ms + 60) / 1000.0       # as ClosedLoop._settle
         try:
             after = self._plan_to_goal(planner, (x, y, math.degrees(float(end[2]))), None, 0)
         except PlanningError:
             return math.inf
-        return settle_s + after.expected_time_s
+        return self._settle_s() + after.expected_time_s
 
     def _keep(self, t_s: float, reason: str, old_rest: dict, new_prospect: Prospect, why: str) -> None:
         """Walk on with the running plan: from now on it is tracked against its re-evaluation
