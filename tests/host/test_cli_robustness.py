@@ -295,6 +295,14 @@ def test_a_second_ctrl_c_cannot_skip_the_stop(inputs, firmware_port):
         assert link.status().run == pb.RUN_IDLE
 
 
+def test_sim_characterize_runs_from_any_folder(tmp_path):
+    # Its default library is the shipped gaits/reference.json, not one under the working
+    # folder (from another folder it ended "gaits/reference.json: gait library file not found").
+    proc = run_cli(["sim-characterize", "--cycles", "2", "--out", tmp_path / "s.json"], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert gaitlib.load_library(tmp_path / "s.json").hash == gaitlib.load_library().hash
+
+
 # ---- runs keep their record --------------------------------------------------------------------
 def _short_task(world):
     return ["plan-and-send", "--sim", "--world", world, "--camera-scale", "0.4", "--seed", "3",

@@ -9,6 +9,7 @@ import json
 import math
 from pathlib import Path
 
+from terresoro import gaitlib
 from terresoro.cli import CommandError, argtypes
 
 
@@ -115,7 +116,6 @@ def _repo_relative(sources: str) -> str:
 
 
 def cmd_sim_characterize(args) -> int:
-    from terresoro import gaitlib
     from terresoro.gaits.characterize import characterize_library
     from terresoro.sim.characterize import FirmwareRunner
     from terresoro.sim.motion import TruthModel
@@ -249,7 +249,8 @@ def add_commands(sub) -> None:
 
     c = sub.add_parser("sim-characterize", help="measure the reference gaits on the simulated robot"
                        " (the library gaits/sim.json was made so)")
-    c.add_argument("--library", default="gaits/reference.json", help="gaits whose state cycles to run")
+    c.add_argument("--library", default=str(gaitlib.DEFAULT_LIBRARY),
+                   help="gaits whose state cycles to run (default: the shipped gaits/reference.json)")
     c.add_argument("--cycles", type=argtypes.int_range(2, argtypes.MAX_CYCLES), default=120,
                    help="cycles per gait (the paper ran 120; a covariance needs 2)")
     c.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the simulator's truth model")
