@@ -195,3 +195,34 @@ def test_start_whose_every_first_cycle_breaks_the_bound_escapes():
     first = [q for q in plan.poses if q.step <= 1]
     assert min(p.clearance_cm(q.x_cm, q.y_cm) for q in first) >= c0 - 0.5 * p.params["cell_cm"] - 1e-9
     assert math.hypot(plan.end[0] - 125.0, plan.end[1] - 92.0) <= 3.0
+
+
+@pytest.mark.parametrize("name", ["world1", "world2", "world3"])
+def test_chance_plan_runs_on_towards_the_goal_centre(name):
+    # The search stops at the first node inside the goal radius, on its rim, and a robot off
+    # its plan by its spread then ended it just outside the goal (plan_ended replans). A
+    # chance plan's last step runs on while it comes closer to the centre: the judge applies
+    # one more steady cycle of the last gait (se2.compose of the library's motion) and finds
+    # it no closer, unless that cycle breaks the bound or the run-on is at its limit. The
+    # expected time still counts to the first cycle inside (the loop stops the robot there).
+    w = load_world(REPO / "worlds" / f"{name}.yaml")
+    p = Planner(w, SIM, collision_check="chance", objective="time")
+    plan = p.plan()
+    gx, gy = w.goal
+
+    def dist(x, y):
+        return math.hypot(x - gx, y - gy)
+
+    d = [dist(q.x_cm, q.y_cm) for q in plan.poses]
+    first = next(i for i, v in enumerate(d) if v <= w.goal_radius_cm)
+    last = SIM[plan.steps[-1].gait]
+    end = np.array([plan.end[0], plan.end[1], math.radians(plan.end[2])])
+    one_more = se2.compose(end, np.array([last.dx_cm, last.dy_cm, math.radians(last.dtheta_deg)]))
+    steps = [(st.gait, st.cycles) for st in plan.steps]
+    steps[-1] = (steps[-1][0], steps[-1][1] + 1)
+    _, _, prob = p.risk(plan.start, steps)
+    assert (not dist(*one_more[:2]) < d[-1] or prob[-1] > p.params["epsilon"]
+            or len(d) - 1 - first >= p.params["max_translation_cycles"]), (d[first:], dist(*one_more[:2]))
+    periods = [SIM[plan.steps[q.step].gait].period_s for q in plan.poses[:first + 1]]
+    assert plan.expected_time_s == pytest.approx(sum(periods))
+    assert plan.collision_prob.max() <= p.params["epsilon"] * (1 + 1e-6)

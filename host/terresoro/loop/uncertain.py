@@ -149,11 +149,23 @@ class UncertaintyLoop(ClosedLoop):
         rest = self._rest_steps(self.s.cycles_since_plan + 1, math.inf)
         poses, covs, prob = planner.risk(start, rest, cov, start_state=start_state)
         end = poses[-1] if len(poses) else np.array([start[0], start[1], math.radians(start[2])])
-        periods = sum(planner.library[gname].period_s * n for gname, n in rest)
         prospect = Prospect(risk=float(prob[:self._window()].max()) if len(prob) else 0.0,
-                            time_s=periods + self._time_after_s(planner, end))
+                            time_s=self._rest_time_s(planner, rest, poses, end))
         return {"poses": poses, "covs": covs, "prob": prob, "prospect": prospect, "start": start,
                 "cov": cov, "planner": planner}
+
+    def _rest_time_s(self, planner: Planner, rest, poses, end) -> float:
+        """The expected time (s) to the goal along a rest: its cycles' periods up to the first
+        predicted inside the goal radius (as Plan.expected_time_s counts a new plan's), or all
+        of them and what comes after its end (``_time_after_s``)."""
+        periods = np.repeat([planner.library[gname].period_s for gname, _ in rest],
+                            [n for _, n in rest])
+        gx, gy = self.world.goal
+        inside = np.flatnonzero(np.hypot(poses[:, 0] - gx, poses[:, 1] - gy)
+                                <= self.world.goal_radius_cm) if len(poses) else []
+        if len(inside):
+            return float(periods[:inside[0] + 1].sum())
+        return float(periods.sum()) + self._time_after_s(planner, end)
 
     def _time_after_s(self, planner: Planner, end) -> float:
         """The expected time (s) from a plan's predicted end (x, y, theta_rad) to the goal: 0

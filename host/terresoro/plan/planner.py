@@ -92,9 +92,18 @@ class Plan:
 
     @property
     def expected_time_s(self) -> float:
-        """The plan's duration: each cycle takes its gait's period (the firmware adds nothing
-        at a gait switch)."""
-        return sum(self.gait_periods_s.get(st.gait, 0.0) * st.cycles for st in self.steps)
+        """The expected time to the goal: each cycle takes its gait's period (the firmware adds
+        nothing at a gait switch), up to the first cycle predicted inside the goal radius (a
+        chance plan runs on past it, towards the centre: Planner._run_on); the whole plan's
+        duration when no cycle is."""
+        if not self.poses:
+            return sum(self.gait_periods_s.get(st.gait, 0.0) * st.cycles for st in self.steps)
+        t = 0.0
+        for p in self.poses:
+            t += self.gait_periods_s.get(self.steps[p.step].gait, 0.0)
+            if math.hypot(p.x_cm - self.goal[0], p.y_cm - self.goal[1]) <= self.goal_radius_cm:
+                break
+        return t
 
     def head(self, n_steps: int) -> "Plan":
         """A copy holding only the first n_steps steps (what fits the firmware's queue)."""
@@ -369,8 +378,12 @@ class Planner:
         else:
             chain, expanded, explored = self._complete(pose0, cov0, goal, radius, ctg, objective, root)
         t_search = time.perf_counter() - t0
-        # 6. The plan: steps, the predicted pose and spread after every cycle.
-        steps, poses = self._unroll(pose0, chain, start_state)
+        # 6. The plan: steps, the predicted pose and spread after every cycle; a chance plan
+        #    runs on towards the goal's centre.
+        steps = self._steps_of(chain)
+        if self.chance and steps:
+            steps = self._run_on(start, cov0, steps, goal, start_state)
+        poses = self._poses_of(pose0, steps, start_state)
         end_xy = (poses[-1].x_cm, poses[-1].y_cm) if poses else (x0, y0)
         c_end = self.cost_to_go_at(end_xy[0], end_xy[1], goal)
         if self.chance:
@@ -614,9 +627,36 @@ class Planner:
         raise SearchExhausted(f"complete search exhausted the gait lattice ({len(expanded)}"
                               " expansions): no sequence of gaits reaches the goal")
 
-    def _unroll(self, pose0, chain, start_state: int | None = 0):
-        """Steps [(gait, cycles)] and the predicted pose after every cycle (exact SE(2)), each
-        step's first cycle entered from the state before it (``cycle_motions``)."""
+    def _run_on(self, start, cov0, steps, goal, start_state):
+        """The steps with the last one run on while its predicted position comes closer to the
+        goal's centre and each added cycle keeps the chance bound (at most
+        max_translation_cycles more).
+
+        Why: the search stops at the first node inside the goal radius, which lies on its rim,
+        and a robot off its plan by its spread then ended the plan just outside the goal: the
+        loop stopped it, let it settle and planned from rest (``plan_ended``, 0.4 of World 2's
+        6.35 replans a run at 2f44ef2). The loop stops the robot as soon as it is measured
+        inside the radius, so the extra cycles cost nothing when it is on its plan, and the
+        plan's expected time counts to its first cycle inside (Plan.expected_time_s)."""
+        last = steps[-1]
+        gx, gy = goal
+
+        def trial(extra):
+            run = [(st.gait, st.cycles) for st in steps[:-1]] + [(last.gait, last.cycles + extra)]
+            poses, _, prob = self.risk(start, run, cov0, start_state)
+            return math.hypot(poses[-1, 0] - gx, poses[-1, 1] - gy), prob[-1]
+
+        dist, _ = trial(0)
+        extra = 0
+        while extra < self.params["max_translation_cycles"]:
+            d, prob = trial(extra + 1)
+            if not (d < dist and prob <= self.params["epsilon"]):
+                break
+            dist, extra = d, extra + 1
+        return steps[:-1] + [PlanStep(last.gait, last.cycles + extra)] if extra else steps
+
+    def _steps_of(self, chain) -> list[PlanStep]:
+        """The search's chain of lattice moves as steps: consecutive runs of one gait merged."""
         lat = self.lattice
         raw = []
         for k, i, m in chain:            # m indexes n_T - 1
@@ -629,7 +669,11 @@ class Planner:
                 merged[-1][1] += n
             else:
                 merged.append([gait, n])
-        steps = [PlanStep(gait.name, int(n)) for gait, n in merged]
+        return [PlanStep(gait.name, int(n)) for gait, n in merged]
+
+    def _poses_of(self, pose0, steps, start_state: int | None = 0) -> list[PlannedPose]:
+        """The predicted pose after every cycle of the steps (exact SE(2)), each step's first
+        cycle entered from the state before it (``cycle_motions``)."""
         deltas, _ = self.cycle_motions([(st.gait, st.cycles) for st in steps], start_state)
         poses, pose, j = [], np.asarray(pose0, dtype=float), 0
         for si, st in enumerate(steps):
@@ -637,4 +681,4 @@ class Planner:
                 pose = se2.compose(pose, deltas[j])
                 j += 1
                 poses.append(PlannedPose(si, c + 1, float(pose[0]), float(pose[1]), float(math.degrees(pose[2]))))
-        return steps, poses
+        return poses
