@@ -19,6 +19,8 @@ from terresoro.sim.motion import TruthModel
 
 REPO = Path(__file__).resolve().parents[2]
 REF = load_library()
+SIM = load_library(REPO / "gaits" / "sim.json")
+EXP2 = REPO / "data" / "primitives" / "terresoro-exp2.csv"
 N_CYCLES = 60
 
 
@@ -118,3 +120,60 @@ def test_a_glitch_pair_does_not_reseed():
         est.update("T2", rng.normal(before, [0.05, 0.05, 0.5]))
     assert est.snapshot("T2")["reseeded"] == 0
     assert np.allclose(est.mean("T2"), before, atol=[0.1, 0.1, 1.0])
+
+
+@pytest.mark.parametrize("gait", ["T1", "T2", "T3"])
+def test_estimate_converges_on_a_truth_much_noisier_than_its_prior(gait):
+    # The exp2 truth against gaits/sim.json: the turn's sd is 8-12 deg a cycle there, 1.4 in
+    # the library, so most early cycles are past the gate. Dropping them censored the
+    # estimate's tails (world1 seed 103: T1 settled at -9.6 deg a cycle, the truth's +3.0):
+    # over 100 walks of 20 cycles, 12-13 of T1's and T2's ended more than 3.5 standard errors
+    # from the truth. Judge: the simulator's own mean cycle and the spread of its draws.
+    truth = TruthModel(EXP2, seed=3)
+    g = SIM[gait]
+    true = truth.mean_cycle(g.states)
+    true = np.array([true[0], true[1], math.degrees(true[2])])
+    pool = measured_cycles(truth, g.states, 2000, np.random.default_rng(5))
+    se = pool.std(axis=0) / math.sqrt(20)
+    off = 0
+    for walk in range(100):
+        est = GaitEstimator(SIM)
+        for tw in pool[np.random.default_rng(walk).choice(len(pool), 20, replace=False)]:
+            est.update(gait, tw)
+        off += np.any(np.abs(est.mean(gait) - true) > 3.5 * se)
+    assert off <= 3, off
+
+
+@pytest.mark.parametrize("bad_fixes", [(12,), (12, 13)], ids=["one", "two-in-a-row"])
+def test_a_bad_pose_fix_is_dropped_with_the_twists_it_corrupts(bad_fixes):
+    # A bad pose fix e at the end of cycle k makes the twists t_k (+) e and e^-1 (+) t_k+1
+    # (exact SE(2)); both are dropped (two bad fixes in a row: the three twists they touch),
+    # and the estimate is that of the same walk without those cycles (judge: a second
+    # estimator fed the clean walk with them left out).
+    truth = TruthModel(seed=4)
+    g = SIM["T2"]
+    poses = [np.zeros(3)]
+    for _ in range(30):
+        pose = poses[-1]
+        for a, b in zip(g.states, list(g.states[1:]) + [g.states[0]]):
+            pose = se2.compose(pose, truth.draw(a, b))
+        poses.append(pose)
+    bad = list(poses)
+    offsets = [np.array([6.0, -4.0, math.radians(35.0)]), np.array([-5.0, 7.0, math.radians(-20.0)])]
+    for k, e in zip(bad_fixes, offsets):
+        bad[k] = se2.compose(poses[k], e)
+    touched = sorted({k - 1 for k in bad_fixes} | set(bad_fixes))   # twist k ends at pose k + 1
+
+    def twists(ps):
+        return [(t[0], t[1], math.degrees(t[2])) for t in (se2.between(a, b) for a, b in zip(ps, ps[1:]))]
+
+    glitched, clean = GaitEstimator(SIM), GaitEstimator(SIM)
+    learned = [glitched.update("T2", tw) for tw in twists(bad)]
+    assert not any(learned[k] for k in touched)
+    assert glitched.snapshot("T2")["rejected"] == len(touched)
+    for k, tw in enumerate(twists(poses)):
+        if k not in touched:
+            clean.update("T2", tw, follows=k != touched[-1] + 1)
+    assert clean.snapshot("T2")["rejected"] == 0
+    assert np.allclose(glitched.mean("T2"), clean.mean("T2"))
+    assert np.allclose(glitched.cov("T2"), clean.cov("T2"))

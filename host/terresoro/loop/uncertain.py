@@ -89,6 +89,7 @@ class UncertaintyLoop(ClosedLoop):
         self.pending_id: int | None = None          # a plan sent after_cycle, not running yet
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
         self.prev_last_state: int | None = None     # the state the running cycle was entered from
+        self.learned_cycle: int | None = None       # the last cycle given to the estimator
         self.evidence: dict = {}
 
     # ---- planning -------------------------------------------------------------------------
@@ -442,7 +443,10 @@ class UncertaintyLoop(ClosedLoop):
                 a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
                 b = np.array([meas[0], meas[1], math.radians(meas[2])])
                 tw = se2.between(a, b)
-                ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])))
+                # consecutive learned cycles share a pose fix (a bad one corrupts both twists)
+                ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])),
+                                           follows=self.learned_cycle == s.cycles - 1)
+                self.learned_cycle = s.cycles
                 rec["learned"] = {**self.estimator.snapshot(gait), "accepted": ok,
                                   "twist": [round(float(tw[0]), 4), round(float(tw[1]), 4),
                                             round(math.degrees(float(tw[2])), 3)]}

@@ -18,19 +18,24 @@ Psi (kappa + 1) / (kappa (nu - 2))): the motion's spread plus the remaining doub
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
+from .spread import DEG, compose_cov, to_rad_cov
+
 D = 3
-GATE_D2 = 25.0     # a "cycle" 5 sigma off the current estimate is a localizer glitch, not a twist
-# ... unless the model is what is wrong: this many gated cycles of a gait in a row that agree
-# with each other better than with the estimate (a glitch corrupts the two twists on either
-# side of the bad pose, in opposite directions; a wrong prior shifts every cycle the same way)
-# re-seed the estimate from them (GaitEstimator.update).
-RESEED_CYCLES = 3
+# A twist this far off the current estimate (squared Mahalanobis distance, 5 sigma) is held
+# before it is learned: it may be a localizer glitch (GaitEstimator.update).
+GATE_D2 = 25.0
+# Held twists in a row are judged together at most this many at a time; as many held twists
+# of one gait in a row that agree with each other better than with the estimate re-seed it.
+RUN_CYCLES = 3
+RESEED_CYCLES = RUN_CYCLES
 
 
 @dataclass
@@ -40,8 +45,7 @@ class _NIW:
     nu: float
     psi: np.ndarray
     n: int = 0          # cycles learned from
-    rejected: int = 0
-    gated: list = None  # the gated twists since the last accepted one
+    rejected: int = 0   # cycles dropped as a localizer glitch
     reseeded: int = 0
 
     def predictive_cov(self) -> np.ndarray:
@@ -50,6 +54,11 @@ class _NIW:
     def mean_cov(self) -> np.ndarray:
         """The posterior spread of the mean itself (the scale of its Student-t marginal)."""
         return self.psi / (self.kappa * (self.nu - D + 1.0))
+
+
+def _rad(x) -> np.ndarray:
+    """A twist (dx_cm, dy_cm, dtheta_deg) in cm and radians."""
+    return np.array([x[0], x[1], x[2] * DEG])
 
 
 class GaitEstimator:
@@ -64,6 +73,7 @@ class GaitEstimator:
         self.base = library
         self.forgetting = float(forgetting)
         self.post: dict[str, _NIW] = {}
+        self.held: list[tuple[str, np.ndarray]] = []   # twists past the gate, in a row, not judged yet
         for g in library.gaits:
             cov = g.covariance if g.covariance is not None else (
                 default_cov if default_cov is not None else np.diag([0.1, 0.1, 4.0]))
@@ -71,20 +81,68 @@ class GaitEstimator:
             self.post[g.name] = _NIW(np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float),
                                      float(prior_cycles), nu, np.asarray(cov, float) * (nu - D - 1.0))
 
-    def update(self, gait: str, twist) -> bool:
-        """Learn from one measured cycle of ``gait`` (dx_cm, dy_cm, dtheta_deg); False when the
-        cycle is gated out as an outlier."""
-        p = self.post[gait]
+    def update(self, gait: str, twist, follows: bool = True) -> bool:
+        """Learn from one measured cycle of ``gait`` (dx_cm, dy_cm, dtheta_deg); ``follows``:
+        it began at the pose fix the last cycle given ended at. True when it was learned now,
+        False when it is held (or dropped with a glitch).
+
+        A twist past the gate is held, not learned at once. A bad pose fix e corrupts the two
+        twists that share it, t1 (+) e and e^-1 (+) t2, and their composition is exactly the
+        true t1 (+) t2. So held twists in a row (at most RUN_CYCLES), with the normal one after
+        them, are dropped when their composition is likely under the composed estimates (a
+        glitch), and learned otherwise. Why: dropping every twist past the gate censored the
+        estimate's own tails. On the exp2 truth (T1's heading sd 12 deg a cycle) an estimate
+        re-seeded from three strongly negative turns went on to drop the positive ones, and
+        settled at -9.6 deg against the truth's +3.0 (world1 seed 103, 9 of 20 cycles dropped)."""
         x = np.asarray(twist, dtype=float)
-        e = x - p.mu
-        cov = p.predictive_cov()
-        if float(e @ np.linalg.solve(cov, e)) > GATE_D2:
-            p.rejected += 1
-            p.gated = (p.gated or [])[-(RESEED_CYCLES - 1):] + [x]
-            if len(p.gated) == RESEED_CYCLES:
-                return self._reseed(p, cov)
+        if not follows:
+            self._resolve(None)
+        e = x - self.post[gait].mu
+        if float(e @ np.linalg.solve(self.post[gait].predictive_cov(), e)) > GATE_D2:
+            self.held.append((gait, x))
+            return len(self.held) == RUN_CYCLES and self._resolve(None) == "learned"
+        if self.held and self._resolve((gait, x)) == "dropped with it":
             return False
-        p.gated = None
+        self._learn(self.post[gait], x)
+        return True
+
+    def _resolve(self, after) -> str:
+        """Judge the held twists, with ``after`` (gait, twist), the normal one that ended them,
+        if any: "dropped" as a glitch ("dropped with it": ``after`` too), or "learned"."""
+        run, self.held = self.held, []
+        if not run:
+            return "learned"
+        if self._likely(run):
+            self._drop(run)
+            return "dropped"
+        if after is not None and self._likely(run + [after]):
+            self._drop(run + [after])
+            return "dropped with it"
+        if len(run) == RESEED_CYCLES and len({g for g, _ in run}) == 1:
+            if self._reseed(self.post[run[0][0]], [x for _, x in run]):
+                return "learned"
+        for g, x in run:
+            self._learn(self.post[g], x)
+        return "learned"
+
+    def _likely(self, run) -> bool:
+        """Whether the composition of consecutive twists [(gait, twist)] is within the gate of
+        the composition of those gaits' estimates (SE(2), first-order spread)."""
+        pose, mean, cov = np.zeros(3), np.zeros(3), np.zeros((3, 3))
+        for g, x in run:
+            pose = se2.compose(pose, _rad(x))
+            mean, cov = compose_cov(mean, cov, _rad(self.post[g].mu), to_rad_cov(self.post[g].predictive_cov()))
+        e = pose - mean
+        e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+        return float(e @ np.linalg.solve(cov, e)) <= GATE_D2
+
+    def _drop(self, run) -> None:
+        for g, _ in run:
+            self.post[g].rejected += 1
+
+    def _learn(self, p: _NIW, x) -> None:
+        """One conjugate update, after forgetting (the module's docstring)."""
+        e = x - p.mu
         lam = self.forgetting
         p.kappa *= lam
         p.nu = D + 1.0 + lam * (p.nu - D - 1.0)
@@ -93,14 +151,14 @@ class GaitEstimator:
         p.psi = p.psi + (p.kappa / k1) * np.outer(e, e)
         p.mu = (p.kappa * p.mu + x) / k1
         p.kappa, p.nu, p.n = k1, p.nu + 1.0, p.n + 1
-        return True
 
     @staticmethod
-    def _reseed(p: _NIW, cov) -> bool:
-        """Gated cycles in a row that agree: the estimate (the library, at first) is wrong, not
-        the localizer. Start again from them: their mean, counted as that many cycles, and
-        the estimate's spread widened by theirs. False (and keep waiting) when they scatter."""
-        xs = np.array(p.gated)
+    def _reseed(p: _NIW, xs) -> bool:
+        """Held cycles of one gait in a row that agree: the estimate (the library, at first) is
+        wrong, not the localizer. Start again from them: their mean, counted as that many
+        cycles, and the estimate's spread widened by theirs. False when they scatter."""
+        xs = np.asarray(xs, dtype=float)
+        cov = p.predictive_cov()
         m = xs.mean(axis=0)
         inv = np.linalg.inv(cov)
         spread = max(float((x - m) @ inv @ (x - m)) for x in xs)
@@ -112,7 +170,6 @@ class GaitEstimator:
         p.psi = new_cov * (p.nu - D - 1.0)
         p.n += len(xs)
         p.reseeded += 1
-        p.gated = None
         return True
 
     def mean(self, gait: str) -> np.ndarray:
