@@ -638,21 +638,16 @@ class Planner:
         6.35 replans a run at 2f44ef2). The loop stops the robot as soon as it is measured
         inside the radius, so the extra cycles cost nothing when it is on its plan, and the
         plan's expected time counts to its first cycle inside (Plan.expected_time_s)."""
-        last = steps[-1]
-        gx, gy = goal
-
-        def trial(extra):
-            run = [(st.gait, st.cycles) for st in steps[:-1]] + [(last.gait, last.cycles + extra)]
-            poses, _, prob = self.risk(start, run, cov0, start_state)
-            return math.hypot(poses[-1, 0] - gx, poses[-1, 1] - gy), prob[-1]
-
-        dist, _ = trial(0)
+        last, most = steps[-1], int(self.params["max_translation_cycles"])
+        # the predicted poses of a prefix do not depend on what follows: one check of the
+        # longest run-on gives every shorter one
+        run = [(st.gait, st.cycles) for st in steps[:-1]] + [(last.gait, last.cycles + most)]
+        poses, _, prob = self.risk(start, run, cov0, start_state)
+        n0 = len(poses) - most                   # the cycles of the plan as searched
+        d = np.hypot(poses[n0 - 1:, 0] - goal[0], poses[n0 - 1:, 1] - goal[1])
         extra = 0
-        while extra < self.params["max_translation_cycles"]:
-            d, prob = trial(extra + 1)
-            if not (d < dist and prob <= self.params["epsilon"]):
-                break
-            dist, extra = d, extra + 1
+        while extra < most and d[extra + 1] < d[extra] and prob[n0 + extra] <= self.params["epsilon"]:
+            extra += 1
         return steps[:-1] + [PlanStep(last.gait, last.cycles + extra)] if extra else steps
 
     def _steps_of(self, chain) -> list[PlanStep]:
