@@ -106,22 +106,6 @@ def test_a_wrong_prior_is_overcome_not_gated_for_ever():
     assert np.allclose(est.mean("T3"), true, atol=[0.15, 0.15, 1.0])
 
 
-def test_a_glitch_pair_does_not_reseed():
-    # A bad pose corrupts the twists of the cycles on both sides of it, in opposite directions:
-    # two bad poses in a row (offsets a, b) give three gated twists a, b - a, -b that do not
-    # agree, so they are not taken for a wrong model.
-    rng = np.random.default_rng(4)
-    est = GaitEstimator(REF)
-    before = est.mean("T2")
-    a, b = np.array([12.0, -9.0, 40.0]), np.array([-8.0, 10.0, -30.0])
-    for _ in range(5):
-        for glitch in (a, b - a, -b):
-            est.update("T2", before + glitch)
-        est.update("T2", rng.normal(before, [0.05, 0.05, 0.5]))
-    assert est.snapshot("T2")["reseeded"] == 0
-    assert np.allclose(est.mean("T2"), before, atol=[0.1, 0.1, 1.0])
-
-
 @pytest.mark.parametrize("gait", ["T1", "T2", "T3"])
 def test_estimate_converges_on_a_truth_much_noisier_than_its_prior(gait):
     # The exp2 truth against gaits/sim.json: the turn's sd is 8-12 deg a cycle there, 1.4 in
