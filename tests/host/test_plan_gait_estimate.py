@@ -84,7 +84,7 @@ def test_forgetting_follows_a_change_of_substrate():
     assert np.allclose(est.mean("T1"), [0.9, -0.3, -0.5], atol=[0.1, 0.1, 0.6])
 
 
-def test_a_glitch_is_gated_out():
+def test_a_twist_far_off_is_held_not_learned_at_once():
     est = GaitEstimator(REF)
     before = est.mean("T2")
     assert not est.update("T2", (25.0, -30.0, 90.0))
