@@ -161,3 +161,20 @@ def test_a_bad_pose_fix_is_dropped_with_the_twists_it_corrupts(bad_fixes):
     assert clean.snapshot("T2")["rejected"] == 0
     assert np.allclose(glitched.mean("T2"), clean.mean("T2"))
     assert np.allclose(glitched.cov("T2"), clean.cov("T2"))
+
+
+def test_a_library_with_singular_covariances_is_learned_from():
+    # gaitlib accepts a singular covariance (a few cycles' estimate, a noiseless model's zero);
+    # as the prior it made every predictive spread singular, and plan-and-send ended "Singular
+    # matrix" at the first cycle it learned. Judge: the simulator's truth, as above.
+    from dataclasses import replace
+    lib = replace(SIM, gaits=tuple(replace(g, covariance=np.zeros((3, 3))) for g in SIM.gaits))
+    truth = TruthModel(seed=11)
+    true = truth.mean_cycle(SIM["T1"].states)
+    true = np.array([true[0], true[1], math.degrees(true[2])])
+    est = GaitEstimator(lib)
+    for tw in measured_cycles(truth, SIM["T1"].states, N_CYCLES, np.random.default_rng(5)):
+        est.update("T1", tw)
+    err = np.abs(est.mean("T1") - true)
+    assert err[0] < 0.25 and err[1] < 0.25 and err[2] < 1.5, err
+    assert np.linalg.eigvalsh(est.cov("T1")).min() > 0

@@ -36,6 +36,9 @@ GATE_D2 = 25.0
 # of one gait in a row that agree with each other better than with the estimate re-seed it.
 RUN_CYCLES = 3
 RESEED_CYCLES = RUN_CYCLES
+# The spread (cm^2, cm^2, deg^2) assumed for a gait whose library gives none (sd about 0.3 cm
+# and 2 deg a cycle), and added to a singular one.
+UNKNOWN_COV = np.diag([0.1, 0.1, 4.0])
 
 
 @dataclass
@@ -74,9 +77,15 @@ class GaitEstimator:
         self.forgetting = float(forgetting)
         self.post: dict[str, _NIW] = {}
         self.held: list[tuple[str, np.ndarray]] = []   # twists past the gate, in a row, not judged yet
+        unknown = UNKNOWN_COV if default_cov is None else np.asarray(default_cov, dtype=float)
         for g in library.gaits:
-            cov = g.covariance if g.covariance is not None else (
-                default_cov if default_cov is not None else np.diag([0.1, 0.1, 4.0]))
+            cov = unknown if g.covariance is None else np.asarray(g.covariance, dtype=float)
+            if not np.linalg.eigvalsh(cov).min() > 0.0:
+                # A library may hold a singular covariance (gaitlib: a few cycles' estimate, or
+                # a noiseless model's zero): as a prior it would make every predictive spread
+                # singular (plan-and-send ended "Singular matrix" at the first cycle learned).
+                # Its null directions are taken as unknown.
+                cov = cov + unknown
             nu = prior_cycles + D + 1.0
             self.post[g.name] = _NIW(np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float),
                                      float(prior_cycles), nu, np.asarray(cov, float) * (nu - D - 1.0))
