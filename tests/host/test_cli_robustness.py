@@ -236,6 +236,8 @@ CASES = [
     ("plan-goal-off-map", ["plan", "--world", W, "--goal", "-5,62", "--out", "{tmp}/p.json"], 1,
      ["goal", "off the map"], ["p.json"]),
     ("pas-goal-three-numbers", SIM + ["--goal", "1", "2", "3"], 2, ["--goal"], ["run"]),
+    # the option's own range, not the world file's field (it named worlds/world1.yaml)
+    ("pas-epsilon-half", SIM + ["--epsilon", "0.5"], 2, ["--epsilon", "(0, 0.5)"], ["run"]),
     ("send-plan-huge-cycles", ["send", "--port", "/dev/null", "--plan", "{in}/plan-huge-cycles.json"], 2,
      ["steps[0].cycles"], []),
     ("colors-point-three-numbers", ["calibrate", "colors", "--frame", "{in}/frames/f0000.png",

@@ -83,6 +83,8 @@ def test_default_run_folders_never_collide(tmp_path):
     (argtypes.non_negative, "0", 0.0), (argtypes.finite, "nan", None),
     (argtypes.float_range(0, allow_inf=True), "inf", math.inf),
     (argtypes.float_range(0, 4, lo_open=True), "4", 4.0), (argtypes.float_range(0, 4, lo_open=True), "4.01", None),
+    (argtypes.float_range(0, 0.5, lo_open=True, hi_open=True), "0.5", None),
+    (argtypes.float_range(0, 0.5, lo_open=True, hi_open=True), "0.499", 0.499),
     (argtypes.xy, "-5,62", (-5.0, 62.0)), (argtypes.xy, "1,2,3", None), (argtypes.xy, "1,inf", None),
     (argtypes.pose, "20,62,45", (20.0, 62.0, 45.0)), (argtypes.int_range(0, 15), "16", None),
 ])

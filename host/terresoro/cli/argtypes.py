@@ -39,24 +39,28 @@ def int_range(lo: int | None = None, hi: int | None = None):
 
 
 def float_range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-                allow_inf: bool = False):
-    """A finite number in [lo, hi] ((lo, hi] with lo_open); allow_inf also takes 'inf' (= never)."""
+                hi_open: bool = False, allow_inf: bool = False):
+    """A finite number in [lo, hi] (an end left out with lo_open / hi_open); allow_inf also
+    takes 'inf' (= never)."""
     def parse(text: str) -> float:
         if allow_inf and text.strip().lower() in ("inf", "+inf"):
             return math.inf
         value = _number(text, float)
-        if (lo is not None and (value <= lo if lo_open else value < lo)) or (hi is not None and value > hi):
-            raise argparse.ArgumentTypeError(f"must be a number {_span(lo, hi, lo_open)}, got {text!r}")
+        if ((lo is not None and (value <= lo if lo_open else value < lo))
+                or (hi is not None and (value >= hi if hi_open else value > hi))):
+            raise argparse.ArgumentTypeError(f"must be a number {_span(lo, hi, lo_open, hi_open)}, got {text!r}")
         return value
     parse.__name__ = "number"
     return parse
 
 
-def _span(lo, hi, lo_open=False) -> str:
+def _span(lo, hi, lo_open=False, hi_open=False) -> str:
     low = None if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
     if hi is None:
         return low or ""
-    return f"{'in (' if lo_open else 'in ['}{lo:g}, {hi:g}]" if lo is not None else f"<= {hi:g}"
+    if lo is None:
+        return f"< {hi:g}" if hi_open else f"<= {hi:g}"
+    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
 def point(n: int, what: str):

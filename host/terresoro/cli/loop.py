@@ -115,6 +115,15 @@ def _repo_relative(sources: str) -> str:
     return " + ".join(out)
 
 
+def _epsilon(text: str) -> float:
+    """--epsilon: a collision probability per cycle, in (0, the planner's bound)."""
+    from terresoro.plan.world import EPSILON_BELOW
+    return argtypes.float_range(0.0, EPSILON_BELOW, lo_open=True, hi_open=True)(text)
+
+
+_epsilon.__name__ = "number"
+
+
 def cmd_sim_characterize(args) -> int:
     from terresoro.gaits.characterize import characterize_library
     from terresoro.sim.characterize import FirmwareRunner
@@ -199,7 +208,7 @@ def add_commands(sub) -> None:
                         " without stopping, gaits learned while walking; classic: graded margins,"
                         " clearance guard, stop and replan on a threshold and every N cycles, the"
                         " paper's settings (docs/closed-loop.md)")
-    p.add_argument("--epsilon", type=argtypes.float_range(0.0, 1.0, lo_open=True), help="--loop uncertainty: collision probability allowed"
+    p.add_argument("--epsilon", type=_epsilon, help="--loop uncertainty: collision probability allowed"
                    " per gait cycle (default: the world's planner epsilon, 0.01)")
     p.add_argument("--no-learn", action="store_true", help="--loop uncertainty: do not learn the gaits")
     p.add_argument("--learn-out", metavar="L.json", help="--loop uncertainty: write the learned gait"

@@ -55,6 +55,9 @@ PLANNER_DEFAULTS = {
     "closed_theta_deg": 15.0,
     "max_expansions": 20000,         # the complete search gives up after this many expansions
 }
+# The chance check's epsilon must stay below this: at 0.5 the constraint's z is 0 (a plan may
+# pass with its mean on the obstacle's edge), above it negative.
+EPSILON_BELOW = 0.5
 # Size guards, refused when the world is loaded (before any allocation): a world image and a
 # planner grid beyond these take minutes and gigabytes (a 20000 x 20000 image: 41 s, 7.5 GB).
 MAX_IMAGE_PIXELS = 25_000_000        # the world image (5000 x 5000); World 1 is 1920 x 1080
@@ -93,9 +96,9 @@ def check_planner_params(params: dict, where: str) -> dict:
                 raise WorldError(f"{where}: field '{key}' must be a positive number, got {value!r}")
             value = float(value)
         out[key] = value
-    if not out["epsilon"] < 0.5:
-        raise WorldError(f"{where}: field 'epsilon' must be below 0.5 (a collision probability"
-                         f" per cycle), got {out['epsilon']}")
+    if not out["epsilon"] < EPSILON_BELOW:
+        raise WorldError(f"{where}: field 'epsilon' must be below {EPSILON_BELOW:g} (a collision"
+                         f" probability per cycle), got {out['epsilon']}")
     if not out["occupancy_threshold"] < 1.0:
         raise WorldError(f"{where}: field 'occupancy_threshold' must be below 1 (cost is 1 on an"
                          f" obstacle), got {out['occupancy_threshold']}")
