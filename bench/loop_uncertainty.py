@@ -114,7 +114,7 @@ def markdown(rows):
         ratios = [r["duration_s"] / r["predicted_s"] for r in ok if r.get("predicted_s")]
         reached = f"{len(ok)}/{len(rs)}" + (f" ({errs} errors)" if errs else "")
         coll = f"{sum(1 for r in rs if r['collisions'])}/{len(rs)}"
-        replans = f"{statistics.mean(r['replans'] for r in rs):.1f}" if rs else "-"
+        replans = f"{statistics.mean(r['replans'] for r in rs):.2f}" if rs else "-"
         ratio = f"{statistics.mean(ratios):.2f}" if ratios else "-"
         t = f"{statistics.mean(r['duration_s'] for r in ok):.0f}" if ok else "-"
         print(f"| {case} | {loop}{' 2nd' if second else ''} | {span} | {reached} | {coll} | "
