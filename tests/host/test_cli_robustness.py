@@ -238,6 +238,12 @@ CASES = [
     ("pas-goal-three-numbers", SIM + ["--goal", "1", "2", "3"], 2, ["--goal"], ["run"]),
     # the option's own range, not the world file's field (it named worlds/world1.yaml)
     ("pas-epsilon-half", SIM + ["--epsilon", "0.5"], 2, ["--epsilon", "(0, 0.5)"], ["run"]),
+    # a goal no plan can have, refused before the robot is started (it ended the run at its
+    # first plan, exit 1, a run folder written)
+    ("pas-goal-off-map", SIM + ["--goal", "300,62"], 2, ["--goal", "off the map"], ["run"]),
+    ("pas-goal-in-obstacle", SIM + ["--goal", "45,62"], 2, ["--goal", "c-space obstacle"], ["run"]),
+    ("pas-classic-goal-in-obstacle", SIM + ["--loop", "classic", "--goal", "45,62"], 2,
+     ["--goal", "c-space obstacle"], ["run"]),
     ("send-plan-huge-cycles", ["send", "--port", "/dev/null", "--plan", "{in}/plan-huge-cycles.json"], 2,
      ["steps[0].cycles"], []),
     ("colors-point-three-numbers", ["calibrate", "colors", "--frame", "{in}/frames/f0000.png",

@@ -239,6 +239,12 @@ def _run(opts: Options) -> dict:
             planner = make_planners(world, library, margin)
     except PlanningError as exc:
         raise SessionError(str(exc)) from None
+    try:
+        # the goal on the map and clear of the obstacles, before anything starts (it was found
+        # only by the first plan, after the robot had been started and localized)
+        (planner if uncertain else planner[-1]).cost_to_go(world.goal)
+    except PlanningError as exc:
+        raise SessionError(f"{'--goal' if opts.goal is not None else opts.world}: {exc}") from None
     config = LoopConfig(replan_threshold_cm=threshold, replan_every=every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
