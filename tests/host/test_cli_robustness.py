@@ -112,6 +112,7 @@ def inputs(tmp_path_factory):
         shutil.copy(REPO / f, d / Path(f).name)
     _world_variant(d / "world1.yaml", d / "huge-resolution.yaml", resolution=1000000)
     _world_variant(d / "world1.yaml", d / "tiny-cells.yaml", planner={"cell_cm": 0.001})
+    _world_variant(d / "world1.yaml", d / "start-in-wall.yaml", start={"x_cm": 45.0, "y_cm": 62.0, "theta_deg": 90.0})
     _png_header(d / "giant.png", 20000, 20000)
     _world_variant(d / "world1.yaml", d / "giant.yaml", image="giant.png")
     _library_variant(d / "reference.json", d / "negative-period.json", "T1", period_s=-1)
@@ -242,6 +243,8 @@ CASES = [
     # first plan, exit 1, a run folder written)
     ("pas-goal-off-map", SIM + ["--goal", "300,62"], 2, ["--goal", "off the map"], ["run"]),
     ("pas-goal-in-obstacle", SIM + ["--goal", "45,62"], 2, ["--goal", "c-space obstacle"], ["run"]),
+    ("pas-sim-start-in-wall", ["plan-and-send", "--sim", "--world", "{in}/start-in-wall.yaml", "--quiet",
+                               "--out", "{tmp}/run"], 2, ["start-in-wall.yaml", "(45.0, 62.0)", "overlap"], ["run"]),
     ("pas-classic-goal-in-obstacle", SIM + ["--loop", "classic", "--goal", "45,62"], 2,
      ["--goal", "c-space obstacle"], ["run"]),
     ("send-plan-huge-cycles", ["send", "--port", "/dev/null", "--plan", "{in}/plan-huge-cycles.json"], 2,
