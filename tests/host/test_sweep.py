@@ -170,8 +170,8 @@ def test_two_worlds_two_seeds_then_a_rerun_skips_all_four(local_ray, tmp_path, c
 
 def test_failing_runs_are_rows_not_a_crashed_sweep(local_ray, tmp_path, capsys):
     out = tmp_path / "sw"
-    # goal 2:2 lies inside the border's c-space: the loop's planning fails (a row of its own);
-    # --speed without the free-running clock: the session refuses to start.
+    # goal 2:2 lies inside the border's c-space, and --speed without the free-running clock:
+    # the session refuses to start either (a row of its own each, not retried).
     argv = ["--world", "worlds/open.yaml", "--seeds", "1", "--set", "start=30:50:90",
             "--set", "camera_scale=0.4", "--out", str(out)]
     assert sweep(*argv, "--set", "goal=30:58,2:2") == 0
@@ -182,13 +182,13 @@ def test_failing_runs_are_rows_not_a_crashed_sweep(local_ray, tmp_path, capsys):
     assert rows[0]["failure"].startswith("session refused") and "--speed" in rows[0]["failure"]
     assert sweep(*argv, "--set", "goal=30:58", "--set", "speed=8") == 0
     assert "1/1 runs (1 from earlier calls" in capsys.readouterr().out   # refusals are not retried
-    # The grid with the planning failure, looked at again (resumed: nothing re-runs), and its
+    # The grid with the refused goal, looked at again (resumed: nothing re-runs), and its
     # figure comparing the two settings.
     assert sweep(*argv, "--set", "goal=30:58,2:2", figure=True) == 0
     assert (out / "sweep.png").stat().st_size > 10_000
     rows = read_csv(out / "results.csv")
     assert [(r["goal"], r["reached"]) for r in rows] == [("30:58", "true"), ("2:2", "false")]
-    assert rows[1]["failure"].startswith("planning failed") and "c-space" in rows[1]["failure"]
+    assert rows[1]["failure"].startswith("session refused: --goal") and "c-space" in rows[1]["failure"]
     assert "2/2 runs (2 from earlier calls" in capsys.readouterr().out
 
 

@@ -245,14 +245,15 @@ def _run(opts: Options) -> dict:
         (planner if uncertain else planner[-1]).cost_to_go(world.goal)
     except PlanningError as exc:
         raise SessionError(f"{'--goal' if opts.goal is not None else opts.world}: {exc}") from None
-    if opts.sim:
-        # the simulated robot is put at the start: its body must not overlap an obstacle there
+    if opts.sim and opts.start is None:
+        # the simulated robot is put at the world's start: its body must not overlap an obstacle
+        # there (a program may still place it so on purpose, with Options.start: a contact test)
         check = planner if uncertain else planner[-1]
         (x, y), radius = world.start[:2], check.params["robot_radius_cm"]
         if check.clearance_cm(x, y) < radius:
-            raise SessionError(f"{opts.world if opts.start is None else 'start'}: start ({x:.1f},"
-                               f" {y:.1f}) cm: the simulated robot's body (radius {radius:g} cm)"
-                               " would overlap an obstacle or the border there")
+            raise SessionError(f"{opts.world}: start ({x:.1f}, {y:.1f}) cm: the simulated robot's"
+                               f" body (radius {radius:g} cm) would overlap an obstacle or the"
+                               " border there")
     config = LoopConfig(replan_threshold_cm=threshold, replan_every=every,
                         search=opts.search, lost_timeout_s=opts.lost_timeout_s,
                         max_duration_s=opts.max_duration_s, max_resets=opts.max_resets)
