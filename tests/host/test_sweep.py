@@ -69,7 +69,7 @@ def test_set_values_follow_the_options_field_types():
     assert S.parse_set("search=greedy") == ("search", ["greedy"])
     assert S.parse_set("loop=classic,uncertainty") == ("loop", ["classic", "uncertainty"])
     for bad in ("replan_every=2.5", "camera_scale=0", "goal=1:2:3", "search=bfs", "video=maybe",
-                "loop=smart",
+                "loop=smart", "epsilon=0.5", "epsilon=0",
                 "seed=1", "out=x", "nokey=1", "replan_every", "margin_cm=-1", "speed=0",
                 "replan_every=5,5", "gaits=no/such.json", "gaits=worlds/open.yaml",
                 "primitives=worlds/open.yaml"):

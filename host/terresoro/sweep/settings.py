@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from terresoro.loop import session
+from terresoro.plan.world import EPSILON_BELOW
 
 
 class SettingError(ValueError):
@@ -114,6 +115,9 @@ def parse_value(key: str, text: str, where: str | None = None):
         raise SettingError(f"{where}: {key} must be > 0")
     if key in NON_NEGATIVE and not value >= 0:
         raise SettingError(f"{where}: {key} must be >= 0")
+    if key == "epsilon" and value is not None and not 0.0 < value < EPSILON_BELOW:
+        # the session refuses it too, but every run of the grid would be a refused row
+        raise SettingError(f"{where}: epsilon must be in (0, {EPSILON_BELOW:g})")
     if key in CHOICES and value not in CHOICES[key]:
         raise SettingError(f"{where}: {key} must be one of {', '.join(CHOICES[key])}")
     return value
