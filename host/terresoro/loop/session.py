@@ -239,18 +239,18 @@ def _run(opts: Options) -> dict:
             planner = make_planners(world, library, margin)
     except PlanningError as exc:
         raise SessionError(str(exc)) from None
+    own = planner if uncertain else planner[-1]      # the classic loop's last: the world's margin
     try:
         # the goal on the map and clear of the obstacles, before anything starts (it was found
         # only by the first plan, after the robot had been started and localized)
-        (planner if uncertain else planner[-1]).cost_to_go(world.goal)
+        own.cost_to_go(world.goal)
     except PlanningError as exc:
         raise SessionError(f"{'--goal' if opts.goal is not None else opts.world}: {exc}") from None
     if opts.sim and opts.start is None:
         # the simulated robot is put at the world's start: its body must not overlap an obstacle
         # there (a program may still place it so on purpose, with Options.start: a contact test)
-        check = planner if uncertain else planner[-1]
-        (x, y), radius = world.start[:2], check.params["robot_radius_cm"]
-        if check.clearance_cm(x, y) < radius:
+        (x, y), radius = world.start[:2], own.params["robot_radius_cm"]
+        if own.clearance_cm(x, y) < radius:
             raise SessionError(f"{opts.world}: start ({x:.1f}, {y:.1f}) cm: the simulated robot's"
                                f" body (radius {radius:g} cm) would overlap an obstacle or the"
                                " border there")
