@@ -127,8 +127,10 @@ class NativeFirmware:
                     keep += line
                     del keep[:-4096]
 
-        for stream, keep in ((self.proc.stdout, None), (self.proc.stderr, self._stderr_tail)):
-            threading.Thread(target=drain, args=(stream, keep), daemon=True).start()
+        self._drains = [threading.Thread(target=drain, args=(stream, keep), daemon=True)
+                        for stream, keep in ((self.proc.stdout, None), (self.proc.stderr, self._stderr_tail))]
+        for t in self._drains:
+            t.start()
 
     @property
     def stderr_tail(self) -> str:
@@ -179,6 +181,11 @@ class NativeFirmware:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5)
+        # The program has ended, so its pipes are at EOF: let the drains copy the last of its
+        # output, so stderr_tail is whole after stop() (a test read it while the drain thread
+        # still held the emulator's last line, "avr-emulator: ... cycles": seen once in make test).
+        for t in getattr(self, "_drains", ()):
+            t.join(timeout=2.0)
         err = b""
         if self.port is None and self.proc.stderr is not None:   # no drain threads yet
             err = self.proc.stderr.read() or b""
