@@ -90,7 +90,6 @@ class UncertaintyLoop(ClosedLoop):
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
         self.prev_last_state: int | None = None     # the state the running cycle was entered from
         self.learned_cycle: int | None = None       # the last cycle given to the estimator
-        self.evidence: dict = {}
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:

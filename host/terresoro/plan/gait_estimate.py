@@ -26,16 +26,15 @@ import numpy as np
 from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
-from .spread import DEG, compose_cov, to_rad_cov
+from .spread import compose_cov, to_rad, to_rad_cov
 
 D = 3
 # A twist this far off the current estimate (squared Mahalanobis distance, 5 sigma) is held
 # before it is learned: it may be a localizer glitch (GaitEstimator.update).
 GATE_D2 = 25.0
-# Held twists in a row are judged together at most this many at a time; as many held twists
+# Held twists in a row are judged together at most this many at a time; that many held twists
 # of one gait in a row that agree with each other better than with the estimate re-seed it.
 RUN_CYCLES = 3
-RESEED_CYCLES = RUN_CYCLES
 # The spread (cm^2, cm^2, deg^2) assumed for a gait whose library gives none (sd about 0.3 cm
 # and 2 deg a cycle), and added to a singular one.
 UNKNOWN_COV = np.diag([0.1, 0.1, 4.0])
@@ -57,11 +56,6 @@ class _NIW:
     def mean_cov(self) -> np.ndarray:
         """The posterior spread of the mean itself (the scale of its Student-t marginal)."""
         return self.psi / (self.kappa * (self.nu - D + 1.0))
-
-
-def _rad(x) -> np.ndarray:
-    """A twist (dx_cm, dy_cm, dtheta_deg) in cm and radians."""
-    return np.array([x[0], x[1], x[2] * DEG])
 
 
 class GaitEstimator:
@@ -101,8 +95,8 @@ class GaitEstimator:
         them, are dropped when their composition is likely under the composed estimates (a
         glitch), and learned otherwise. Why: dropping every twist past the gate censored the
         estimate's own tails. On the exp2 truth (T1's heading sd 12 deg a cycle) an estimate
-        re-seeded from three strongly negative turns went on to drop the positive ones, and
-        settled at -9.6 deg against the truth's +3.0 (world1 seed 103, 9 of 20 cycles dropped)."""
+        re-seeded from three strongly negative turns went on to drop the positive ones (9 of
+        its 18 cycles, world1 seed 103), and settled at -9.6 deg against the truth's +3.0."""
         x = np.asarray(twist, dtype=float)
         if not follows:
             self._resolve(None)
@@ -127,7 +121,7 @@ class GaitEstimator:
         if after is not None and self._likely(run + [after]):
             self._drop(run + [after])
             return "dropped with it"
-        if len(run) == RESEED_CYCLES and len({g for g, _ in run}) == 1:
+        if len(run) == RUN_CYCLES and len({g for g, _ in run}) == 1:
             if self._reseed(self.post[run[0][0]], [x for _, x in run]):
                 return "learned"
         for g, x in run:
@@ -139,8 +133,9 @@ class GaitEstimator:
         the composition of those gaits' estimates (SE(2), first-order spread)."""
         pose, mean, cov = np.zeros(3), np.zeros(3), np.zeros((3, 3))
         for g, x in run:
-            pose = se2.compose(pose, _rad(x))
-            mean, cov = compose_cov(mean, cov, _rad(self.post[g].mu), to_rad_cov(self.post[g].predictive_cov()))
+            pose = se2.compose(pose, to_rad(x))
+            p = self.post[g]
+            mean, cov = compose_cov(mean, cov, to_rad(p.mu), to_rad_cov(p.predictive_cov()))
         e = pose - mean
         e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
         return float(e @ np.linalg.solve(cov, e)) <= GATE_D2

@@ -32,6 +32,11 @@ DEG = math.pi / 180.0
 _TO_RAD = np.diag([1.0, 1.0, DEG])
 
 
+def to_rad(twist_deg) -> np.ndarray:
+    """A motion over (cm, cm, deg) as one over (cm, cm, rad)."""
+    return _TO_RAD @ np.asarray(twist_deg, dtype=float)
+
+
 def to_rad_cov(cov_deg) -> np.ndarray:
     """A covariance over (cm, cm, deg) as one over (cm, cm, rad); None (a gait whose spread is
     unknown) as zero spread."""
