@@ -7,7 +7,7 @@ x = origin_x + (ix + 0.5) * cell_cm, y = origin_y + (iy + 0.5) * cell_cm.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +33,7 @@ class CostMap:
     cost_weight: float        # cost-to-go speed 1 / (1 + cost_weight * C)
     gradient: np.ndarray      # [iy, ix, 2] unit gradient of distance_cm (0 on a ridge / inside)
     _graph: sp.csr_matrix | None = None
+    corridors: dict = field(default_factory=dict, repr=False)   # widest_corridor_cm, per cells
 
     @property
     def graph(self) -> sp.csr_matrix:
@@ -218,3 +219,39 @@ def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm", blocked=None) -> 
         raise ValueError(f"unknown cost-to-go method {method!r} (fmm or dijkstra)")
     d[occupied | ~np.isfinite(d)] = np.inf
     return d
+
+
+def widest_corridor_cm(costmap: CostMap, start_xy, goal_xy, near_cm: float = 0.0,
+                       tol_cm: float = 0.05) -> float:
+    """The distance to the nearest obstacle at the narrowest point of the widest corridor
+    from start to goal: the largest d for which cells at least d from every obstacle connect
+    them (8-connected); cells within ``near_cm`` of either end count as free (a robot beside a
+    wall is not asked to be as far from it as the corridor). 0 when nothing connects them.
+    Bisection on d, one connected-component labelling (scipy.ndimage.label) a step."""
+    from scipy.ndimage import label
+    h, w = costmap.shape
+    ends = []
+    for x, y in (start_xy, goal_xy):
+        iy, ix = costmap.cell_of(x, y)
+        if not (0 <= iy < h and 0 <= ix < w):
+            return 0.0
+        ends.append((int(iy), int(ix)))
+    yy, xx = np.mgrid[0:h, 0:w]
+    near = np.zeros((h, w), bool)
+    r = near_cm / costmap.cell_cm
+    for iy, ix in ends:
+        near |= (yy - iy) ** 2 + (xx - ix) ** 2 <= r * r
+    inside = ~costmap.obstacle
+
+    def connected(d: float) -> bool:
+        lab, _ = label(((costmap.distance_cm >= d) | near) & inside, structure=np.ones((3, 3)))
+        a, b = lab[ends[0]], lab[ends[1]]
+        return bool(a) and a == b
+
+    lo, hi = 0.0, float(costmap.distance_cm.max())
+    if not connected(lo):
+        return 0.0
+    while hi - lo > tol_cm:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if connected(mid) else (lo, mid)
+    return lo

@@ -21,7 +21,7 @@ import numpy as np
 from terresoro import se2
 from terresoro.gaitlib import GaitLibrary
 
-from .costmap import CostMap, build_costmap, cost_to_go
+from .costmap import CostMap, build_costmap, cost_to_go, widest_corridor_cm
 from .lattice import (Lattice, LatticeError, build_lattice, child_spread, choose_gaits,
                       successors, successors_chance)
 from .spread import collision_probability, compose_cov, directional_var, propagate, to_rad_cov, z_of
@@ -102,7 +102,7 @@ class Plan:
         for p in self.poses:
             t += self.gait_periods_s.get(self.steps[p.step].gait, 0.0)
             if math.hypot(p.x_cm - self.goal[0], p.y_cm - self.goal[1]) <= self.goal_radius_cm:
-                break
+                return t
         return t
 
     def head(self, n_steps: int) -> "Plan":
@@ -294,6 +294,22 @@ class Planner:
         d, _ = self.costmap.distance_at(np.array([x_cm]), np.array([y_cm]))
         return float(d[0])
 
+    # Cells within this of the robot count as free in corridor_clearance_cm: a robot beside a
+    # wall is not asked to be as far from it as the corridor it is about to take.
+    CORRIDOR_NEAR_CM = 3.0
+
+    def corridor_clearance_cm(self, x_cm: float, y_cm: float, goal=None) -> float:
+        """The clearance (cm beyond the touch distance) at the narrowest point of the widest
+        corridor from (x, y) to the goal (costmap.widest_corridor_cm, cached per cell and goal
+        in the cost map, which the planners of one world share)."""
+        goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
+        iy, ix = self.costmap.cell_of(x_cm, y_cm)
+        key = (int(iy), int(ix), goal, self.CORRIDOR_NEAR_CM)
+        cache = self.costmap.corridors
+        if key not in cache:
+            cache[key] = widest_corridor_cm(self.costmap, (x_cm, y_cm), goal, near_cm=self.CORRIDOR_NEAR_CM)
+        return cache[key] - self.touch_cm
+
     def in_cspace(self, x_cm, y_cm):
         """True where the hub is in this planner's c-space obstacle (vectorised)."""
         return self.costmap.occupied_at(np.asarray(x_cm, dtype=float), np.asarray(y_cm, dtype=float))
@@ -383,8 +399,26 @@ class Planner:
         steps = self._steps_of(chain)
         if self.chance and steps:
             steps = self._run_on(start, cov0, steps, goal, start_state)
+        return self._plan_of(start, steps, cov0, start_state, goal, radius, search, objective,
+                             c0=c0, expanded=expanded, explored=explored, t_search=t_search)
+
+    def plan_of_steps(self, start, steps, start_cov=None, start_state: int | None = 0,
+                      search: str = "steer") -> Plan:
+        """The Plan of given steps [(gait, cycles)] from ``start`` (no search): their predicted
+        poses, spread and collision probability, as ``plan`` gives them (the steering
+        controller's one-gait plans, loop/steer.py)."""
+        start = tuple(float(v) for v in start)
+        cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
+        goal = tuple(float(v) for v in self.world.goal)
+        return self._plan_of(start, [PlanStep(g, int(n)) for g, n in steps], cov0, start_state,
+                             goal, float(self.world.goal_radius_cm), search, self.params["objective"],
+                             c0=self.cost_to_go_at(start[0], start[1], goal))
+
+    def _plan_of(self, start, steps, cov0, start_state, goal, radius, search, objective, *, c0,
+                 expanded=(), explored=(), t_search=0.0) -> Plan:
+        pose0 = np.array([start[0], start[1], math.radians(start[2])])
         poses = self._poses_of(pose0, steps, start_state)
-        end_xy = (poses[-1].x_cm, poses[-1].y_cm) if poses else (x0, y0)
+        end_xy = (poses[-1].x_cm, poses[-1].y_cm) if poses else (start[0], start[1])
         c_end = self.cost_to_go_at(end_xy[0], end_xy[1], goal)
         if self.chance:
             _, covs, prob = self.risk(start, [(st.gait, st.cycles) for st in steps], cov0, start_state)
@@ -395,7 +429,7 @@ class Planner:
                     search=search, objective=objective, steps=steps, poses=poses,
                     cost_to_go_at_start=c0, cost_to_go_at_end=c_end, expansions=len(expanded),
                     expanded=np.asarray(expanded).reshape(-1, 3),
-                    explored=np.concatenate(explored) if explored else np.zeros((0, 3)),
+                    explored=np.concatenate(explored) if len(explored) else np.zeros((0, 3)),
                     timings_s={"costmap": self.costmap_time_s,
                                "cost_to_go": self.cost_to_go_time_s(goal), "search": t_search},
                     params=dict(self.params), covariances=covs, collision_prob=prob,
