@@ -178,3 +178,26 @@ def test_a_library_with_singular_covariances_is_learned_from():
     err = np.abs(est.mean("T1") - true)
     assert err[0] < 0.25 and err[1] < 0.25 and err[2] < 1.5, err
     assert np.linalg.eigvalsh(est.cov("T1")).min() > 0
+
+
+def test_a_kept_mean_takes_the_spread_the_robot_showed_about_it():
+    # Twists 0.6 cm off the library's T1 mean in x, spread 0.5 cm: however many, a high enough
+    # evidence level keeps the library's mean; the spread about that kept mean is what steering must
+    # respect. Judge: the twists' own second moment about the library's mean.
+    rng = np.random.default_rng(7)
+    base = SIM["T1"]
+    mu = np.array([base.dx_cm + 0.6, base.dy_cm, base.dtheta_deg])
+    cov = np.diag([0.25, 0.25, 4.0])
+    est = GaitEstimator(SIM)
+    twists = rng.multivariate_normal(mu, cov, size=40)
+    for x in twists:
+        est.update("T1", x)
+    kept = est.library(evidence_d2=1e9)["T1"]
+    assert np.allclose(kept.covariance, base.covariance)            # the library's, untouched
+    shown = est.library(evidence_d2=1e9, learned_spread=True)["T1"]
+    assert (shown.dx_cm, shown.dy_cm, shown.dtheta_deg) == (base.dx_cm, base.dy_cm, base.dtheta_deg)
+    e = twists - np.array([base.dx_cm, base.dy_cm, base.dtheta_deg])
+    moment = e.T @ e / len(e)
+    # along x (the mismatch) the spread shown is that moment's, to within the prior's weight
+    assert shown.covariance[0, 0] == pytest.approx(moment[0, 0], rel=0.2)
+    assert shown.covariance[0, 0] > 2 * base.covariance[0, 0]

@@ -58,6 +58,13 @@ class _NIW:
         return self.psi / (self.kappa * (self.nu - D + 1.0))
 
 
+def _wider(cov, base) -> bool:
+    """Whether ``cov`` spreads wider than ``base`` (None: unknown) along some direction."""
+    if base is None:
+        return True
+    return float(np.linalg.eigvalsh(np.asarray(cov) - np.asarray(base, dtype=float))[-1]) > 0.0
+
+
 class GaitEstimator:
     """Per-gait NIW estimates seeded by a library; ``library()`` gives the updated library."""
 
@@ -191,17 +198,26 @@ class GaitEstimator:
         e = np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float) - p.mu
         return float(e @ np.linalg.solve(p.mean_cov(), e))
 
-    def library(self, evidence_d2: float | None = None) -> GaitLibrary:
+    def library(self, evidence_d2: float | None = None, learned_spread: bool = False) -> GaitLibrary:
         """The library with the estimated motions and covariances (same gaits, states, hash).
 
         ``evidence_d2``: only gaits whose base mean the estimate rules out (``differs`` above
         it) take the estimate; the others keep the base's motion and covariance. A library
         measured over hundreds of cycles is then not replaced by the mean of the last few
-        dozen, which carries their noise, when those cycles agree with it."""
+        dozen, which carries their noise, when those cycles agree with it.
+        ``learned_spread``: those others still take the spread the robot has shown about the
+        base's mean, when it is wider than the base's: the learned covariance plus the
+        estimate's distance from that mean, d d^T (the error of keeping the base's mean as the
+        estimate sees it)."""
         gaits = []
         for g in self.base.gaits:
             p = self.post[g.name]
             if p.n == 0 or (evidence_d2 is not None and not self.differs(g.name) > evidence_d2):
+                if p.n and learned_spread:
+                    d = p.mu - np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float)
+                    shown = p.predictive_cov() + np.outer(d, d)
+                    if _wider(shown, g.covariance):
+                        g = replace(g, covariance=np.round(shown, 6))
                 gaits.append(g)
                 continue
             dx, dy, dth = (float(v) for v in p.mu)
