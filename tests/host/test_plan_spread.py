@@ -6,10 +6,8 @@ and chained by exact SE(2) composition (terresoro.se2, not the first-order formu
 import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
-import yaml
 
 from terresoro import se2
 from terresoro.gaitlib import load_library
@@ -17,23 +15,11 @@ from terresoro.plan import Planner, load_world
 from terresoro.plan.planner import GoalUnreachable, SearchExhausted
 from terresoro.plan.spread import propagate, to_rad_cov
 
+from spread_judges import boxed_world, monte_carlo
+
 REPO = Path(__file__).resolve().parents[2]
 LIB = load_library()
 SIM = load_library(REPO / "gaits" / "sim.json")
-
-
-def monte_carlo(library, steps, start, start_cov, n, rng):
-    poses = np.tile(np.asarray(start, float), (n, 1))
-    poses = poses + rng.multivariate_normal(np.zeros(3), start_cov, size=n)
-    out = []
-    for name, cycles in steps:
-        g = library[name]
-        q = to_rad_cov(g.covariance)
-        for _ in range(cycles):
-            d = rng.multivariate_normal(np.asarray(g.motion), q, size=n)
-            poses = se2.compose(poses, d)
-            out.append(poses.copy())
-    return out
 
 
 @pytest.mark.parametrize("library", [LIB, SIM], ids=["reference", "sim"])
@@ -65,26 +51,6 @@ def test_spread_holds_after_the_horizon():
     assert np.all(np.diff(np.trace(covs[:10], axis1=1, axis2=2)) > 0)
     assert np.allclose(covs[10:], covs[9])
     assert len(steps) == 1
-
-
-def boxed_world(tmp_path, gap_cm):
-    """The open field with a box round the start whose right wall has a gap of gap_cm."""
-    doc = yaml.safe_load((REPO / "worlds" / "open.yaml").read_text())
-    img = cv2.imread(str(REPO / "worlds" / "open.png"), cv2.IMREAD_GRAYSCALE)
-    w0 = load_world(REPO / "worlds" / "open.yaml")
-
-    def px(x, y):
-        return tuple(int(round(float(c))) for c in w0.world_to_px(x, y))
-    wall = int(round(2.0 / w0.resolution_cm))
-    cy = 57.0
-    for a, b in [((20, 37), (60, 37)), ((20, 77), (60, 77)), ((20, 37), (20, 77)),
-                 ((60, 37), (60, cy - gap_cm / 2 - 1.0)), ((60, cy + gap_cm / 2 + 1.0), (60, 77))]:
-        cv2.line(img, px(*a), px(*b), 0, thickness=wall)
-    cv2.imwrite(str(tmp_path / "gap.png"), img)
-    doc.update(image="gap.png", start={"x_cm": 40.0, "y_cm": cy, "theta_deg": 0.0},
-               goal={"x_cm": 120.0, "y_cm": cy})
-    (tmp_path / "gap.yaml").write_text(yaml.safe_dump(doc))
-    return load_world(tmp_path / "gap.yaml")
 
 
 def test_narrow_gap_refused_at_small_epsilon_accepted_at_large(tmp_path):

@@ -1,0 +1,183 @@
+"""Steering: the next gait chosen from where the robot is, one cycle at a time.
+
+A plan of dozens of cycles is worth following when the robot goes where its gaits' means say.
+The exp2 robot does not: each cycle moves it 0.2-1.1 cm with a spread of 0.4-1.1 cm per axis
+and turns it +3.5 to +6.9 deg with a spread of 6-12 deg, so ten cycles on its heading is known
+to +-20-40 deg and a plan's later steps point elsewhere. World 1's only route passes 6.1 cm
+beyond the touch distance; a plan's blind stretch (its spread horizon) spreads that robot by
+z sigma = 7.7 cm, and plans made with its own library hovered below the passage (0 of 6 seeds
+reached, docs/closed-loop.md).
+
+Steering asks a shorter question, again at every cycle's end: from the pose predicted at the
+end of the running cycle, which gait next? For each gait, 1 to ``LOOK_CYCLES`` cycles of it
+are scored by the time they take plus a time-to-go estimate from where they end (TimeToGo:
+the cost-to-go at the speed of the best-aligned gait, plus the time to turn that gait onto the
+cost-to-go's descent direction, which matters for a robot whose gaits all move one way in its
+own frame); the gait with the least total whose next cycle keeps the chance bound is chosen,
+the least risky when none does. The spread that matters is that of the running cycle and the
+chosen one, because the loop chooses again after it (COMMIT_CYCLES). The cost-to-go descended
+is the planner's with the band closed that this spread rules out (``_banded_ctg``). Whether to
+steer or to follow plans: ``needs_steering``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from terresoro import se2
+
+from .planner import GoalUnreachable
+from .spread import propagate, to_rad_cov, z_of
+
+LOOK_CYCLES = 3      # cycles of one gait a candidate looks ahead (the loop decides again after one)
+COMMIT_CYCLES = 1    # cycles a choice is bound to: the one after the running cycle (the loop
+                     # chooses again at the running cycle's end, for the cycle after that)
+PROBE_CM = 1.5       # radius of the ring on which the cost-to-go's descent direction is sought
+PROBE_DIRECTIONS = 16
+ALIGN_RAD = math.radians(45.0)   # a gait within this of the descent direction counts as aligned
+
+
+@dataclass(frozen=True)
+class Steer:
+    """A steering choice: run ``gait``, whose best look ahead was ``cycles`` cycles, with an
+    expected time to the goal of ``time_s`` after them, at collision probability ``risk`` over
+    the cycles it is bound to."""
+    gait: str
+    cycles: int
+    time_s: float
+    risk: float
+    feasible: bool        # risk within the planner's epsilon
+
+
+class TimeToGo:
+    """An estimate of the time (s) to the goal from a pose (x, y, theta), heading included:
+    for the best gait, the time to turn it onto the cost-to-go's descent direction (at the
+    library's fastest turn that way) plus the cost-to-go at its speed."""
+
+    def __init__(self, planner):
+        self.planner = planner
+        self.ctg, self.outside_band = _banded_ctg(planner)
+        gaits = planner.library.gaits
+        self.beta = np.array([math.atan2(g.dy_cm, g.dx_cm) for g in gaits])
+        self.speed = np.array([math.hypot(g.dx_cm, g.dy_cm) / g.period_s for g in gaits])
+        turn = np.array([g.motion[2] / g.period_s for g in gaits])        # rad/s
+        self.ccw = max(float(turn.max()), 0.0)
+        self.cw = max(float(-turn.min()), 0.0)
+        ang = np.linspace(0.0, 2 * math.pi, PROBE_DIRECTIONS, endpoint=False)
+        self.ring = PROBE_CM * np.column_stack([np.cos(ang), np.sin(ang)])
+
+    def _value(self, x, y):
+        """The banded cost-to-go (cm) at points; inside the band the plain one plus the
+        banded one's largest finite value, so that leaving the band is progress."""
+        pl = self.planner
+        v = pl._ctg_at(self.ctg, x, y)
+        if self.outside_band is not None:
+            inside = ~np.isfinite(v)
+            v[inside] = pl._ctg_at(self.outside_band[0], x[inside], y[inside]) + self.outside_band[1]
+        return v
+
+    def __call__(self, poses) -> np.ndarray:
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        pl = self.planner
+        v = self._value(poses[:, 0], poses[:, 1])
+        px = poses[:, 0, None] + self.ring[None, :, 0]
+        py = poses[:, 1, None] + self.ring[None, :, 1]
+        vr = self._value(px.ravel(), py.ravel()).reshape(px.shape)          # (N, D)
+        alpha = np.arctan2(self.ring[:, 1], self.ring[:, 0])[np.argmin(vr, axis=1)]
+        # each gait's misalignment, and the time to turn it within ALIGN_RAD of alpha
+        d = (alpha[:, None] - poses[:, 2, None] - self.beta[None, :] + math.pi) % (2 * math.pi) - math.pi
+        need_ccw = np.maximum(np.where(d >= 0, d, d + 2 * math.pi) - ALIGN_RAD, 0.0)
+        need_cw = np.maximum(np.where(d <= 0, -d, 2 * math.pi - d) - ALIGN_RAD, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_ccw = np.where(need_ccw == 0, 0.0, need_ccw / self.ccw if self.ccw else np.inf)
+            t_cw = np.where(need_cw == 0, 0.0, need_cw / self.cw if self.cw else np.inf)
+            go = np.where(self.speed > 0, v[:, None] / self.speed[None, :], np.inf)
+        t = (np.minimum(t_ccw, t_cw) + go).min(axis=1)
+        gx, gy = pl.world.goal
+        t[np.hypot(poses[:, 0] - gx, poses[:, 1] - gy) <= pl.world.goal_radius_cm] = 0.0
+        return np.where(np.isfinite(v), t, np.inf)
+
+
+def _banded_ctg(planner):
+    """The cost-to-go steering descends: the planner's with the cells closer to an obstacle
+        than z sigma of two cycles' spread (the running one and the one chosen, the widest
+        gait's) blocked, so that it leads where the chance bound lets the robot go (the plain
+        one hugs the c-space's edge round a corner, and the exp2 robot hovered there for 150
+    cycles, every gait towards it refused). With (plain cost-to-go, offset) for the cells
+    inside that band, or None when there is no band or it closes the goal off."""
+    q = max((to_rad_cov(g.covariance) for g in planner.library.gaits),
+            key=lambda c: float(np.linalg.eigvalsh(c[:2, :2])[-1]))
+    _, covs = propagate(np.zeros(3), planner.start_cov(), [np.zeros(3)] * 2, [q] * 2)
+    band = z_of(planner.params["epsilon"]) * math.sqrt(float(np.linalg.eigvalsh(covs[-1][:2, :2])[-1]))
+    band = math.floor(band / planner.BAND_STEP_CM) * planner.BAND_STEP_CM
+    plain = planner.cost_to_go()
+    if band <= 0:
+        return plain, None
+    try:
+        banded = planner.cost_to_go(None, band)
+    except GoalUnreachable:     # the band closes the goal off: descend the plain one
+        return plain, None
+    finite = banded[np.isfinite(banded)]
+    return banded, (plain, float(finite.max()) if len(finite) else 0.0)
+
+
+def choose(planner, start, start_cov, start_state: int | None, look: int = LOOK_CYCLES,
+           time_to_go: TimeToGo | None = None) -> Steer:
+    """The gait to run from ``start`` (x_cm, y_cm, theta_deg; spread ``start_cov`` in cm and
+    rad; curl state ``start_state``) towards the planner's world goal: the least time spent
+    plus time to go after 1 to ``look`` cycles of it, among those that keep the chance bound
+    over the cycles a choice is bound to; the least risky when none does."""
+    eps = planner.params["epsilon"]
+    ttg = time_to_go or TimeToGo(planner)
+    pose0 = np.array([start[0], start[1], math.radians(start[2])])
+    best, least = None, None
+    for g in planner.library.gaits:
+        first = np.asarray(g.cycle_from(start_state)[0], float)
+        poses = [se2.compose(pose0, first)]
+        for _ in range(look - 1):
+            poses.append(se2.compose(poses[-1], np.asarray(g.motion, float)))
+        t = ttg(poses) + g.period_s * np.arange(1, look + 1)
+        t = np.where(np.cumprod(np.isfinite(t)).astype(bool), t, np.inf)
+        n = int(np.argmin(t))
+        risk = float(planner.risk(start, [(g.name, max(COMMIT_CYCLES, look))], start_cov,
+                                  start_state)[2][:COMMIT_CYCLES].max())
+        choice = Steer(g.name, n + 1, float(t[n]), risk, risk <= eps)
+        if choice.feasible and (best is None or choice.time_s < best.time_s):
+            best = choice
+        if least is None or risk < least.risk:
+            least = choice
+    return best or least
+
+
+def blind_spread_cm(planner) -> float:
+    """The spread (cm) a plan's blind stretch reaches: the root mean square over the gaits of
+    the largest position standard deviation after ``spread_horizon_cycles`` cycles of one gait
+    from a measured start (the spread the chance check gives a plan; it holds after that)."""
+    h = int(planner.params["spread_horizon_cycles"])
+    var = []
+    for g in planner.library.gaits:
+        q = to_rad_cov(g.covariance)
+        _, covs = propagate(np.zeros(3), planner.start_cov(), [g.motion] * h, [q] * h)
+        var.append(float(np.linalg.eigvalsh(covs[-1][:2, :2])[-1]))
+    return math.sqrt(sum(var) / len(var))
+
+
+# A robot that steers plans again only where the corridor leaves twice the clearance its blind
+# spread needs: at the threshold itself the two took turns every few cycles, and on the exp2
+# truth (world1 seed 100) the run ended in plan mode, hovering 4 cm from the goal.
+RESUME_FACTOR = 2.0
+
+
+def needs_steering(planner, pose, steering: bool = False) -> bool:
+    """Whether to steer from ``pose`` (x, y, theta_deg) rather than follow plans: when the
+    widest corridor from there to the goal leaves the body less than z_epsilon times the
+    spread of a plan's blind stretch (``blind_spread_cm``); ``steering`` (steering now): less
+    than RESUME_FACTOR times that. A plan then cannot keep its bound through the narrowest
+    point over its spread horizon, while a choice looked at again every cycle needs only a
+    cycle's spread."""
+    need = z_of(planner.params["epsilon"]) * blind_spread_cm(planner)
+    if steering:
+        need *= RESUME_FACTOR
+    return need > planner.corridor_clearance_cm(pose[0], pose[1])

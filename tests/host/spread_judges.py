@@ -1,0 +1,66 @@
+"""Judges and worlds the spread and steering tests share: Monte Carlo of a gait sequence by
+exact SE(2) composition (not the first-order formula under test), and the open field with a
+box round the start whose right wall has a gap of a given width; the exp2 robot's library."""
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from terresoro import se2
+from terresoro.gaitlib import load_library
+from terresoro.plan import load_world
+from terresoro.plan.gait_covariance import cycle_covariance
+from terresoro.plan.spread import to_rad_cov
+from terresoro.primitives import learn, read_many
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def monte_carlo(library, steps, start, start_cov, n, rng):
+    poses = np.tile(np.asarray(start, float), (n, 1))
+    poses = poses + rng.multivariate_normal(np.zeros(3), start_cov, size=n)
+    out = []
+    for name, cycles in steps:
+        g = library[name]
+        q = to_rad_cov(g.covariance)
+        for _ in range(cycles):
+            d = rng.multivariate_normal(np.asarray(g.motion), q, size=n)
+            poses = se2.compose(poses, d)
+            out.append(poses.copy())
+    return out
+
+
+def boxed_world(tmp_path, gap_cm):
+    """The open field with a box round the start whose right wall has a gap of gap_cm."""
+    doc = yaml.safe_load((REPO / "worlds" / "open.yaml").read_text())
+    img = cv2.imread(str(REPO / "worlds" / "open.png"), cv2.IMREAD_GRAYSCALE)
+    w0 = load_world(REPO / "worlds" / "open.yaml")
+
+    def px(x, y):
+        return tuple(int(round(float(c))) for c in w0.world_to_px(x, y))
+    wall = int(round(2.0 / w0.resolution_cm))
+    cy = 57.0
+    for a, b in [((20, 37), (60, 37)), ((20, 77), (60, 77)), ((20, 37), (20, 77)),
+                 ((60, 37), (60, cy - gap_cm / 2 - 1.0)), ((60, cy + gap_cm / 2 + 1.0), (60, 77))]:
+        cv2.line(img, px(*a), px(*b), 0, thickness=wall)
+    cv2.imwrite(str(tmp_path / "gap.png"), img)
+    doc.update(image="gap.png", start={"x_cm": 40.0, "y_cm": cy, "theta_deg": 0.0},
+               goal={"x_cm": 120.0, "y_cm": cy})
+    (tmp_path / "gap.yaml").write_text(yaml.safe_dump(doc))
+    return load_world(tmp_path / "gap.yaml")
+
+
+def exp2_library():
+    """The sim library's gaits moving as the exp2 primitives say: each cycle's mean and
+    first-order covariance from its transitions (plan.gait_covariance)."""
+    sim = load_library(REPO / "gaits" / "sim.json")
+    model = learn(read_many([REPO / "data" / "primitives" / "terresoro-exp2.csv"]))
+    gaits = []
+    for g in sim.gaits:
+        mean, cov = cycle_covariance(g.states, model)
+        gaits.append(replace(g, dx_cm=float(mean[0]), dy_cm=float(mean[1]),
+                             dtheta_deg=math.degrees(float(mean[2])), covariance=cov, entries={}))
+    return replace(sim, gaits=tuple(gaits))

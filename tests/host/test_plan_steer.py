@@ -1,0 +1,89 @@
+"""Steering (plan/steer.py): the widest corridor, the chance bound of a steering choice, and
+when the loop steers rather than plans.
+
+Judges: the corridor of a box whose wall has a gap of known width is half that gap (geometry);
+a choice's collision probability is Monte Carlo of the footprint over its cycle, poses drawn
+from the gaits' Gaussians and chained by exact SE(2) composition (spread_judges.monte_carlo),
+not the first-order spread the choice used.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from terresoro.gaitlib import load_library
+from terresoro.plan import Planner, load_world
+from terresoro.plan import steer
+from terresoro.plan.costmap import widest_corridor_cm
+
+from spread_judges import boxed_world, exp2_library, monte_carlo
+
+REPO = Path(__file__).resolve().parents[2]
+SIM = load_library(REPO / "gaits" / "sim.json")
+
+
+@pytest.mark.parametrize("gap_cm", [26.0, 34.0])
+def test_the_widest_corridor_out_of_a_box_is_half_its_gap(tmp_path, gap_cm):
+    w = boxed_world(tmp_path, gap_cm)
+    p = Planner(w, SIM, collision_check="chance")
+    d = widest_corridor_cm(p.costmap, w.start[:2], w.goal)
+    # the gap's centre is gap/2 from either edge; the grid and the drawn wall's ends are
+    # within a cell of that
+    assert d == pytest.approx(gap_cm / 2, abs=p.params["cell_cm"])
+    assert p.corridor_clearance_cm(*w.start[:2]) == pytest.approx(d - p.touch_cm)
+
+
+def test_a_sealed_box_has_no_corridor(tmp_path):
+    w = boxed_world(tmp_path, gap_cm=0.0)
+    p = Planner(w, SIM, collision_check="chance")
+    assert widest_corridor_cm(p.costmap, w.start[:2], w.goal) == 0.0
+
+
+def collision_mc(planner, start, gait, start_state, n=20000, seed=0):
+    """Monte Carlo collision probability of one cycle of ``gait`` from ``start`` (spread: the
+    planner's start spread): the footprint touches where the hub is closer than touch_cm."""
+    rng = np.random.default_rng(seed)
+    pose0 = np.array([start[0], start[1], math.radians(start[2])])
+    g = planner.library[gait]
+    lib_entry = {gait: g}
+
+    class One:      # monte_carlo's library: this gait's first cycle from start_state
+        def __getitem__(self, name):
+            motion, cov = lib_entry[name].cycle_from(start_state)
+            return type("G", (), {"motion": motion, "covariance": cov})()
+    end = monte_carlo(One(), [(gait, 1)], pose0, planner.start_cov(), n, rng)[-1]
+    d, _ = planner.costmap.distance_at(end[:, 0], end[:, 1])
+    return float(np.mean(d < planner.touch_cm))
+
+
+# A pose 0.7 cm clear of the touch distance beside the box's lower wall, heading along it: the
+# quickest way on (T1) would take the body into the wall one time in ten.
+BESIDE_THE_WALL = (43.0, 50.6, 3.0)
+
+
+def test_a_steering_choice_keeps_the_chance_bound_that_the_quickest_breaks(tmp_path):
+    w = boxed_world(tmp_path, gap_cm=2 * (11.0 + 0.67 + 4.0))
+    tight = Planner(w, SIM, collision_check="chance", epsilon=0.01)
+    loose = tight.with_epsilon(0.45)
+    cov = tight.start_cov()
+    chosen = steer.choose(tight, BESIDE_THE_WALL, cov, 0)
+    quickest = steer.choose(loose, BESIDE_THE_WALL, cov, 0)
+    assert chosen.feasible and chosen.gait != quickest.gait
+    assert collision_mc(tight, BESIDE_THE_WALL, quickest.gait, 0) > 0.05
+    assert collision_mc(tight, BESIDE_THE_WALL, chosen.gait, 0) <= 0.02
+
+
+def test_a_robot_whose_gaits_spread_like_exp2s_steers_through_world1(tmp_path):
+    # World 1's only route passes over the first wall's top end, 6.1 cm beyond the touch
+    # distance; the exp2 robot's blind stretch needs z sigma of about 7.7 cm there, the sim
+    # library's 2.9 cm.
+    w = load_world(REPO / "worlds" / "world1.yaml")
+    exp2 = exp2_library()
+    noisy = Planner(w, exp2, collision_check="chance")
+    calm = Planner(w, SIM, collision_check="chance")
+    assert steer.needs_steering(noisy, w.start)
+    assert not steer.needs_steering(calm, w.start)
+    # once steering, the calm robot plans again only where the corridor is twice its need
+    need = 2 * steer.z_of(0.01) * steer.blind_spread_cm(calm)
+    assert steer.needs_steering(calm, w.start, steering=True) == (need > calm.corridor_clearance_cm(*w.start[:2]))
