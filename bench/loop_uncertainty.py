@@ -13,7 +13,8 @@ Cases (issue 13's acceptance):
 For the mismatch cases the uncertainty loop runs each seed twice: once from the case's
 library, writing what it learned (--learn-out), then from that learned library ("2nd").
 
-Per case and loop: reached, runs with a collision, replans (mean), time to the goal against
+Per case and loop: reached, runs with a collision, replans (mean), runs that steered (cycle by
+cycle, loop/uncertain.py), time to the goal against
 the first plan's own prediction (mean, reached runs), gait cycles. The lockstep simulator
 clock makes every run a function of its seed; the machine's load changes only the wall time.
 Every run's row is appended to the CSV (``--csv``, default ``loop_uncertainty.csv`` in the
@@ -66,7 +67,8 @@ def one(job):
         except session.SessionError as exc:
             return dict(case=case, loop=loop, seed=seed, error=str(exc))
         row = dict(case=case, loop=loop, seed=seed, reached=s["reached"], failure=s["failure"],
-                   collisions=s["collisions"], replans=s["replans"], cycles=s["gait_cycles"],
+                   collisions=s["collisions"], replans=s["replans"], steers=s.get("steers", 0),
+                   cycles=s["gait_cycles"],
                    duration_s=s["duration_s"], predicted_s=s.get("predicted_time_s"),
                    second=learn_from is not None)
         if "learn_out" in extra and Path(learned).is_file():
@@ -76,7 +78,7 @@ def one(job):
         return row
 
 
-FIELDS = ["case", "loop", "seed", "second", "reached", "failure", "collisions", "replans",
+FIELDS = ["case", "loop", "seed", "second", "reached", "failure", "collisions", "replans", "steers",
           "cycles", "duration_s", "predicted_s", "error"]
 
 
@@ -91,7 +93,8 @@ def read_rows(path):
             else:
                 row.update(reached=r["reached"] == "True", failure=r["failure"] or None,
                            collisions=int(r["collisions"]), replans=int(r["replans"]),
-                           cycles=int(r["cycles"]), duration_s=float(r["duration_s"]),
+                           steers=int(r.get("steers") or 0), cycles=int(r["cycles"]),
+                           duration_s=float(r["duration_s"]),
                            predicted_s=float(r["predicted_s"]) if r["predicted_s"] else None)
             rows.append(row)
     return rows
@@ -102,8 +105,8 @@ def markdown(rows):
     keys = sorted({(r["case"], r["loop"], r.get("second", False)) for r in rows},
                   key=lambda k: (list(CASES).index(k[0]), k[1], k[2]))
     print("| case | loop | seeds | reached | runs with a collision | replans (mean) "
-          "| t/pred (mean, reached) | time s (mean, reached) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+          "| runs that steered | t/pred (mean, reached) | time s (mean, reached) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for case, loop, second in keys:
         mine = [r for r in rows if (r["case"], r["loop"], r.get("second", False)) == (case, loop, second)]
         rs = [r for r in mine if "error" not in r]
@@ -115,10 +118,11 @@ def markdown(rows):
         reached = f"{len(ok)}/{len(rs)}" + (f" ({errs} errors)" if errs else "")
         coll = f"{sum(1 for r in rs if r['collisions'])}/{len(rs)}"
         replans = f"{statistics.mean(r['replans'] for r in rs):.2f}" if rs else "-"
+        steered = f"{sum(1 for r in rs if r.get('steers'))}/{len(rs)}"
         ratio = f"{statistics.mean(ratios):.2f}" if ratios else "-"
         t = f"{statistics.mean(r['duration_s'] for r in ok):.0f}" if ok else "-"
         print(f"| {case} | {loop}{' 2nd' if second else ''} | {span} | {reached} | {coll} | "
-              f"{replans} | {ratio} | {t} |")
+              f"{replans} | {steered} | {ratio} | {t} |")
 
 
 def summarise(rows):
@@ -170,7 +174,7 @@ def main() -> int:
             for seed in range(args.first_seed, args.first_seed + args.seeds)
             for c in args.cases for lp in args.loops]
     rows = []
-    print(f"{'case':14} {'loop':12} {'seed':>4} {'ok':>2} {'coll':>4} {'repl':>4} {'cyc':>4} "
+    print(f"{'case':14} {'loop':12} {'seed':>4} {'ok':>2} {'coll':>4} {'repl':>4} {'steer':>5} {'cyc':>4} "
           f"{'t_s':>6} {'pred_s':>6}  failure", flush=True)
 
     def show(r):
@@ -181,7 +185,7 @@ def main() -> int:
             print(f"{r['case']:14} {r['loop']:12} {r['seed']:4d} error: {r['error']}", flush=True)
             return
         print(f"{r['case']:14} {r['loop'] + (' 2nd' if r['second'] else ''):12} {r['seed']:4d} "
-              f"{int(r['reached']):2d} {r['collisions']:4d} {r['replans']:4d} {r['cycles']:4d} "
+              f"{int(r['reached']):2d} {r['collisions']:4d} {r['replans']:4d} {r.get('steers', 0):5d} {r['cycles']:4d} "
               f"{r['duration_s']:6.0f} {r['predicted_s'] or 0:6.0f}  {r['failure'] or ''}", flush=True)
     try:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:

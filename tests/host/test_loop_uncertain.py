@@ -13,6 +13,8 @@ from terresoro import gaitlib
 from terresoro.loop import session
 from terresoro.primitives import N_EDGES, EdgeModel
 
+from spread_judges import exp2_library
+
 SCALE = 0.4
 
 
@@ -35,6 +37,7 @@ def test_reaches_a_goal_learns_and_writes_the_library(tmp_path):
     assert summary["reached"], summary["failure"]
     assert summary["collisions"] == 0
     assert summary["loop"] == "uncertainty"
+    assert summary["steers"] == 0          # the sim robot's spread fits World 1's corridor: plans
     cycles = records(out, "cycle")
     # the log carries the loop's numbers: Mahalanobis distance, the rest's collision risk,
     # the predicted covariance, and the learned estimate
@@ -83,6 +86,8 @@ def test_learn_out_over_the_input_library_is_refused(tmp_path):
     ({"margin_cm": 2.0}, "--margin-cm is the classic loop's"),            # the default loop's run
     ({"loop": "classic", "epsilon": 0.05}, "--epsilon is the uncertainty loop's"),
     ({"loop": "classic", "learn": False}, "--no-learn: the classic loop does not learn"),
+    ({"loop": "classic", "steering": "always"}, "--steer is the uncertainty loop's"),
+    ({"steering": "sometimes"}, "--steer must be one of auto, always, never"),
 ])
 def test_an_option_of_the_other_loop_is_refused_before_the_run(tmp_path, options, refused):
     with pytest.raises(session.SessionError, match=refused):
@@ -168,3 +173,26 @@ def test_a_plan_longer_than_the_firmwares_queue_is_streamed(tmp_path, monkeypatc
     for done in [e for e in events if e["kind"] == "PLAN_DONE"]:
         ran = [e["step"] for e in events if e["kind"] == "STEP_DONE" and e["plan_id"] == done["plan_id"]]
         assert max(ran) + 1 == len(plans[done["plan_id"]]["steps"]), (done, ran)
+
+
+def test_a_robot_too_noisy_for_plans_steers_cycle_by_cycle_to_the_goal(tmp_path):
+    # The exp2 truth with its own library (gaits characterized from the exp2 primitives): its
+    # spread after a plan's blind stretch is wider than World 1's passage allows, so the loop
+    # steers from the start, choosing each cycle's gait at the end of the one before.
+    lib = tmp_path / "exp2.json"
+    lib.write_text(json.dumps(exp2_library().to_json()))
+    summary, out = run(tmp_path, "world1", seed=101, gaits=str(lib),
+                       primitives=["data/primitives/terresoro-exp2.csv"])
+    assert summary["reached"], summary["failure"]
+    assert summary["collisions"] == 0
+    assert summary["steers"] > 0 and summary["replans"] == 0
+    steering = records(out, "steering")
+    assert steering and steering[0]["on"] and steering[0]["t"] == 0.0
+    # choices are made at consecutive cycle ends (a command that has just begun is replaced
+    # after its first cycle), and every cycle ran the gait its plan said
+    plans = {p["plan_id"]: p for p in records(out, "plan")}
+    sent_at = sorted(p["t"] for p in plans.values() if p["reason"] == "steer")
+    period = min(g["period_s"] for g in json.loads(lib.read_text())["gaits"])
+    assert min(np.diff(sent_at)) < 1.5 * period
+    cycles = records(out, "cycle")
+    assert all(c["gait"] in ("R", "T1", "T2", "T3", "T4") for c in cycles)

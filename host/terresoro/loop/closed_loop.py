@@ -467,6 +467,9 @@ class ClosedLoop:
         elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
             raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
 
+    def _progress_window_cycles(self) -> int:
+        return self.cfg.progress_window_cycles
+
     def _check_progress(self, t: float) -> None:
         """Fail when the cost-to-go at the measured pose has not improved for a window of cycles."""
         s, cfg = self.s, self.cfg
@@ -476,7 +479,7 @@ class ClosedLoop:
             s.best_ctg_cm, s.cycles_without_progress = c, 0
             return
         s.cycles_without_progress += 1
-        if s.cycles_without_progress >= cfg.progress_window_cycles:
+        if s.cycles_without_progress >= self._progress_window_cycles():
             raise LoopFailure(
                 f"no progress: the cost-to-go to the goal has not fallen below "
                 f"{s.best_ctg_cm:.1f} cm (by {cfg.progress_min_cm:g} cm) in the last "

@@ -26,6 +26,11 @@ Differences from the classic loop (closed_loop.ClosedLoop, kept as ``--loop clas
   ends) updates that gait's estimate (plan.gait_estimate, NIW with forgetting); replans use the
   learned library. The log's ``cycle`` records carry the estimate; session writes it with
   ``--learn-out``.
+- Steering (``--steer``, plan/steer.py): where the widest corridor to the goal is narrower than
+  a plan's blind stretch can pass at the chance bound (a robot whose spread is as large as its
+  motion), the loop chooses each cycle's gait at the end of the cycle before, instead of
+  following plans; it plans again where the corridor is twice as wide. Steering commands are
+  one-gait plans, counted as ``steers``, not replans.
 """
 from __future__ import annotations
 
@@ -36,6 +41,7 @@ from dataclasses import replace
 import numpy as np
 
 from terresoro import se2
+from terresoro.plan import steer
 from terresoro.plan.gait_estimate import GaitEstimator
 from terresoro.plan.planner import Planner, PlanningError
 from terresoro.plan.spread import compose_cov, to_rad_cov
@@ -58,6 +64,7 @@ RISK_FACTOR = 10.0
 # The triggers whose replan is a question (is there a better plan?) answered by
 # plan_choice.choose; the fixed ones (threshold, every_n_cycles: the paper's settings) replace.
 EVIDENCE = ("mahalanobis", "collision_risk")
+STEERING = ("auto", "always", "never")      # when the loop steers cycle by cycle (plan/steer.py)
 
 
 class UncertaintyLoop(ClosedLoop):
@@ -72,7 +79,7 @@ class UncertaintyLoop(ClosedLoop):
     LEARNED_D2 = CHI2_3_99
 
     def __init__(self, rig, world, library, robot, *, planner: Planner, learn: bool = True,
-                 mahalanobis_d2: float | None = None, **kw):
+                 mahalanobis_d2: float | None = None, steering: str = "auto", **kw):
         super().__init__(rig, world, library, robot, planner=planner, **kw)
         self.cfg = replace(self.cfg, guard_cm=-math.inf)     # the chance check subsumes the guard
         if not planner.chance:
@@ -86,10 +93,18 @@ class UncertaintyLoop(ClosedLoop):
         # tracked against (re-anchored when a replan keeps the plan)}
         self.plans_by_id: dict[int, dict] = {}
         self.replans_declined = 0                    # evidence replans whose plan was not better
-        self.pending_id: int | None = None          # a plan sent after_cycle, not running yet
+        # plans sent after_cycle that have not begun, oldest first: a steering command may
+        # replace one that has begun in the firmware before its first event reached the loop
+        self.pending: list[int] = []
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
         self.prev_last_state: int | None = None     # the state the running cycle was entered from
         self.learned_cycle: int | None = None       # the last cycle given to the estimator
+        if steering not in STEERING:
+            raise ValueError(f"steering must be one of {STEERING}, got {steering!r}")
+        self.steer_mode = steering
+        self.steering = False                        # steering now (plan/steer.py), not planning
+        self.steers = 0                              # steering commands sent
+        self._steer_cache: tuple | None = None       # (estimates' key, planner) of _steer_planner
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:
@@ -111,9 +126,115 @@ class UncertaintyLoop(ClosedLoop):
             t_s = self.s.est.t_s
         if self._at_goal(t_s):
             return
-        pose = self.s.last_pose
+        pose = tuple(self.s.last_pose)
         cov = self.planner.start_cov()
-        self._send(t_s, reason, tuple(pose), cov, mode="now", predicted_from=None)
+        if self._steer_from(pose, t_s):
+            self._send_steer(t_s, reason, pose, cov, mode="now", start_state=0, predicted_from=None)
+            return
+        self._send(t_s, reason, pose, cov, mode="now", predicted_from=None)
+
+    # ---- steering (plan/steer.py) ----------------------------------------------------------
+    def _steer_planner(self) -> Planner:
+        """Steering's gaits: the learned means where the evidence rules the library's out (as
+        _current_planner), and every learned spread wider than the library's (its risk filter
+        needs the spread the robot shows). Made again only when the estimates changed."""
+        if not self.learn or not any(p.n for p in self.estimator.post.values()):
+            return self.base_planner
+        key = tuple((p.n, p.rejected, p.reseeded) for p in self.estimator.post.values())
+        if self._steer_cache is None or self._steer_cache[0] != key:
+            learned = self.estimator.library(evidence_d2=self.LEARNED_D2, learned_spread=True)
+            self._steer_cache = (key, self.base_planner.with_library(learned))
+        return self._steer_cache[1]
+
+    @property
+    def pending_id(self) -> int | None:
+        """The latest plan sent after_cycle that has not begun (None: none)."""
+        return self.pending[-1] if self.pending else None
+
+    def _wants_steering(self, pose) -> bool:
+        """Whether to steer from ``pose`` (x, y, theta_deg): ``steering`` always / never, or
+        (auto) when the widest corridor from there to the goal leaves the body less than z
+        sigma of a plan's blind stretch (steer.needs_steering)."""
+        if self.steer_mode != "auto":
+            return self.steer_mode == "always"
+        return steer.needs_steering(self._steer_planner(), pose, steering=self.steering)
+
+    def _set_steering(self, on: bool, t_s: float, pose) -> None:
+        if on != self.steering:
+            self.steering = on
+            self.log.write("steering", t_s, on=on, pose=list(pose))
+            self.progress.say(f"t={t_s:.1f}s {'steering cycle by cycle' if on else 'planning again'}"
+                              f" at ({pose[0]:.1f}, {pose[1]:.1f}) cm")
+
+    def _steer_from(self, pose, t_s: float) -> bool:
+        want = self._wants_steering(pose)
+        self._set_steering(want, t_s, pose)
+        return want
+
+    def _send_steer(self, t_s, reason, start, cov, mode, start_state, predicted_from) -> None:
+        """Send the steering choice from ``start`` (spread ``cov``, curl state ``start_state``)."""
+        planner = self._steer_planner()
+        ch = steer.choose(planner, start, cov, start_state)
+        plan = planner.plan_of_steps(start, [(ch.gait, self.STEER_SEND_CYCLES)], cov, start_state)
+        self.steers += 1
+        self._send(t_s, reason, start, cov, mode=mode, predicted_from=predicted_from, planner=planner,
+                   start_state=start_state, plan=plan, replan=False, expected_time_s=ch.time_s)
+
+    # While steering, no progress is judged over this many cycles at least: the exp2 robot
+    # (its gaits move it 0.2-1.1 cm a cycle with a spread of 0.4-1.1 cm) went up to 96 cycles
+    # without lowering its best cost-to-go by 1 cm on runs that reached the goal (12 seeds,
+    # planning with the truth's own library).
+    STEER_PROGRESS_WINDOW_CYCLES = 150
+
+    def _progress_window_cycles(self) -> int:
+        base = super()._progress_window_cycles()
+        return max(base, self.STEER_PROGRESS_WINDOW_CYCLES) if self.steering else base
+
+    # A steering command runs its gait this long unless the next choice differs (it is sent
+    # again when fewer than two of its cycles are left, so it never ends on its own).
+    STEER_SEND_CYCLES = 10
+
+    def _steer_ahead(self, t_s: float) -> None:
+        """The steering choice for the cycle after the running one, from the pose predicted at
+        its end; sent only when it differs from what the firmware would run then.
+
+        At a cycle's end a command sent at the one before has just begun in the firmware (its
+        first event has not reached the loop yet): its first cycle is the running one, and a
+        new choice replaces the rest of it after that cycle. So a choice is bound to one cycle,
+        not two, and its risk is that of one cycle's spread more."""
+        s = self.s
+        if s.est is None or not s.est.ok:
+            return
+        if self.pending:
+            begun = self.plans_by_id[self.pending[-1]]["plan"]
+            running = begun.steps[0].gait
+            following = begun.steps[begun.poses[1].step].gait if len(begun.poses) > 1 else None
+        else:
+            running = self._next_cycle()
+            k = s.cycles_since_plan + 1          # the plan's cycle after the running one
+            poses = s.plan.poses if s.plan is not None else []
+            following = s.plan.steps[poses[k].step].gait if k + 1 < len(poses) else None
+        if running is None:
+            return
+        planner = self._steer_planner()
+        start, cov, state = self._predicted_start(planner, running)
+        ch = steer.choose(planner, start, cov, state)
+        if ch.gait == following:
+            return
+        self._send_steer(t_s, "steer", start, cov, mode="after_cycle", start_state=state,
+                         predicted_from=list(s.est.pose))
+
+    def _predicted_start(self, planner: Planner, running: str):
+        """The pose (x, y, theta_deg), spread (cm, rad) and curl state at the end of the running
+        cycle of gait ``running``: the measured pose (+) that cycle's motion."""
+        s = self.s
+        g = planner.library[running]
+        meas = np.array([s.est.pose[0], s.est.pose[1], math.radians(s.est.pose[2])])
+        # the running cycle was entered from the last state of the cycle before it (a switch's
+        # first cycle moves otherwise: Gait.cycle_from)
+        motion, q = g.cycle_from(self.prev_last_state)
+        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), to_rad_cov(q))
+        return (float(pred[0]), float(pred[1]), math.degrees(float(pred[2]))), cov, g.states[-1]
 
     def _replan_ahead(self, t_s: float, reason: str) -> None:
         """Plan from the predicted pose at the end of the running cycle; switch there."""
@@ -124,18 +245,12 @@ class UncertaintyLoop(ClosedLoop):
         if nxt is None:
             return            # the plan's last cycle runs: plan_ended replans from rest
         planner = self._current_planner()
-        g = planner.library[nxt]
-        meas = np.array([s.est.pose[0], s.est.pose[1], math.radians(s.est.pose[2])])
-        # the running cycle was entered from the last state of the cycle before it (a switch's
-        # first cycle moves otherwise: Gait.cycle_from)
-        motion, q = g.cycle_from(self.prev_last_state)
-        pred, cov = compose_cov(meas, self.planner.start_cov(), np.asarray(motion), to_rad_cov(q))
-        start = (float(pred[0]), float(pred[1]), math.degrees(float(pred[2])))
+        start, cov, state = self._predicted_start(planner, nxt)
         old_rest = None
         if reason in EVIDENCE:
-            old_rest = self._old_rest(planner, start, cov, g.states[-1])
+            old_rest = self._old_rest(planner, start, cov, state)
         self._send(t_s, reason, start, cov, mode="after_cycle", predicted_from=list(s.est.pose),
-                   planner=planner, start_state=g.states[-1], old_rest=old_rest)
+                   planner=planner, start_state=state, old_rest=old_rest)
 
     def _window(self) -> int:
         """Cycles of a rest the risk trigger and the plan comparison look at: two spread horizons
@@ -211,7 +326,8 @@ class UncertaintyLoop(ClosedLoop):
                        new_time_s=new_prospect.time_s)
 
     def _send(self, t_s, reason, start, cov, mode, predicted_from, planner=None,
-              from_rest: bool = True, start_state: int | None = 0, old_rest: dict | None = None) -> None:
+              from_rest: bool = True, start_state: int | None = 0, old_rest: dict | None = None,
+              plan=None, replan: bool = True, expected_time_s: float | None = None) -> None:
         """Plan from ``start`` (spread ``cov``), the robot in curl state ``start_state`` there
         (0 at rest; the running gait's last state after_cycle), and send it; with ``old_rest``
         (an evidence replan) only if it is better than that (plan_choice.choose)."""
@@ -219,7 +335,7 @@ class UncertaintyLoop(ClosedLoop):
         planner = planner or self._current_planner()
         t0 = time.perf_counter()
         try:
-            plan = self._plan_to_goal(planner, start, cov, start_state)
+            plan = plan or self._plan_to_goal(planner, start, cov, start_state)
         except PlanningError as exc:
             if mode != "now":
                 # Planning from the predicted pose failed (it may be closer to an obstacle than
@@ -232,6 +348,13 @@ class UncertaintyLoop(ClosedLoop):
                            predicted_from=None, planner=planner, from_rest=False, start_state=None)
                 return
             plan = self._plan_riskier(t_s, planner, start, cov, start_state)
+            if plan is None and self.steer_mode != "never":
+                # no plan at all from here: steer (cycle by cycle, the least risky gait first)
+                self.log.write("steer_fallback", t_s, error=str(exc), start=list(start))
+                self._set_steering(True, t_s, start)
+                self._send_steer(t_s, reason, start, cov, mode=mode, start_state=start_state,
+                                 predicted_from=predicted_from)
+                return
             if plan is None:
                 raise PlanningError(f"from the measured pose ({start[0]:.1f}, {start[1]:.1f}) cm, "
                                     f"{start[2]:.0f} deg ({reason}): {exc}") from None
@@ -254,7 +377,7 @@ class UncertaintyLoop(ClosedLoop):
             old = old_rest["prospect"]
             choice = {"why": why, "old_risk": old.risk, "old_time_s": old.time_s,
                       "new_risk": new.risk, "new_time_s": new.time_s}
-        if s.plan is not None:
+        if s.plan is not None and replan:
             s.replans += 1
             s.replan_reasons[reason] = s.replan_reasons.get(reason, 0) + 1
             self.plans[-1]["abandoned_at_cycle"] = s.cycles_since_plan
@@ -284,7 +407,7 @@ class UncertaintyLoop(ClosedLoop):
                  "n_cycles": plan.n_cycles, "planning_s": plan_s, "fallback": False,
                  "margin_cm": None, "mode": mode, "predicted_from": predicted_from,
                  "start_state": plan.start_state,
-                 "expected_time_s": plan.expected_time_s,
+                 "expected_time_s": plan.expected_time_s if expected_time_s is None else expected_time_s,
                  "path": plan.path_xy().tolist(),
                  "poses": [[p.step, p.cycle, p.x_cm, p.y_cm, p.theta_deg] for p in plan.poses],
                  "pose_cov": np.round(plan.covariances, 5).tolist(),
@@ -298,7 +421,7 @@ class UncertaintyLoop(ClosedLoop):
             # from rest the limbs are released (state 0); a switch mid-cycle is no clean start
             self.prev_last_state = 0 if from_rest else None
         else:
-            self.pending_id = plan_id
+            self.pending.append(plan_id)
         label = f"replan #{s.replans} ({reason}, {mode})" if reason != "start" else "plan"
         self.progress.say(f"t={t_s:.1f}s {label}: {' '.join(f'{g}x{n}' for g, n in steps)} "
                           f"({plan.n_cycles} cycles, {plan.expected_time_s:.0f} s)")
@@ -333,8 +456,9 @@ class UncertaintyLoop(ClosedLoop):
         s.plan_id, s.plan, s.plan_t0 = plan_id, self.plans_by_id[plan_id]["plan"], t_s
         s.cycles_since_plan = 0
         s.step, s.gait = 0, s.plan.steps[0].gait
-        self.pending_id = None
-        for old in [k for k in self.plans_by_id if k != plan_id]:
+        # plans sent after this one stay pending; those before it will never run
+        self.pending = self.pending[self.pending.index(plan_id) + 1:] if plan_id in self.pending else []
+        for old in [k for k in self.plans_by_id if k != plan_id and k not in self.pending]:
             del self.plans_by_id[old]
 
     def _queue_steps(self) -> int:
@@ -373,8 +497,8 @@ class UncertaintyLoop(ClosedLoop):
             self.log.write("event", t, kind=ev.kind, plan_id=ev.plan_id, step=ev.step_index,
                            cycle=ev.cycle_index, reason=ev.reason, current=ev.plan_id == self.s.plan_id)
         self._check_boot(ev)
-        if self.pending_id is not None and ev.plan_id == self.pending_id:
-            self._activate(self.pending_id, t)     # the firmware switched at the cycle's end
+        if ev.plan_id in self.pending:
+            self._activate(ev.plan_id, t)     # the firmware switched at the cycle's end
         if ev.plan_id != self.s.plan_id or self.s.stopped_for_lost or self.s.reached:
             return
         s = self.s
@@ -453,6 +577,18 @@ class UncertaintyLoop(ClosedLoop):
         self.prev_last_state = self.library[gait].states[-1]
         self.log.write("cycle", t, **rec)
         self._check_progress(t)
+        if meas is not None and (self.steering or not self.pending):
+            if self._wants_steering(tuple(meas)):
+                self._set_steering(True, t, meas)
+                self._steer_ahead(frame.t_s)
+                return
+            if self.steering:
+                if not self.pending:     # plan again once the last command has begun
+                    self._set_steering(False, t, meas)
+                    self._replan_ahead(frame.t_s, "steering_ended")
+                return
+        elif self.steering:
+            return
         if trigger is None and self.cfg.replan_every and s.cycles_since_plan >= self.cfg.replan_every:
             trigger = "every_n_cycles"
         if trigger is not None:
@@ -500,5 +636,6 @@ class UncertaintyLoop(ClosedLoop):
         out = super()._summary(t0, t1, wall_s)
         out["loop"] = "uncertainty"
         out["replans_declined"] = self.replans_declined
+        out["steers"] = self.steers
         out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
         return out
