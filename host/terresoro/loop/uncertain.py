@@ -138,9 +138,10 @@ class UncertaintyLoop(ClosedLoop):
         """Steering's gaits: the learned means where the evidence rules the library's out (as
         _current_planner), and every learned spread wider than the library's (its risk filter
         needs the spread the robot shows). Made again only when the estimates changed."""
-        if not self.learn or not any(p.n for p in self.estimator.post.values()):
+        if not self.learn or not (any(p.n for p in self.estimator.post.values()) or self.estimator.entry_post):
             return self.base_planner
-        key = tuple((p.n, p.rejected, p.reseeded) for p in self.estimator.post.values())
+        key = (tuple((p.n, p.rejected, p.reseeded) for p in self.estimator.post.values()),
+               tuple((k, p.n) for k, p in self.estimator.entry_post.items()))
         if self._steer_cache is None or self._steer_cache[0] != key:
             learned = self.estimator.library(evidence_d2=self.LEARNED_D2, learned_spread=True)
             self._steer_cache = (key, self.base_planner.with_library(learned))
@@ -562,10 +563,14 @@ class UncertaintyLoop(ClosedLoop):
                     trigger = "collision_risk"
         # learning: the twist of the cycle that just ended, from its two measured ends
         if self.learn and meas is not None and self.cycle_start and self.cycle_start.get("pose"):
+            a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
+            b = np.array([meas[0], meas[1], math.radians(meas[2])])
+            tw = se2.between(a, b)
+            if not self._pure_cycle(gait) and self.prev_last_state is not None:
+                # a switch's first cycle: its own estimate, for steering (gait_estimate.library)
+                self.estimator.update_entry(gait, self.prev_last_state,
+                                            (tw[0], tw[1], math.degrees(tw[2])))
             if self._pure_cycle(gait):
-                a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
-                b = np.array([meas[0], meas[1], math.radians(meas[2])])
-                tw = se2.between(a, b)
                 # consecutive learned cycles share a pose fix (a bad one corrupts both twists)
                 ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])),
                                            follows=self.learned_cycle == s.cycles - 1)

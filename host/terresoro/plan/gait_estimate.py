@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from terresoro import se2
-from terresoro.gaitlib import GaitLibrary
+from terresoro.gaitlib import EntryMotion, GaitLibrary
 
 from .spread import compose_cov, to_rad, to_rad_cov
 
@@ -78,18 +78,38 @@ class GaitEstimator:
         self.forgetting = float(forgetting)
         self.post: dict[str, _NIW] = {}
         self.held: list[tuple[str, np.ndarray]] = []   # twists past the gate, in a row, not judged yet
-        unknown = UNKNOWN_COV if default_cov is None else np.asarray(default_cov, dtype=float)
+        # (gait, from_state) -> the estimate of that gait's first cycle entered from another
+        # state (a switch, Gait.cycle_from), made on its first such cycle
+        self.entry_post: dict[tuple[str, int], _NIW] = {}
+        self._prior_cycles = float(prior_cycles)
+        self._unknown = None if default_cov is None else np.asarray(default_cov, dtype=float)
         for g in library.gaits:
-            cov = unknown if g.covariance is None else np.asarray(g.covariance, dtype=float)
-            if not np.linalg.eigvalsh(cov).min() > 0.0:
-                # A library may hold a singular covariance (gaitlib: a few cycles' estimate, or
-                # a noiseless model's zero): as a prior it would make every predictive spread
-                # singular (plan-and-send ended "Singular matrix" at the first cycle learned).
-                # Its null directions are taken as unknown.
-                cov = cov + unknown
-            nu = prior_cycles + D + 1.0
-            self.post[g.name] = _NIW(np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float),
-                                     float(prior_cycles), nu, np.asarray(cov, float) * (nu - D - 1.0))
+            self.post[g.name] = self._prior((g.dx_cm, g.dy_cm, g.dtheta_deg), g.covariance)
+
+    def _prior(self, mean, cov) -> _NIW:
+        """The NIW prior of a library motion (mean over cm, cm, deg; covariance or None)."""
+        unknown = UNKNOWN_COV if self._unknown is None else self._unknown
+        cov = unknown if cov is None else np.asarray(cov, dtype=float)
+        if not np.linalg.eigvalsh(cov).min() > 0.0:
+            # A library may hold a singular covariance (gaitlib: a few cycles' estimate, or a
+            # noiseless model's zero): as a prior it would make every predictive spread
+            # singular (plan-and-send ended "Singular matrix" at the first cycle learned). Its
+            # null directions are taken as unknown.
+            cov = cov + unknown
+        nu = self._prior_cycles + D + 1.0
+        return _NIW(np.array(mean, float), self._prior_cycles, nu, np.asarray(cov, float) * (nu - D - 1.0))
+
+    def update_entry(self, gait: str, from_state: int, twist) -> None:
+        """Learn from one measured first cycle of ``gait`` entered from ``from_state`` (a switch:
+        its first transition is not the gait's own, so it moves otherwise). Its prior is the
+        library's entry motion, or the gait's own cycle where the library has none. No gate:
+        these cycles are few, and dropping the tails of few censors them most."""
+        key = (gait, int(from_state))
+        if key not in self.entry_post:
+            g = self.base[gait]
+            motion, cov = g.cycle_from(from_state)
+            self.entry_post[key] = self._prior((motion[0], motion[1], math.degrees(motion[2])), cov)
+        self._learn(self.entry_post[key], np.asarray(twist, dtype=float))
 
     def update(self, gait: str, twist, follows: bool = True) -> bool:
         """Learn from one measured cycle of ``gait`` (dx_cm, dy_cm, dtheta_deg); ``follows``:
@@ -205,28 +225,67 @@ class GaitEstimator:
         it) take the estimate; the others keep the base's motion and covariance. A library
         measured over hundreds of cycles is then not replaced by the mean of the last few
         dozen, which carries their noise, when those cycles agree with it.
-        ``learned_spread``: those others still take the spread the robot has shown about the
-        base's mean, when it is wider than the base's: the learned covariance plus the
-        estimate's distance from that mean, d d^T (the error of keeping the base's mean as the
-        estimate sees it)."""
+        ``learned_spread`` (the steering's library): those others still take the spread the
+        robot has shown about the base's mean, when it is wider than the base's: the learned
+        covariance plus the estimate's distance from that mean, d d^T (the error of keeping the
+        base's mean as the estimate sees it); and the switch cycles learned (``update_entry``)
+        replace the library's entry motions by the same rule. Why: steering switches gaits
+        often, and the exp2 truth's R entered from state 0 moved 3 cm off the sim library's
+        entry motion, cycle after cycle, into the border (world1 seed 104, second run)."""
         gaits = []
         for g in self.base.gaits:
-            p = self.post[g.name]
-            if p.n == 0 or (evidence_d2 is not None and not self.differs(g.name) > evidence_d2):
-                if p.n and learned_spread:
-                    d = p.mu - np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float)
-                    shown = p.predictive_cov() + np.outer(d, d)
-                    if _wider(shown, g.covariance):
-                        g = replace(g, covariance=np.round(shown, 6))
-                gaits.append(g)
-                continue
-            dx, dy, dth = (float(v) for v in p.mu)
-            gaits.append(replace(g, dx_cm=round(dx, 4), dy_cm=round(dy, 4), dtheta_deg=round(dth, 3),
-                                 covariance=np.round(p.predictive_cov(), 6)))
+            took = self._take(self.post[g.name], (g.dx_cm, g.dy_cm, g.dtheta_deg), g.covariance,
+                              evidence_d2, learned_spread)
+            if isinstance(took, str):           # "mean"
+                dx, dy, dth = (float(v) for v in self.post[g.name].mu)
+                g = replace(g, dx_cm=round(dx, 4), dy_cm=round(dy, 4), dtheta_deg=round(dth, 3),
+                            covariance=np.round(self.post[g.name].predictive_cov(), 6))
+            elif took is not None:               # the base's mean, the spread shown about it
+                g = replace(g, covariance=took)
+            entries = self._entries(g, evidence_d2) if learned_spread else {}
+            if entries:
+                g = replace(g, entries={**g.entries, **entries})
+            gaits.append(g)     # the base's own object where nothing was taken
         learned = {n: p.n for n, p in self.post.items() if p.n}
         note = (f" Learned online (terresoro.plan.gait_estimate, forgetting {self.forgetting}):"
                 f" cycles per gait {learned}.") if learned else ""
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
+
+    def _entries(self, g, evidence_d2) -> dict:
+        """The learned switch cycles of gait ``g`` as EntryMotions (``library``'s rule)."""
+        out = {}
+        for (name, state), p in self.entry_post.items():
+            if name != g.name or not p.n:
+                continue
+            motion, cov = g.cycle_from(state)
+            mean = np.array([motion[0], motion[1], math.degrees(motion[2])])
+            took = self._take(p, mean, cov, evidence_d2, True)
+            if took is None:
+                continue
+            if isinstance(took, str):           # "mean"
+                mean, cov = p.mu, np.round(p.predictive_cov(), 6)
+            else:
+                cov = took
+            out[state] = EntryMotion(state, round(float(mean[0]), 4), round(float(mean[1]), 4),
+                                     round(float(mean[2]), 3), cov, cycles=p.n)
+        return out
+
+    @staticmethod
+    def _take(p: _NIW, base_mean, base_cov, evidence_d2, learned_spread):
+        """What ``library`` takes of one motion's estimate: "mean" (its mean and spread: it
+        rules the base's mean out at ``evidence_d2``, or always when that is None), a
+        covariance (the spread shown about the base's mean, ``learned_spread``, when wider),
+        or None (the base as it is)."""
+        if p.n == 0:
+            return None
+        e = np.asarray(base_mean, dtype=float) - p.mu
+        if evidence_d2 is None or float(e @ np.linalg.solve(p.mean_cov(), e)) > evidence_d2:
+            return "mean"
+        if learned_spread:
+            shown = p.predictive_cov() + np.outer(e, e)
+            if _wider(shown, base_cov):
+                return np.round(shown, 6)
+        return None
 
     def snapshot(self, gait: str) -> dict:
         """The estimate of one gait, for the run log."""
