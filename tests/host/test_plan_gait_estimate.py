@@ -201,3 +201,22 @@ def test_a_kept_mean_takes_the_spread_the_robot_showed_about_it():
     # along x (the mismatch) the spread shown is that moment's, to within the prior's weight
     assert shown.covariance[0, 0] == pytest.approx(moment[0, 0], rel=0.2)
     assert shown.covariance[0, 0] > 2 * base.covariance[0, 0]
+
+
+def test_switch_cycles_are_learned_for_steering():
+    # R entered from state 0 (after a translation) moves 3 cm off the library's entry motion:
+    # 30 such cycles replace that entry in the steering's library, not in the plans'.
+    rng = np.random.default_rng(3)
+    r = SIM["R"]
+    base, _ = r.cycle_from(0)
+    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
+    est = GaitEstimator(SIM)
+    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
+        est.update_entry("R", 0, x)
+    steering = est.library(evidence_d2=11.34, learned_spread=True)["R"]
+    mean, cov = steering.cycle_from(0)
+    assert mean[0] == pytest.approx(truth[0], abs=0.35) and mean[1] == pytest.approx(truth[1], abs=0.35)
+    assert math.degrees(mean[2]) == pytest.approx(truth[2], abs=2.0)
+    assert steering.motion == r.motion                    # R's own cycle: nothing learned
+    planning = est.library(evidence_d2=11.34)["R"]
+    assert planning is r                                  # the plans' library: the base's R
