@@ -102,11 +102,11 @@ class TimeToGo:
 
 def _banded_ctg(planner):
     """The cost-to-go steering descends: the planner's with the cells closer to an obstacle
-        than z sigma of two cycles' spread (the running one and the one chosen, the widest
-        gait's) blocked, so that it leads where the chance bound lets the robot go (the plain
-        one hugs the c-space's edge round a corner, and the exp2 robot hovered there for 150
-    cycles, every gait towards it refused). With (plain cost-to-go, offset) for the cells
-    inside that band, or None when there is no band or it closes the goal off."""
+    than z sigma of two cycles' spread (the running one and the one chosen, the widest gait's)
+    blocked, so that it leads where the chance bound lets the robot go (the plain one hugs the
+    c-space's edge round a corner, and the exp2 robot hovered there for 150 cycles, every gait
+    towards it refused). With (plain cost-to-go, offset) for the cells inside that band, or
+    None when there is no band or it closes the goal off."""
     q = max((to_rad_cov(g.covariance) for g in planner.library.gaits),
             key=lambda c: float(np.linalg.eigvalsh(c[:2, :2])[-1]))
     _, covs = propagate(np.zeros(3), planner.start_cov(), [np.zeros(3)] * 2, [q] * 2)
@@ -141,8 +141,7 @@ def choose(planner, start, start_cov, start_state: int | None, look: int = LOOK_
         t = ttg(poses) + g.period_s * np.arange(1, look + 1)
         t = np.where(np.cumprod(np.isfinite(t)).astype(bool), t, np.inf)
         n = int(np.argmin(t))
-        risk = float(planner.risk(start, [(g.name, max(COMMIT_CYCLES, look))], start_cov,
-                                  start_state)[2][:COMMIT_CYCLES].max())
+        risk = float(planner.risk(start, [(g.name, COMMIT_CYCLES)], start_cov, start_state)[2].max())
         choice = Steer(g.name, n + 1, float(t[n]), risk, risk <= eps)
         if choice.feasible and (best is None or choice.time_s < best.time_s):
             best = choice
