@@ -76,14 +76,15 @@ def test_a_steering_choice_keeps_the_chance_bound_that_the_quickest_breaks(tmp_p
 
 def test_a_robot_whose_gaits_spread_like_exp2s_steers_through_world1(tmp_path):
     # World 1's only route passes over the first wall's top end, 6.1 cm beyond the touch
-    # distance; the exp2 robot's blind stretch needs z sigma of about 7.7 cm there, the sim
-    # library's 2.9 cm.
+    # distance; the exp2 robot's blind stretch needs z sigma of about 7.9-8.4 cm there, the sim
+    # library's 3.0 cm.
     w = load_world(REPO / "worlds" / "world1.yaml")
     exp2 = exp2_library()
     noisy = Planner(w, exp2, collision_check="chance")
     calm = Planner(w, SIM, collision_check="chance")
     assert steer.needs_steering(noisy, w.start)
     assert not steer.needs_steering(calm, w.start)
-    # once steering, the calm robot plans again only where the corridor is twice its need
-    need = 2 * steer.z_of(0.01) * steer.blind_spread_cm(calm)
-    assert steer.needs_steering(calm, w.start, steering=True) == (need > calm.corridor_clearance_cm(*w.start[:2]))
+    # once steering, the noisy robot plans again only where the corridor is twice its need:
+    # not in the open field beside the goal either (14 cm there)
+    assert steer.needs_steering(noisy, (72.0, 70.0, 0.0), steering=True)
+    assert not steer.needs_steering(noisy, (72.0, 70.0, 0.0))

@@ -5,7 +5,7 @@ The exp2 robot does not: each cycle moves it 0.2-1.1 cm with a spread of 0.4-1.1
 and turns it +3.5 to +6.9 deg with a spread of 6-12 deg, so ten cycles on its heading is known
 to +-20-40 deg and a plan's later steps point elsewhere. World 1's only route passes 6.1 cm
 beyond the touch distance; a plan's blind stretch (its spread horizon) spreads that robot by
-z sigma = 7.7 cm, and plans made with its own library hovered below the passage (0 of 6 seeds
+z sigma = 7.9 cm, and plans made with its own library hovered below the passage (0 of 6 seeds
 reached, docs/closed-loop.md).
 
 Steering asks a shorter question, again at every cycle's end: from the pose predicted at the
