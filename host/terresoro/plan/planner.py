@@ -102,7 +102,7 @@ class Plan:
         for p in self.poses:
             t += self.gait_periods_s.get(self.steps[p.step].gait, 0.0)
             if math.hypot(p.x_cm - self.goal[0], p.y_cm - self.goal[1]) <= self.goal_radius_cm:
-                return t
+                break
         return t
 
     def head(self, n_steps: int) -> "Plan":
@@ -405,8 +405,8 @@ class Planner:
     def plan_of_steps(self, start, steps, start_cov=None, start_state: int | None = 0,
                       search: str = "steer") -> Plan:
         """The Plan of given steps [(gait, cycles)] from ``start`` (no search): their predicted
-        poses, spread and collision probability, as ``plan`` gives them (the steering
-        controller's one-gait plans, loop/steer.py)."""
+        poses, spread and collision probability, as ``plan`` gives them (the one-gait commands
+        of the loop's steering: plan/steer.py, loop/uncertain.py)."""
         start = tuple(float(v) for v in start)
         cov0 = self.start_cov() if start_cov is None else np.asarray(start_cov, dtype=float)
         goal = tuple(float(v) for v in self.world.goal)
