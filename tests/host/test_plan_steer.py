@@ -8,6 +8,7 @@ not the first-order spread the choice used.
 """
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -45,14 +46,9 @@ def collision_mc(planner, start, gait, start_state, n=20000, seed=0):
     planner's start spread): the footprint touches where the hub is closer than touch_cm."""
     rng = np.random.default_rng(seed)
     pose0 = np.array([start[0], start[1], math.radians(start[2])])
-    g = planner.library[gait]
-    lib_entry = {gait: g}
-
-    class One:      # monte_carlo's library: this gait's first cycle from start_state
-        def __getitem__(self, name):
-            motion, cov = lib_entry[name].cycle_from(start_state)
-            return type("G", (), {"motion": motion, "covariance": cov})()
-    end = monte_carlo(One(), [(gait, 1)], pose0, planner.start_cov(), n, rng)[-1]
+    motion, cov = planner.library[gait].cycle_from(start_state)     # its first cycle from there
+    first = SimpleNamespace(motion=motion, covariance=cov)
+    end = monte_carlo({gait: first}, [(gait, 1)], pose0, planner.start_cov(), n, rng)[-1]
     d, _ = planner.costmap.distance_at(end[:, 0], end[:, 1])
     return float(np.mean(d < planner.touch_cm))
 

@@ -104,7 +104,7 @@ class UncertaintyLoop(ClosedLoop):
         self.steer_mode = steering
         self.steering = False                        # steering now (plan/steer.py), not planning
         self.steers = 0                              # steering commands sent
-        self._steer_cache: tuple | None = None       # (estimates' key, planner) of _steer_planner
+        self._steer_cache: tuple | None = None       # (estimates' key, library, planner or None)
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:
@@ -134,18 +134,31 @@ class UncertaintyLoop(ClosedLoop):
         self._send(t_s, reason, pose, cov, mode="now", predicted_from=None)
 
     # ---- steering (plan/steer.py) ----------------------------------------------------------
-    def _steer_planner(self) -> Planner:
+    def _steer_library(self):
         """Steering's gaits: the learned means where the evidence rules the library's out (as
-        _current_planner), and every learned spread wider than the library's (its risk filter
-        needs the spread the robot shows). Made again only when the estimates changed."""
+        _current_planner), every learned spread wider than the library's (its risk filter
+        needs the spread the robot shows) and the learned switch cycles. Made again only when
+        the estimates changed; None while nothing is learned (the library's own)."""
         if not self.learn or not (any(p.n for p in self.estimator.post.values()) or self.estimator.entry_post):
-            return self.base_planner
+            return None
         key = (tuple((p.n, p.rejected, p.reseeded) for p in self.estimator.post.values()),
                tuple((k, p.n) for k, p in self.estimator.entry_post.items()))
         if self._steer_cache is None or self._steer_cache[0] != key:
             learned = self.estimator.library(evidence_d2=self.LEARNED_D2, learned_spread=True)
-            self._steer_cache = (key, self.base_planner.with_library(learned))
+            self._steer_cache = (key, learned, None)
         return self._steer_cache[1]
+
+    def _steer_planner(self) -> Planner:
+        """The planner of steering's gaits (``_steer_library``), made when it is first needed:
+        the check whether to steer, at every cycle, needs only the gaits."""
+        library = self._steer_library()
+        if library is None:
+            return self.base_planner
+        key, _, planner = self._steer_cache
+        if planner is None:
+            planner = self.base_planner.with_library(library)
+            self._steer_cache = (key, library, planner)
+        return planner
 
     @property
     def pending_id(self) -> int | None:
@@ -158,7 +171,8 @@ class UncertaintyLoop(ClosedLoop):
         sigma of a plan's blind stretch (steer.needs_steering)."""
         if self.steer_mode != "auto":
             return self.steer_mode == "always"
-        return steer.needs_steering(self._steer_planner(), pose, steering=self.steering)
+        return steer.needs_steering(self.base_planner, pose, steering=self.steering,
+                                    library=self._steer_library())
 
     def _set_steering(self, on: bool, t_s: float, pose) -> None:
         if on != self.steering:

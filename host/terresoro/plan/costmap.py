@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import skfmm
-from scipy.ndimage import distance_transform_edt
+from scipy.ndimage import distance_transform_edt, label
 from scipy.sparse.csgraph import dijkstra
 
 from .world import World, inflation_cm
@@ -228,7 +228,6 @@ def widest_corridor_cm(costmap: CostMap, start_xy, goal_xy, near_cm: float = 0.0
     them (8-connected); cells within ``near_cm`` of either end count as free (a robot beside a
     wall is not asked to be as far from it as the corridor). 0 when nothing connects them.
     Bisection on d, one connected-component labelling (scipy.ndimage.label) a step."""
-    from scipy.ndimage import label
     h, w = costmap.shape
     ends = []
     for x, y in (start_xy, goal_xy):

@@ -58,6 +58,13 @@ class _NIW:
         return self.psi / (self.kappa * (self.nu - D + 1.0))
 
 
+def _mean_d2(p: _NIW, mean) -> float:
+    """How far ``mean`` lies from the estimate's, in the estimate's doubt about its own mean:
+    a squared Mahalanobis distance."""
+    e = np.asarray(mean, dtype=float) - p.mu
+    return float(e @ np.linalg.solve(p.mean_cov(), e))
+
+
 def _wider(cov, base) -> bool:
     """Whether ``cov`` spreads wider than ``base`` (None: unknown) along some direction."""
     if base is None:
@@ -213,10 +220,8 @@ class GaitEstimator:
         """How far the base library's mean motion of ``gait`` lies from the estimate, in the
         estimate's own doubt about its mean: a squared Mahalanobis distance (chi-square, 3 dof,
         when the base is right)."""
-        p = self.post[gait]
         g = self.base[gait]
-        e = np.array([g.dx_cm, g.dy_cm, g.dtheta_deg], float) - p.mu
-        return float(e @ np.linalg.solve(p.mean_cov(), e))
+        return _mean_d2(self.post[gait], (g.dx_cm, g.dy_cm, g.dtheta_deg))
 
     def library(self, evidence_d2: float | None = None, learned_spread: bool = False) -> GaitLibrary:
         """The library with the estimated motions and covariances (same gaits, states, hash).
@@ -236,12 +241,11 @@ class GaitEstimator:
         for g in self.base.gaits:
             took = self._take(self.post[g.name], (g.dx_cm, g.dy_cm, g.dtheta_deg), g.covariance,
                               evidence_d2, learned_spread)
-            if isinstance(took, str):           # "mean"
-                dx, dy, dth = (float(v) for v in self.post[g.name].mu)
-                g = replace(g, dx_cm=round(dx, 4), dy_cm=round(dy, 4), dtheta_deg=round(dth, 3),
-                            covariance=np.round(self.post[g.name].predictive_cov(), 6))
-            elif took is not None:               # the base's mean, the spread shown about it
-                g = replace(g, covariance=took)
+            if took is not None:
+                mean, cov = took
+                g = replace(g, covariance=cov) if mean is None else replace(
+                    g, dx_cm=round(float(mean[0]), 4), dy_cm=round(float(mean[1]), 4),
+                    dtheta_deg=round(float(mean[2]), 3), covariance=cov)
             entries = self._entries(g, evidence_d2) if learned_spread else {}
             if entries:
                 g = replace(g, entries={**g.entries, **entries})
@@ -258,33 +262,31 @@ class GaitEstimator:
             if name != g.name or not p.n:
                 continue
             motion, cov = g.cycle_from(state)
-            mean = np.array([motion[0], motion[1], math.degrees(motion[2])])
-            took = self._take(p, mean, cov, evidence_d2, True)
+            base = np.array([motion[0], motion[1], math.degrees(motion[2])])
+            took = self._take(p, base, cov, evidence_d2, True)
             if took is None:
                 continue
-            if isinstance(took, str):           # "mean"
-                mean, cov = p.mu, np.round(p.predictive_cov(), 6)
-            else:
-                cov = took
+            mean, cov = took
+            mean = base if mean is None else mean
             out[state] = EntryMotion(state, round(float(mean[0]), 4), round(float(mean[1]), 4),
                                      round(float(mean[2]), 3), cov, cycles=p.n)
         return out
 
     @staticmethod
     def _take(p: _NIW, base_mean, base_cov, evidence_d2, learned_spread):
-        """What ``library`` takes of one motion's estimate: "mean" (its mean and spread: it
-        rules the base's mean out at ``evidence_d2``, or always when that is None), a
-        covariance (the spread shown about the base's mean, ``learned_spread``, when wider),
-        or None (the base as it is)."""
+        """What ``library`` takes of one motion's estimate, as (mean, covariance): the
+        estimate's mean and spread where it rules the base's mean out at ``evidence_d2``
+        (always, when that is None); (None, the spread shown about the base's mean) with
+        ``learned_spread``, when wider than the base's; None: the base as it is."""
         if p.n == 0:
             return None
         e = np.asarray(base_mean, dtype=float) - p.mu
-        if evidence_d2 is None or float(e @ np.linalg.solve(p.mean_cov(), e)) > evidence_d2:
-            return "mean"
+        if evidence_d2 is None or _mean_d2(p, base_mean) > evidence_d2:
+            return p.mu, np.round(p.predictive_cov(), 6)
         if learned_spread:
             shown = p.predictive_cov() + np.outer(e, e)
             if _wider(shown, base_cov):
-                return np.round(shown, 6)
+                return None, np.round(shown, 6)
         return None
 
     def snapshot(self, gait: str) -> dict:

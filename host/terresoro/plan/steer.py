@@ -123,14 +123,13 @@ def _banded_ctg(planner):
     return banded, (plain, float(finite.max()) if len(finite) else 0.0)
 
 
-def choose(planner, start, start_cov, start_state: int | None, look: int = LOOK_CYCLES,
-           time_to_go: TimeToGo | None = None) -> Steer:
+def choose(planner, start, start_cov, start_state: int | None, look: int = LOOK_CYCLES) -> Steer:
     """The gait to run from ``start`` (x_cm, y_cm, theta_deg; spread ``start_cov`` in cm and
     rad; curl state ``start_state``) towards the planner's world goal: the least time spent
     plus time to go after 1 to ``look`` cycles of it, among those that keep the chance bound
     over the cycles a choice is bound to; the least risky when none does."""
     eps = planner.params["epsilon"]
-    ttg = time_to_go or TimeToGo(planner)
+    ttg = TimeToGo(planner)
     pose0 = np.array([start[0], start[1], math.radians(start[2])])
     best, least = None, None
     for g in planner.library.gaits:
@@ -150,13 +149,14 @@ def choose(planner, start, start_cov, start_state: int | None, look: int = LOOK_
     return best or least
 
 
-def blind_spread_cm(planner) -> float:
+def blind_spread_cm(planner, library=None) -> float:
     """The spread (cm) a plan's blind stretch reaches: the root mean square over the gaits of
     the largest position standard deviation after ``spread_horizon_cycles`` cycles of one gait
-    from a measured start (the spread the chance check gives a plan; it holds after that)."""
+    from a measured start (the spread the chance check gives a plan; it holds after that).
+    ``library``: these gaits instead of the planner's (no planner need be made for them)."""
     h = int(planner.params["spread_horizon_cycles"])
     var = []
-    for g in planner.library.gaits:
+    for g in (library or planner.library).gaits:
         q = to_rad_cov(g.covariance)
         _, covs = propagate(np.zeros(3), planner.start_cov(), [g.motion] * h, [q] * h)
         var.append(float(np.linalg.eigvalsh(covs[-1][:2, :2])[-1]))
@@ -169,14 +169,14 @@ def blind_spread_cm(planner) -> float:
 RESUME_FACTOR = 2.0
 
 
-def needs_steering(planner, pose, steering: bool = False) -> bool:
+def needs_steering(planner, pose, steering: bool = False, library=None) -> bool:
     """Whether to steer from ``pose`` (x, y, theta_deg) rather than follow plans: when the
     widest corridor from there to the goal leaves the body less than z_epsilon times the
     spread of a plan's blind stretch (``blind_spread_cm``); ``steering`` (steering now): less
     than RESUME_FACTOR times that. A plan then cannot keep its bound through the narrowest
     point over its spread horizon, while a choice looked at again every cycle needs only a
-    cycle's spread."""
-    need = z_of(planner.params["epsilon"]) * blind_spread_cm(planner)
+    cycle's spread. ``library``: as for ``blind_spread_cm``."""
+    need = z_of(planner.params["epsilon"]) * blind_spread_cm(planner, library)
     if steering:
         need *= RESUME_FACTOR
     return need > planner.corridor_clearance_cm(pose[0], pose[1])
