@@ -13,10 +13,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from terresoro import se2
 from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world
 from terresoro.plan import steer
 from terresoro.plan.costmap import widest_corridor_cm
+from terresoro.plan.spread import to_rad_cov
 
 from spread_judges import boxed_world, exp2_library, monte_carlo
 
@@ -61,12 +63,9 @@ BESIDE_THE_WALL = (43.0, 50.6, 3.0)
 def test_a_steering_choice_keeps_the_chance_bound_that_the_quickest_breaks(tmp_path):
     w = boxed_world(tmp_path, gap_cm=2 * (11.0 + 0.67 + 4.0))
     tight = Planner(w, SIM, collision_check="chance", epsilon=0.01)
-    loose = tight.with_epsilon(0.45)
-    cov = tight.start_cov()
-    chosen = steer.choose(tight, BESIDE_THE_WALL, cov, 0)
-    quickest = steer.choose(loose, BESIDE_THE_WALL, cov, 0)
-    assert chosen.feasible and chosen.gait != quickest.gait
-    assert collision_mc(tight, BESIDE_THE_WALL, quickest.gait, 0) > 0.05
+    chosen = steer.choose(tight, BESIDE_THE_WALL, tight.start_cov(), 0)
+    assert chosen.feasible and chosen.gait != "T1"
+    assert collision_mc(tight, BESIDE_THE_WALL, "T1", 0) > 0.05
     assert collision_mc(tight, BESIDE_THE_WALL, chosen.gait, 0) <= 0.02
 
 
@@ -84,3 +83,92 @@ def test_a_robot_whose_gaits_spread_like_exp2s_steers_through_world1(tmp_path):
     # not in the open field beside the goal either (14 cm there)
     assert steer.needs_steering(noisy, (72.0, 70.0, 0.0), steering=True)
     assert not steer.needs_steering(noisy, (72.0, 70.0, 0.0))
+
+
+def beside_world1s_wall(planner, beyond_cm):
+    """A point left of World 1's first wall, below its top end, ``beyond_cm`` beyond the touch
+    distance (negative: in the c-space), with the unit direction away from the wall."""
+    xs = np.linspace(20.0, 34.0, 1401)
+    d, g = planner.costmap.distance_at(xs, np.full_like(xs, 72.0))
+    i = int(np.argmin(np.abs(d - planner.touch_cm - beyond_cm)))
+    return (float(xs[i]), 72.0), g[i]
+
+
+@pytest.mark.parametrize("beyond_cm", [0.5, -0.5])
+@pytest.mark.parametrize("heading_deg", [90.0, 180.0, 270.0])
+def test_steering_beside_a_wall_leads_away_from_it(beyond_cm, heading_deg):
+    # The route runs up along the wall's left face; the robot is within a cycle's z sigma of it
+    # (or in the c-space: its spread took it there). At these headings a gait moves it away
+    # (at heading 0 none does: every exp2 gait moves along one of three body directions), and
+    # the gait chosen is one (the cost-to-go alone runs along the wall).
+    w = load_world(REPO / "worlds" / "world1.yaml")
+    noisy = Planner(w, exp2_library(), collision_check="chance")
+    (x, y), away = beside_world1s_wall(noisy, beyond_cm)
+    pose = (x, y, heading_deg)
+    chosen = steer.choose(noisy, pose, noisy.start_cov(), 0)
+    step = np.asarray(noisy.library[chosen.gait].cycle_from(0)[0], float)
+    end = se2.compose(np.array([x, y, math.radians(heading_deg)]), step)
+    assert np.dot(end[:2] - (x, y), away) > 0.0
+
+
+def test_the_steering_time_to_go_leads_out_of_the_c_space():
+    # A robot its spread took into the c-space beside the wall still has a way on: the time to
+    # go is finite there and falls away from the wall (the plain cost-to-go is inf inside).
+    w = load_world(REPO / "worlds" / "world1.yaml")
+    noisy = Planner(w, exp2_library(), collision_check="chance")
+    (x, y), away = beside_world1s_wall(noisy, -0.5)
+    ttg = steer.TimeToGo(noisy)
+    inside = ttg([(x, y, math.radians(90.0))])[0]
+    out = ttg([(x + 2.0 * away[0], y + 2.0 * away[1], math.radians(90.0))])[0]
+    assert math.isfinite(inside) and out < inside
+
+
+def test_turning_beside_a_wall_costs_more_than_in_the_open():
+    # Facing the wall, every exp2 gait must turn for many cycles before one moves the robot
+    # towards the goal; beside the wall its spread takes it in meanwhile, in the open it does
+    # not. So the time to go lost by facing the wrong way is larger beside the wall.
+    w = load_world(REPO / "worlds" / "world1.yaml")
+    noisy = Planner(w, exp2_library(), collision_check="chance")
+    ttg = steer.TimeToGo(noisy)
+    (x, y), away = beside_world1s_wall(noisy, 1.0)
+    open_x = x - 6.0         # the same height, 7 cm beyond the touch distance
+    facing, facing_away = math.atan2(-away[1], -away[0]), math.atan2(away[1], away[0])
+
+    def lost(px):
+        a, b = ttg([(px, y, facing), (px, y, facing_away)])
+        return a - b
+    assert lost(x) > 1.5 * lost(open_x) > 0
+
+
+def steered_route(planner, library, rng, max_cycles=700):
+    """One closed-loop route from the world's start, a choice every cycle from the true pose:
+    (reached, touched). The robot: each cycle a draw from the chosen gait's Gaussian (its
+    first cycle's when entered from another state), chained by exact SE(2) composition; the
+    body touches where the hub is closer than the touch distance."""
+    w = planner.world
+    pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
+    state, touched = 0, False
+    for _ in range(max_cycles):
+        if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
+            return True, touched
+        choice = steer.choose(planner, (pose[0], pose[1], math.degrees(pose[2])),
+                              planner.start_cov(), state)
+        gait = library[choice.gait]
+        motion, cov = gait.cycle_from(state)
+        pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
+        state = gait.states[-1]
+        touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
+    return False, touched
+
+
+def test_steering_takes_the_exp2_robot_through_world1_without_touching():
+    # The truth's own library and a perfect measurement every cycle: what is left is the
+    # robot's spread (0.4-1.1 cm a cycle per axis, 6-12 deg). Steering that descended a
+    # banded cost-to-go touched on 6 of these 20 routes; the risk-weighted one on none.
+    w = load_world(REPO / "worlds" / "world1.yaml")
+    exp2 = exp2_library()
+    noisy = Planner(w, exp2, collision_check="chance")
+    rng = np.random.default_rng(0)
+    routes = [steered_route(noisy, exp2, rng) for _ in range(20)]
+    assert all(reached for reached, _ in routes)
+    assert sum(touched for _, touched in routes) <= 2

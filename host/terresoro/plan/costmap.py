@@ -34,6 +34,7 @@ class CostMap:
     gradient: np.ndarray      # [iy, ix, 2] unit gradient of distance_cm (0 on a ridge / inside)
     _graph: sp.csr_matrix | None = None
     corridors: dict = field(default_factory=dict, repr=False)   # widest_corridor_cm, per cells
+    fields: dict = field(default_factory=dict, repr=False)      # steering's cost-to-go, per spread
 
     @property
     def graph(self) -> sp.csr_matrix:
@@ -193,30 +194,53 @@ def cost_to_go(costmap: CostMap, goal_xy, method: str = "fmm", blocked=None) -> 
     kept as the reference of the timing bench) overestimates by its metrication error (5-8 %
     median: it can only move in 45-degree steps).
     """
+    occupied = costmap.occupied if blocked is None else costmap.occupied | blocked
+    iy, ix = _goal_cell(costmap, goal_xy, occupied)
+    if method == "dijkstra":
+        if blocked is not None:
+            raise ValueError("the Dijkstra reference has no blocked cells")
+        h, w = costmap.shape
+        d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix)).reshape(h, w)
+        d[occupied | ~np.isfinite(d)] = np.inf
+        return d
+    if method != "fmm":
+        raise ValueError(f"unknown cost-to-go method {method!r} (fmm or dijkstra)")
+    return _travel_cm(costmap, goal_xy, (iy, ix), occupied, costmap.cost_weight * costmap.cost)
+
+
+def weighted_cost_to_go(costmap: CostMap, goal_xy, extra: np.ndarray) -> np.ndarray:
+    """Like ``cost_to_go`` (fast marching) with a cost per cm of 1 + cost_weight * C + extra
+    [iy, ix], over every cell that holds no obstacle: the c-space counts as free, so that the
+    field leads out of it too (steering's risk-weighted cost-to-go, steer.py)."""
+    iy, ix = _goal_cell(costmap, goal_xy, costmap.obstacle)
+    return _travel_cm(costmap, goal_xy, (iy, ix), costmap.obstacle,
+                      costmap.cost_weight * costmap.cost + extra)
+
+
+def _goal_cell(costmap: CostMap, goal_xy, occupied):
+    """The goal's cell (iy, ix); ValueError when it is off the map or occupied."""
     iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
     h, w = costmap.shape
     if not (0 <= iy < h and 0 <= ix < w):
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm is off the map")
-    occupied = costmap.occupied if blocked is None else costmap.occupied | blocked
     if occupied[iy, ix]:
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in the c-space"
                          f" obstacle (closer than the inflation distance to an obstacle)")
-    if method == "dijkstra":
-        if blocked is not None:
-            raise ValueError("the Dijkstra reference has no blocked cells")
-        d = dijkstra(costmap.graph, directed=True, indices=int(iy * w + ix)).reshape(h, w)
-    elif method == "fmm":
-        xs, ys = costmap.centres()
-        r0 = 0.5 * costmap.cell_cm
-        phi = np.hypot(xs - goal_xy[0], ys - goal_xy[1]) - r0
-        phi[iy, ix] = min(phi[iy, ix], -1e-6)       # the goal's own cell is always inside
-        speed = 1.0 / (1.0 + costmap.cost_weight * costmap.cost)
-        t = skfmm.travel_time(np.ma.MaskedArray(phi, occupied), speed,
-                              dx=costmap.cell_cm, order=2)
-        d = np.ma.filled(t, np.inf).astype(float) + r0
-        d[phi <= 0] = np.maximum(phi[phi <= 0] + r0, 0.0)
-    else:
-        raise ValueError(f"unknown cost-to-go method {method!r} (fmm or dijkstra)")
+    return iy, ix
+
+
+def _travel_cm(costmap: CostMap, goal_xy, goal_cell, occupied, cost_per_cm) -> np.ndarray:
+    """Fast marching (scikit-fmm, second order) from a circle of half a cell round the goal:
+    the eikonal |grad T| = 1 + cost_per_cm; inf where occupied or unreachable."""
+    iy, ix = goal_cell
+    xs, ys = costmap.centres()
+    r0 = 0.5 * costmap.cell_cm
+    phi = np.hypot(xs - goal_xy[0], ys - goal_xy[1]) - r0
+    phi[iy, ix] = min(phi[iy, ix], -1e-6)       # the goal's own cell is always inside
+    t = skfmm.travel_time(np.ma.MaskedArray(phi, occupied), 1.0 / (1.0 + cost_per_cm),
+                          dx=costmap.cell_cm, order=2)
+    d = np.ma.filled(t, np.inf).astype(float) + r0
+    d[phi <= 0] = np.maximum(phi[phi <= 0] + r0, 0.0)
     d[occupied | ~np.isfinite(d)] = np.inf
     return d
 

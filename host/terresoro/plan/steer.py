@@ -16,8 +16,9 @@ cost-to-go's descent direction, which matters for a robot whose gaits all move o
 own frame); the gait with the least total whose next cycle keeps the chance bound is chosen,
 the least risky when none does. The spread that matters is that of the running cycle and the
 chosen one, because the loop chooses again after it (COMMIT_CYCLES). The cost-to-go descended
-is the planner's with the band closed that this spread rules out (``_banded_ctg``). Whether to
-steer or to follow plans: ``needs_steering``.
+charges each cm by the chance that this spread takes the body into an obstacle there
+(``risk_weighted_ctg``), and time spent turning at that pose's rate too. Whether to steer or
+to follow plans: ``needs_steering``.
 """
 from __future__ import annotations
 
@@ -25,9 +26,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr
 
 from terresoro import se2
 
+from .costmap import weighted_cost_to_go
 from .planner import GoalUnreachable
 from .spread import propagate, to_rad_cov, z_of
 
@@ -53,12 +56,13 @@ class Steer:
 
 class TimeToGo:
     """An estimate of the time (s) to the goal from a pose (x, y, theta), heading included:
-    for the best gait, the time to turn it onto the cost-to-go's descent direction (at the
-    library's fastest turn that way) plus the cost-to-go at its speed."""
+    for the best gait, the time to turn it onto the descent direction of the risk-weighted
+    cost-to-go (at the library's fastest turn that way; weighted by that field's cost per cm
+    at the pose) plus that cost-to-go at its speed."""
 
     def __init__(self, planner):
         self.planner = planner
-        self.ctg, self.outside_band = _banded_ctg(planner)
+        self.ctg, self.weight = risk_weighted_ctg(planner)
         gaits = planner.library.gaits
         self.beta = np.array([math.atan2(g.dy_cm, g.dx_cm) for g in gaits])
         self.speed = np.array([math.hypot(g.dx_cm, g.dy_cm) / g.period_s for g in gaits])
@@ -69,14 +73,7 @@ class TimeToGo:
         self.ring = PROBE_CM * np.column_stack([np.cos(ang), np.sin(ang)])
 
     def _value(self, x, y):
-        """The banded cost-to-go (cm) at points; inside the band the plain one plus the
-        banded one's largest finite value, so that leaving the band is progress."""
-        pl = self.planner
-        v = pl._ctg_at(self.ctg, x, y)
-        if self.outside_band is not None:
-            inside = ~np.isfinite(v)
-            v[inside] = pl._ctg_at(self.outside_band[0], x[inside], y[inside]) + self.outside_band[1]
-        return v
+        return self.planner._ctg_at(self.ctg, x, y)
 
     def __call__(self, poses) -> np.ndarray:
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
@@ -94,33 +91,56 @@ class TimeToGo:
             t_ccw = np.where(need_ccw == 0, 0.0, need_ccw / self.ccw if self.ccw else np.inf)
             t_cw = np.where(need_cw == 0, 0.0, need_cw / self.cw if self.cw else np.inf)
             go = np.where(self.speed > 0, v[:, None] / self.speed[None, :], np.inf)
-        t = (np.minimum(t_ccw, t_cw) + go).min(axis=1)
+        # turning on the spot near a wall costs as moving there does: the time times the
+        # field's cost per cm at the pose (a robot beside the border facing it turns for
+        # dozens of cycles while its spread takes it in; mismatch_exp2 seed 106)
+        here = pl._ctg_at(self.weight, poses[:, 0], poses[:, 1])
+        t = (np.minimum(t_ccw, t_cw) * here[:, None] + go).min(axis=1)
         gx, gy = pl.world.goal
         t[np.hypot(poses[:, 0] - gx, poses[:, 1] - gy) <= pl.world.goal_radius_cm] = 0.0
         return np.where(np.isfinite(v), t, np.inf)
 
 
-def _banded_ctg(planner):
-    """The cost-to-go steering descends: the planner's with the cells closer to an obstacle
-    than z sigma of two cycles' spread (the running one and the one chosen, the widest gait's)
-    blocked, so that it leads where the chance bound lets the robot go (the plain one hugs the
-    c-space's edge round a corner, and the exp2 robot hovered there for 150 cycles, every gait
-    towards it refused). With (plain cost-to-go, offset) for the cells inside that band, or
-    None when there is no band or it closes the goal off."""
+# The steering's cost-to-go charges each cm 1/epsilon times the chance that a sample of two
+# cycles' spread at that clearance touches: at the chance bound (z_epsilon sigma) a cm costs
+# twice, at one sigma 17 times, in the c-space 51-101 times (epsilon 0.01). A hard band
+# instead (cells within z sigma blocked, the plain cost-to-go inside) left a robot in the band
+# descending along the wall: the exp2 robot walked into World 1's wall (mismatch_exp2 seed 102,
+# 2nd run, 16 contact frames) where this field leads away from it.
+FIELD_SIGMA_STEP_CM = 0.05      # the spread is rounded to this, so that fields are shared
+FIELD_CACHE = 8
+
+
+def field_sigma_cm(planner) -> float:
+    """The position standard deviation (cm, largest axis) two cycles of the widest gait give a
+    measured start: the running cycle and the one a choice is bound to."""
     q = max((to_rad_cov(g.covariance) for g in planner.library.gaits),
             key=lambda c: float(np.linalg.eigvalsh(c[:2, :2])[-1]))
     _, covs = propagate(np.zeros(3), planner.start_cov(), [np.zeros(3)] * 2, [q] * 2)
-    band = z_of(planner.params["epsilon"]) * math.sqrt(float(np.linalg.eigvalsh(covs[-1][:2, :2])[-1]))
-    band = math.floor(band / planner.BAND_STEP_CM) * planner.BAND_STEP_CM
-    plain = planner.cost_to_go()
-    if band <= 0:
-        return plain, None
-    try:
-        banded = planner.cost_to_go(None, band)
-    except GoalUnreachable:     # the band closes the goal off: descend the plain one
-        return plain, None
-    finite = banded[np.isfinite(banded)]
-    return banded, (plain, float(finite.max()) if len(finite) else 0.0)
+    sigma = math.sqrt(float(np.linalg.eigvalsh(covs[-1][:2, :2])[-1]))
+    return max(FIELD_SIGMA_STEP_CM, round(sigma / FIELD_SIGMA_STEP_CM) * FIELD_SIGMA_STEP_CM)
+
+
+def risk_weighted_ctg(planner):
+    """(the cost-to-go steering descends (cm, [iy, ix]), the cost per cm it charges): each cm
+    costs 1 + cost_weight C + Phi(-clearance / sigma) / epsilon (``field_sigma_cm``;
+    clearance beyond the touch distance); finite in the c-space too. Cached per goal, spread
+    and epsilon in the cost map."""
+    sigma, eps = field_sigma_cm(planner), float(planner.params["epsilon"])
+    goal = tuple(float(v) for v in planner.world.goal)
+    cm = planner.costmap
+    key = (goal, sigma, eps, planner.touch_cm)
+    if key not in cm.fields:
+        clearance = cm.distance_cm - planner.touch_cm
+        extra = ndtr(-clearance / sigma) / eps
+        try:
+            cm.fields[key] = (weighted_cost_to_go(cm, goal, extra),
+                              1.0 + cm.cost_weight * cm.cost + extra)
+        except ValueError as exc:
+            raise GoalUnreachable(f"world {planner.world.name}: {exc}") from None
+        while len(cm.fields) > FIELD_CACHE:
+            cm.fields.pop(next(iter(cm.fields)))
+    return cm.fields[key]
 
 
 def choose(planner, start, start_cov, start_state: int | None, look: int = LOOK_CYCLES) -> Steer:
