@@ -220,3 +220,40 @@ def test_switch_cycles_are_learned_for_steering():
     assert steering.motion == r.motion                    # R's own cycle: nothing learned
     planning = est.library(evidence_d2=11.34)["R"]
     assert planning is r                                  # the plans' library: the base's R
+
+
+def test_a_gait_not_run_yet_takes_the_noise_the_robot_shows_in_the_others():
+    # A robot three times noisier (in sd) than the library in every gait, run in R only: the
+    # pooled noise scale comes to about 9, and the steering's library gives T1, never run,
+    # its library spread times that; the plans' library keeps T1's. Judge: the truth's own
+    # variance ratio, 9.
+    rng = np.random.default_rng(11)
+    r, t1 = SIM["R"], SIM["T1"]
+    est = GaitEstimator(SIM)
+    truth = np.array([r.dx_cm, r.dy_cm, r.dtheta_deg])
+    for x in rng.multivariate_normal(truth, 9.0 * np.asarray(r.covariance), size=60):
+        est.update("R", x)
+    assert est.noise_scale() == pytest.approx(9.0, rel=0.3)
+    steering = est.library(evidence_d2=11.34, learned_spread=True)["T1"]
+    ratio = np.diag(steering.covariance) / np.diag(t1.covariance)
+    assert np.all(ratio == pytest.approx(est.noise_scale(), rel=1e-3))
+    assert est.library(evidence_d2=11.34)["T1"] is t1
+
+
+def test_a_gait_run_often_keeps_its_own_spread_whatever_the_others_show():
+    # A library right about R's spread and a ninth of T1's: the pooled noise scale comes out
+    # between, but R, run 60 times, keeps the spread it showed (its prior's share is mostly
+    # forgotten), not that spread times the scale. Judge: R's true covariance.
+    rng = np.random.default_rng(5)
+    r, t1 = SIM["R"], SIM["T1"]
+    est = GaitEstimator(SIM)
+    for name, g, k in (("R", r, 1.0), ("T1", t1, 9.0)):
+        truth = np.array([g.dx_cm, g.dy_cm, g.dtheta_deg])
+        for x in rng.multivariate_normal(truth, k * np.asarray(g.covariance), size=60):
+            est.update(name, x)
+    assert est.noise_scale() > 2.0
+    steering = est.library(evidence_d2=11.34, learned_spread=True)
+    ratio_r = np.diag(steering["R"].covariance) / np.diag(r.covariance)
+    assert np.all(ratio_r < 1.6)
+    ratio_t1 = np.diag(steering["T1"].covariance) / np.diag(t1.covariance)
+    assert np.all(ratio_t1 > 5.0)

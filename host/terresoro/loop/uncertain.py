@@ -657,4 +657,5 @@ class UncertaintyLoop(ClosedLoop):
         out["replans_declined"] = self.replans_declined
         out["steers"] = self.steers
         out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
+        out["noise_scale"] = round(self.estimator.noise_scale(), 3)
         return out

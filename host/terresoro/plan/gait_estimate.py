@@ -48,6 +48,7 @@ class _NIW:
     psi: np.ndarray
     n: int = 0          # cycles learned from
     rejected: int = 0   # cycles dropped as a localizer glitch
+    cov0: np.ndarray | None = None    # the prior's (library's) covariance: noise_scale's unit
     reseeded: int = 0
 
     def predictive_cov(self) -> np.ndarray:
@@ -90,6 +91,8 @@ class GaitEstimator:
         self.entry_post: dict[tuple[str, int], _NIW] = {}
         self._prior_cycles = float(prior_cycles)
         self._unknown = None if default_cov is None else np.asarray(default_cov, dtype=float)
+        # the robot's noise against the library's, pooled over every cycle learned (noise_scale)
+        self._scale_sum, self._scale_n = 0.0, 0.0
         for g in library.gaits:
             self.post[g.name] = self._prior((g.dx_cm, g.dy_cm, g.dtheta_deg), g.covariance)
 
@@ -104,7 +107,8 @@ class GaitEstimator:
             # null directions are taken as unknown.
             cov = cov + unknown
         nu = self._prior_cycles + D + 1.0
-        return _NIW(np.array(mean, float), self._prior_cycles, nu, np.asarray(cov, float) * (nu - D - 1.0))
+        cov = np.asarray(cov, float)
+        return _NIW(np.array(mean, float), self._prior_cycles, nu, cov * (nu - D - 1.0), cov0=cov)
 
     def update_entry(self, gait: str, from_state: int, twist) -> None:
         """Learn from one measured first cycle of ``gait`` entered from ``from_state`` (a switch:
@@ -179,9 +183,14 @@ class GaitEstimator:
             self.post[g].rejected += 1
 
     def _learn(self, p: _NIW, x) -> None:
-        """One conjugate update, after forgetting (the module's docstring)."""
+        """One conjugate update, after forgetting (the module's docstring); the cycle counts
+        towards the pooled noise scale too."""
         e = x - p.mu
         lam = self.forgetting
+        if p.cov0 is not None:
+            d2 = float(e @ np.linalg.solve(p.cov0 * (1.0 + 1.0 / p.kappa), e))
+            self._scale_sum = lam * self._scale_sum + d2 / D
+            self._scale_n = lam * self._scale_n + 1.0
         p.kappa *= lam
         p.nu = D + 1.0 + lam * (p.nu - D - 1.0)
         p.psi = p.psi * lam
@@ -209,6 +218,18 @@ class GaitEstimator:
         p.n += len(xs)
         p.reseeded += 1
         return True
+
+    def noise_scale(self) -> float:
+        """The variance ratio of the robot's cycles to the library's covariances, pooled over
+        every gait and switch cycle learned (each cycle's squared Mahalanobis distance from
+        its estimate's mean under the library's covariance, over 3; the library counts as
+        ``prior_cycles`` cycles at 1, and the same forgetting). Why: the robot's noise is
+        mostly its own and its substrate's, not a gait's, and a gait run a few times is
+        known only by its library's spread: on the exp2 truth a minute into the run, T2 (no
+        cycle learned yet) was still believed the sim library's sd, about a third of the
+        truth's, while the robot was steered beside the left border, which it touched a few
+        cycles on (mismatch_exp2 seed 101, 63-69 s)."""
+        return (self._prior_cycles + self._scale_sum) / (self._prior_cycles + self._scale_n)
 
     def mean(self, gait: str) -> np.ndarray:
         return self.post[gait].mu.copy()
@@ -238,15 +259,16 @@ class GaitEstimator:
         often, and the exp2 truth's R entered from state 0 moved 3 cm off the sim library's
         entry motion, cycle after cycle, into the border (world1 seed 104, second run)."""
         gaits = []
+        scale = max(1.0, self.noise_scale()) if learned_spread else 1.0
         for g in self.base.gaits:
             took = self._take(self.post[g.name], (g.dx_cm, g.dy_cm, g.dtheta_deg), g.covariance,
-                              evidence_d2, learned_spread)
+                              evidence_d2, learned_spread, scale)
             if took is not None:
                 mean, cov = took
                 g = replace(g, covariance=cov) if mean is None else replace(
                     g, dx_cm=round(float(mean[0]), 4), dy_cm=round(float(mean[1]), 4),
                     dtheta_deg=round(float(mean[2]), 3), covariance=cov)
-            entries = self._entries(g, evidence_d2) if learned_spread else {}
+            entries = self._entries(g, evidence_d2, scale) if learned_spread else {}
             if entries:
                 g = replace(g, entries={**g.entries, **entries})
             gaits.append(g)     # the base's own object where nothing was taken
@@ -255,7 +277,7 @@ class GaitEstimator:
                 f" cycles per gait {learned}.") if learned else ""
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
 
-    def _entries(self, g, evidence_d2) -> dict:
+    def _entries(self, g, evidence_d2, scale: float = 1.0) -> dict:
         """The learned switch cycles of gait ``g`` as EntryMotions (``library``'s rule)."""
         out = {}
         for (name, state), p in self.entry_post.items():
@@ -263,7 +285,7 @@ class GaitEstimator:
                 continue
             motion, cov = g.cycle_from(state)
             base = np.array([motion[0], motion[1], math.degrees(motion[2])])
-            took = self._take(p, base, cov, evidence_d2, True)
+            took = self._take(p, base, cov, evidence_d2, True, scale)
             if took is None:
                 continue
             mean, cov = took
@@ -273,12 +295,16 @@ class GaitEstimator:
         return out
 
     @staticmethod
-    def _take(p: _NIW, base_mean, base_cov, evidence_d2, learned_spread):
+    def _take(p: _NIW, base_mean, base_cov, evidence_d2, learned_spread, scale: float = 1.0):
         """What ``library`` takes of one motion's estimate, as (mean, covariance): the
         estimate's mean and spread where it rules the base's mean out at ``evidence_d2``
-        (always, when that is None); (None, the spread shown about the base's mean) with
-        ``learned_spread``, when wider than the base's; None: the base as it is."""
+        (always, when that is None); with ``learned_spread``, (None, the spread shown about the
+        base's mean) when wider than the base's, and for a motion with no cycle learned yet
+        (None, the base's spread times ``scale``, the pooled noise scale) when that is above
+        1; None: the base as it is."""
         if p.n == 0:
+            if learned_spread and scale > 1.0 and base_cov is not None:
+                return None, np.round(np.asarray(base_cov) * scale, 6)
             return None
         e = np.asarray(base_mean, dtype=float) - p.mu
         if evidence_d2 is None or _mean_d2(p, base_mean) > evidence_d2:
