@@ -106,7 +106,7 @@ class TimeToGo:
 # twice, at one sigma 17 times, in the c-space 51-101 times (epsilon 0.01). A hard band
 # instead (cells within z sigma blocked, the plain cost-to-go inside) left a robot in the band
 # descending along the wall: the exp2 robot walked into World 1's wall (mismatch_exp2 seed 102,
-# 2nd run, 16 contact frames) where this field leads away from it.
+# 2nd run, 16 contacts) where this field leads away from it.
 FIELD_SIGMA_STEP_CM = 0.05      # the spread is rounded to this, so that fields are shared
 FIELD_CACHE = 8
 
