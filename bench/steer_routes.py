@@ -5,7 +5,7 @@ when the steering knows its gaits exactly and measures its pose every cycle.
 
 Each route: from the world's start, ``steer.choose`` from the true pose every cycle; each cycle a
 draw from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes
-closer than the touch distance (the judge of test_plan_steer's
+closer than the touch distance (spread_judges.steered_route, the judge of test_plan_steer's
 test_steering_takes_the_exp2_robot_through_world1_without_touching, whose 20 routes are
 generator seed 0's). What is left is the robot's own spread, not the loop's estimates.
 ``--as-the-loop``: choose as the loop does, at each cycle's end for the cycle after the running
@@ -16,38 +16,13 @@ import argparse
 import sys
 from pathlib import Path
 
-import math
-
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests" / "host"))     # the test's judge and the exp2 library
+sys.path.insert(0, str(REPO / "tests" / "host"))     # the tests' judge and the exp2 library
 
-from spread_judges import exp2_library            # noqa: E402
-from test_plan_steer import steered_route         # noqa: E402
-from terresoro import se2                          # noqa: E402
-from terresoro.plan import Planner, load_world, steer   # noqa: E402
-from terresoro.plan.spread import compose_cov, to_rad_cov   # noqa: E402
-
-
-def route_as_the_loop(planner, library, rng, max_cycles=700):
-    """Like the test's steered_route, each choice one cycle ahead: (reached, touched)."""
-    w = planner.world
-    pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
-    state, touched = 0, False
-    running = steer.choose(planner, w.start, planner.start_cov(), 0).gait
-    for _ in range(max_cycles):
-        if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
-            return True, touched
-        gait = library[running]
-        motion, cov = gait.cycle_from(state)
-        pred, pred_cov = compose_cov(pose, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
-        nxt = steer.choose(planner, (pred[0], pred[1], math.degrees(pred[2])), pred_cov,
-                           gait.states[-1]).gait
-        pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
-        state, running = gait.states[-1], nxt
-        touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
-    return False, touched
+from spread_judges import exp2_library, steered_route   # noqa: E402
+from terresoro.plan import Planner, load_world        # noqa: E402
 
 
 def main() -> None:
@@ -58,14 +33,15 @@ def main() -> None:
                     help="choose one cycle ahead, from the pose predicted at the running"
                          " cycle's end")
     args = ap.parse_args()
-    route = route_as_the_loop if args.as_the_loop else steered_route
+    if args.routes < 1:
+        ap.error(f"--routes must be at least 1, not {args.routes}")
     world = load_world(REPO / "worlds" / "world1.yaml")
     exp2 = exp2_library()
     planner = Planner(world, exp2, collision_check="chance")
     total = reached = touched = 0
     for seed in args.generator_seeds:
         rng = np.random.default_rng(seed)
-        rows = [route(planner, exp2, rng) for _ in range(args.routes)]
+        rows = [steered_route(planner, exp2, rng, args.as_the_loop) for _ in range(args.routes)]
         r, t = sum(a for a, _ in rows), sum(b for _, b in rows)
         print(f"generator seed {seed}: {r}/{len(rows)} reached, {t} touched")
         total, reached, touched = total + len(rows), reached + r, touched + t

@@ -18,9 +18,8 @@ from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world
 from terresoro.plan import steer
 from terresoro.plan.costmap import widest_corridor_cm
-from terresoro.plan.spread import to_rad_cov
 
-from spread_judges import boxed_world, exp2_library, monte_carlo
+from spread_judges import boxed_world, exp2_library, monte_carlo, steered_route
 
 REPO = Path(__file__).resolve().parents[2]
 SIM = load_library(REPO / "gaits" / "sim.json")
@@ -138,27 +137,6 @@ def test_turning_beside_a_wall_costs_more_than_in_the_open():
         a, b = ttg([(px, y, facing), (px, y, facing_away)])
         return a - b
     assert lost(x) > 1.5 * lost(open_x) > 0
-
-
-def steered_route(planner, library, rng, max_cycles=700):
-    """One closed-loop route from the world's start, a choice every cycle from the true pose:
-    (reached, touched). The robot: each cycle a draw from the chosen gait's Gaussian (its
-    first cycle's when entered from another state), chained by exact SE(2) composition; the
-    body touches where the hub is closer than the touch distance."""
-    w = planner.world
-    pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
-    state, touched = 0, False
-    for _ in range(max_cycles):
-        if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
-            return True, touched
-        choice = steer.choose(planner, (pose[0], pose[1], math.degrees(pose[2])),
-                              planner.start_cov(), state)
-        gait = library[choice.gait]
-        motion, cov = gait.cycle_from(state)
-        pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
-        state = gait.states[-1]
-        touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
-    return False, touched
 
 
 def test_steering_takes_the_exp2_robot_through_world1_without_touching():

@@ -350,7 +350,8 @@ class UncertaintyLoop(ClosedLoop):
         planner = planner or self._current_planner()
         t0 = time.perf_counter()
         try:
-            plan = plan or self._plan_to_goal(planner, start, cov, start_state)
+            if plan is None:
+                plan = self._plan_to_goal(planner, start, cov, start_state)
         except PlanningError as exc:
             if mode != "now":
                 # Planning from the predicted pose failed (it may be closer to an obstacle than
@@ -580,18 +581,17 @@ class UncertaintyLoop(ClosedLoop):
             a = np.array([*self.cycle_start["pose"][:2], math.radians(self.cycle_start["pose"][2])])
             b = np.array([meas[0], meas[1], math.radians(meas[2])])
             tw = se2.between(a, b)
-            if not self._pure_cycle(gait) and self.prev_last_state is not None:
-                # a switch's first cycle: its own estimate, for steering (gait_estimate.library)
-                self.estimator.update_entry(gait, self.prev_last_state,
-                                            (tw[0], tw[1], math.degrees(tw[2])))
+            twist = (tw[0], tw[1], math.degrees(tw[2]))
             if self._pure_cycle(gait):
                 # consecutive learned cycles share a pose fix (a bad one corrupts both twists)
-                ok = self.estimator.update(gait, (tw[0], tw[1], math.degrees(tw[2])),
-                                           follows=self.learned_cycle == s.cycles - 1)
+                ok = self.estimator.update(gait, twist, follows=self.learned_cycle == s.cycles - 1)
                 self.learned_cycle = s.cycles
                 rec["learned"] = {**self.estimator.snapshot(gait), "accepted": ok,
                                   "twist": [round(float(tw[0]), 4), round(float(tw[1]), 4),
                                             round(math.degrees(float(tw[2])), 3)]}
+            elif self.prev_last_state is not None:
+                # a switch's first cycle: its own estimate, for steering (gait_estimate.library)
+                self.estimator.update_entry(gait, self.prev_last_state, twist)
         self.cycle_start = {"pose": meas}
         self.prev_last_state = self.library[gait].states[-1]
         self.log.write("cycle", t, **rec)

@@ -212,20 +212,20 @@ def weighted_cost_to_go(costmap: CostMap, goal_xy, extra: np.ndarray) -> np.ndar
     """Like ``cost_to_go`` (fast marching) with a cost per cm of 1 + cost_weight * C + extra
     [iy, ix], over every cell that holds no obstacle: the c-space counts as free, so that the
     field leads out of it too (steering's risk-weighted cost-to-go, steer.py)."""
-    iy, ix = _goal_cell(costmap, goal_xy, costmap.obstacle)
+    iy, ix = _goal_cell(costmap, goal_xy, costmap.obstacle, "an obstacle")
     return _travel_cm(costmap, goal_xy, (iy, ix), costmap.obstacle,
                       costmap.cost_weight * costmap.cost + extra)
 
 
-def _goal_cell(costmap: CostMap, goal_xy, occupied):
-    """The goal's cell (iy, ix); ValueError when it is off the map or occupied."""
+def _goal_cell(costmap: CostMap, goal_xy, occupied,
+               what: str = "the c-space obstacle (closer than the inflation distance to an obstacle)"):
+    """The goal's cell (iy, ix); ValueError when it is off the map or in ``occupied`` (``what``)."""
     iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
     h, w = costmap.shape
     if not (0 <= iy < h and 0 <= ix < w):
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm is off the map")
     if occupied[iy, ix]:
-        raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in the c-space"
-                         f" obstacle (closer than the inflation distance to an obstacle)")
+        raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in {what}")
     return iy, ix
 
 
