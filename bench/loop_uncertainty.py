@@ -49,7 +49,7 @@ MISMATCH = ("mismatch_exp2", "mismatch_ref")
 
 
 def one(job):
-    case, loop, seed, camera_scale, learn_from = job
+    case, loop, seed, camera_scale, learn_from, steer_by = job
     c = dict(CASES[case])
     world = c.pop("world")
     with tempfile.TemporaryDirectory() as tmp:
@@ -59,6 +59,8 @@ def one(job):
             extra["learn_out"] = learned
         if learn_from is not None:
             c["gaits"] = learn_from
+        if loop == "uncertainty":
+            extra["steer_by"] = steer_by
         opts = session.Options(world=str(REPO / "worlds" / f"{world}.yaml"), sim=True, seed=seed,
                                out=tmp, camera_scale=camera_scale, progress=False, report=False,
                                loop=loop, **c, **extra)
@@ -154,6 +156,8 @@ def main() -> int:
     ap.add_argument("--csv", default="loop_uncertainty.csv", help="every run's row, written as it ends")
     ap.add_argument("--table", metavar="CSV", help="print the table of an earlier run's CSV and exit")
     ap.add_argument("--markdown", action="store_true", help="with --table: as markdown")
+    ap.add_argument("--steer-by", choices=("field", "value"), default="field",
+                    help="the uncertainty loop's steering choice (plan-and-send --steer-by)")
     args = ap.parse_args()
     if args.table:
         try:
@@ -170,7 +174,7 @@ def main() -> int:
     writer = csv.DictWriter(out, fieldnames=FIELDS, extrasaction="ignore")
     writer.writeheader()
     out.flush()
-    jobs = [(c, lp, seed, args.camera_scale, None)
+    jobs = [(c, lp, seed, args.camera_scale, None, args.steer_by)
             for seed in range(args.first_seed, args.first_seed + args.seeds)
             for c in args.cases for lp in args.loops]
     rows = []
@@ -203,13 +207,13 @@ def main() -> int:
                     try:
                         r = f.result()
                     except Exception as exc:       # a crashed run is a row, not the bench's end
-                        case, loop, seed, _, second = job_of[f]
+                        case, loop, seed, _, second, _ = job_of[f]
                         r = dict(case=case, loop=loop, seed=seed, second=second is not None,
                                  error=f"{type(exc).__name__}: {exc}")
                     show(r)
                     if r.get("learned"):
                         pending.appendleft((r["case"], "uncertainty", r["seed"], args.camera_scale,
-                                            r["learned"]))
+                                            r["learned"], args.steer_by))
     except KeyboardInterrupt:
         print("interrupted: figures over the runs done so far", flush=True)
     out.close()

@@ -1,19 +1,22 @@
 """Steering's closed-loop routes with a perfect model: how often the exp2 robot touches on World 1
-when the steering knows its gaits exactly and measures its pose every cycle.
+when the steering knows its gaits exactly and measures its pose every cycle, by value
+(plan/steer_value.py, the loop's) against the field's choice (steer.choose, its baseline).
 
     .venv/bin/python bench/steer_routes.py [--generator-seeds 0 1 2 3 4] [--routes 25] [--as-the-loop]
+                                          [--choosers value field]
 
-Each route: from the world's start, ``steer.choose`` from the true pose every cycle; each cycle a
-draw from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes
-closer than the touch distance (spread_judges.steered_route, the judge of test_plan_steer's
-test_steering_takes_the_exp2_robot_through_world1_without_touching, whose 20 routes are
-generator seed 0's). What is left is the robot's own spread, not the loop's estimates.
+Each route: from the world's start, a choice from the true pose every cycle; each cycle a draw
+from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes closer
+than the touch distance (spread_judges.steered_route, the judge of test_plan_steer and
+test_plan_steer_value). What is left is the robot's own spread, not the loop's estimates.
 ``--as-the-loop``: choose as the loop does, at each cycle's end for the cycle after the running
 one, from the pose predicted at the running cycle's end with that cycle's spread added
 (uncertain.py's _steer_ahead), rather than from the pose at the start of the cycle chosen.
+Each chooser meets the same draws (one generator per seed and chooser).
 """
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +25,17 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "host"))     # the tests' judge and the exp2 library
 
 from spread_judges import exp2_library, steered_route   # noqa: E402
-from terresoro.plan import Planner, load_world        # noqa: E402
+from terresoro.plan import Planner, load_world, steer  # noqa: E402
+from terresoro.plan.steer_value import SteeringValue  # noqa: E402
+
+
+def chooser(name, planner):
+    if name == "field":
+        return lambda start, cov, state: steer.choose(planner, start, cov, state)
+    t0 = time.perf_counter()
+    value = SteeringValue(planner)
+    print(f"value solved in {time.perf_counter() - t0:.1f} s ({value.improvements} improvement sweeps)")
+    return value.choose
 
 
 def main() -> None:
@@ -32,20 +45,25 @@ def main() -> None:
     ap.add_argument("--as-the-loop", action="store_true",
                     help="choose one cycle ahead, from the pose predicted at the running"
                          " cycle's end")
+    ap.add_argument("--choosers", nargs="+", choices=("value", "field"), default=["value", "field"])
     args = ap.parse_args()
     if args.routes < 1:
         ap.error(f"--routes must be at least 1, not {args.routes}")
     world = load_world(REPO / "worlds" / "world1.yaml")
     exp2 = exp2_library()
     planner = Planner(world, exp2, collision_check="chance")
-    total = reached = touched = 0
-    for seed in args.generator_seeds:
-        rng = np.random.default_rng(seed)
-        rows = [steered_route(planner, exp2, rng, args.as_the_loop) for _ in range(args.routes)]
-        r, t = sum(a for a, _ in rows), sum(b for _, b in rows)
-        print(f"generator seed {seed}: {r}/{len(rows)} reached, {t} touched")
-        total, reached, touched = total + len(rows), reached + r, touched + t
-    print(f"all: {reached}/{total} reached, {touched} touched ({100.0 * touched / total:.1f} %)")
+    for name in args.choosers:
+        choose = chooser(name, planner)
+        total = reached = touched = 0
+        for seed in args.generator_seeds:
+            rng = np.random.default_rng(seed)
+            rows = [steered_route(planner, exp2, rng, choose, args.as_the_loop)
+                    for _ in range(args.routes)]
+            r, t = sum(a for a, _ in rows), sum(b for _, b in rows)
+            print(f"{name}: generator seed {seed}: {r}/{len(rows)} reached, {t} touched", flush=True)
+            total, reached, touched = total + len(rows), reached + r, touched + t
+        print(f"{name}: all: {reached}/{total} reached, {touched} touched"
+              f" ({100.0 * touched / total:.1f} %)")
 
 
 if __name__ == "__main__":

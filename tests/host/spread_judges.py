@@ -12,7 +12,7 @@ import yaml
 
 from terresoro import se2
 from terresoro.gaitlib import load_library
-from terresoro.plan import load_world, steer
+from terresoro.plan import load_world
 from terresoro.plan.gait_covariance import cycle_covariance
 from terresoro.plan.spread import compose_cov, to_rad_cov
 from terresoro.primitives import learn, read_many
@@ -34,18 +34,18 @@ def monte_carlo(library, steps, start, start_cov, n, rng):
     return out
 
 
-def steered_route(planner, library, rng, as_the_loop=False, max_cycles=700):
-    """One closed-loop route from the world's start, a steering choice every cycle (perfect
-    measurement): (reached, touched). The robot: each cycle a draw from the chosen gait's
-    Gaussian (its first cycle's when entered from another state), chained by exact SE(2)
-    composition; the body touches where the hub is closer than the touch distance.
-    ``as_the_loop``: each choice one cycle ahead, as the loop makes it (uncertain.py's
-    _steer_ahead): from the pose predicted at the running cycle's end, with that cycle's
-    spread added; otherwise from the pose at the start of the cycle chosen."""
+def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700):
+    """One closed-loop route from the world's start, ``choose(start, start_cov, state)`` (a
+    steer.Steer) every cycle, with a perfect measurement: (reached, touched). The robot: each
+    cycle a draw from the chosen gait's Gaussian (its first cycle's when entered from another
+    state), chained by exact SE(2) composition; the body touches where the hub is closer than
+    the touch distance. ``as_the_loop``: each choice one cycle ahead, as the loop makes it
+    (uncertain.py's _steer_ahead): from the pose predicted at the running cycle's end, with
+    that cycle's spread added; otherwise from the pose at the start of the cycle chosen."""
     w = planner.world
     pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
     state, touched = 0, False
-    running = steer.choose(planner, w.start, planner.start_cov(), 0).gait if as_the_loop else None
+    running = choose(w.start, planner.start_cov(), 0).gait if as_the_loop else None
     for _ in range(max_cycles):
         if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
             return True, touched
@@ -53,11 +53,10 @@ def steered_route(planner, library, rng, as_the_loop=False, max_cycles=700):
             gait = library[running]
             motion, cov = gait.cycle_from(state)
             pred, pred_cov = compose_cov(pose, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
-            running = steer.choose(planner, (pred[0], pred[1], math.degrees(pred[2])), pred_cov,
-                                   gait.states[-1]).gait
+            running = choose((pred[0], pred[1], math.degrees(pred[2])), pred_cov, gait.states[-1]).gait
         else:
-            gait = library[steer.choose(planner, (pose[0], pose[1], math.degrees(pose[2])),
-                                        planner.start_cov(), state).gait]
+            gait = library[choose((pose[0], pose[1], math.degrees(pose[2])), planner.start_cov(),
+                                  state).gait]
             motion, cov = gait.cycle_from(state)
         pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
         state = gait.states[-1]

@@ -195,3 +195,18 @@ def test_a_robot_too_noisy_for_plans_steers_cycle_by_cycle_to_the_goal(tmp_path)
     sent_at = sorted(p["t"] for p in records(out, "plan") if p["reason"] == "steer")
     period = min(g["period_s"] for g in json.loads(lib.read_text())["gaits"])
     assert min(np.diff(sent_at)) < 1.5 * period
+
+
+def test_steering_by_value_solves_for_the_gaits_and_steers_to_the_goal(tmp_path):
+    # The same robot, --steer-by value: the value is solved when steering begins (for the
+    # oracle library, which learning then moves little) and each choice is made from it.
+    lib = tmp_path / "exp2.json"
+    lib.write_text(json.dumps(exp2_library().to_json()))
+    summary, out = run(tmp_path, "world1", seed=101, gaits=str(lib), steer_by="value",
+                       primitives=["data/primitives/terresoro-exp2.csv"])
+    assert summary["reached"], summary["failure"]
+    assert summary["steers"] > 0 and summary["replans"] == 0
+    solves = records(out, "steer_value")
+    assert solves and solves[0]["t"] == 0.0 and solves[0]["improvements"] > 0
+    # a solve again only when a gait moved: not at every choice
+    assert len(solves) < summary["steers"] / 5

@@ -147,6 +147,7 @@ def test_steering_takes_the_exp2_robot_through_world1_without_touching():
     exp2 = exp2_library()
     noisy = Planner(w, exp2, collision_check="chance")
     rng = np.random.default_rng(0)
-    routes = [steered_route(noisy, exp2, rng) for _ in range(20)]
+    choose = lambda start, cov, state: steer.choose(noisy, start, cov, state)  # noqa: E731
+    routes = [steered_route(noisy, exp2, rng, choose) for _ in range(20)]
     assert all(reached for reached, _ in routes)
     assert sum(touched for _, touched in routes) <= 2

@@ -65,7 +65,8 @@ def cmd_plan_and_send(args) -> int:
         faults=[_fault(f) for f in args.camera_fault], video=args.video, report=not args.no_report,
         progress=not args.quiet, firmware_resets_s=args.firmware_reset, avr=args.avr, elf=args.elf,
         max_resets=args.max_resets, force=args.force, loop=args.loop, epsilon=args.epsilon,
-        learn=not args.no_learn, learn_out=args.learn_out, steering=args.steer, realtime=args.realtime,
+        learn=not args.no_learn, learn_out=args.learn_out, steering=args.steer,
+        steer_by=args.steer_by, realtime=args.realtime,
         frame_latency_ms=args.frame_latency_ms, plan_latency_ms=args.plan_latency_ms)
     # the recording and the live view (docs/visualization.md)
     opts.mcap, opts.mcap_camera_hz = not args.no_mcap, args.mcap_camera_hz
@@ -217,6 +218,11 @@ def add_commands(sub) -> None:
                    help="--loop uncertainty: choose each gait cycle by cycle from the measured pose"
                         " instead of following plans; auto (the default): where the widest corridor"
                         " to the goal is narrower than a plan's spread allows (docs/closed-loop.md)")
+    p.add_argument("--steer-by", choices=("field", "value"), default="field",
+                   help="--loop uncertainty: how steering chooses; field (the default): by a"
+                        " cost-to-go that prices clearance and the time to turn; value: by the"
+                        " expected time to the goal over position and heading, touches priced in"
+                        " (value iteration, seconds of CPU a solve; docs/closed-loop.md)")
     p.add_argument("--replan-threshold-cm", type=argtypes.float_range(0.0, allow_inf=True), default=None,
                    help="replan at a gait switch when the position error exceeds this (inf: never;"
                         " default 3 classic, inf uncertainty)")

@@ -19,7 +19,7 @@ from terresoro.plan.world import LARGE_GRID_CELLS, WorldError, check_grid_size, 
 from terresoro.sim.clock import FRAME_LATENCY_MS, PLAN_LATENCY_MS
 
 from .closed_loop import ClosedLoop, LoopConfig
-from .uncertain import STEERING, UncertaintyLoop
+from .uncertain import STEER_BY, STEERING, UncertaintyLoop
 from .progress import Progress
 from .runlog import RunLog
 
@@ -149,6 +149,7 @@ class Options:
     learn: bool = True                  # uncertainty: learn the gaits while walking
     learn_out: str | None = None        # uncertainty: write the learned library here
     steering: str = "auto"              # uncertainty: steer cycle by cycle: auto, always, never
+    steer_by: str = "field"             # uncertainty: steering's choice: field or value
     primitives_model: object = None     # sim: a primitives.EdgeModel as the truth (tests)
     realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
     frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
@@ -294,7 +295,7 @@ def _run(opts: Options) -> dict:
             config.guard_cm = -math.inf            # the chance check subsumes the guard
             loop = UncertaintyLoop(rig, world, library, robot, config=config, log=log,
                                    progress=progress, planner=planner, learn=opts.learn,
-                                   steering=opts.steering,
+                                   steering=opts.steering, steer_by=opts.steer_by,
                                    localizer=localizer, on_frame=video.write if video else None)
         else:
             loop = ClosedLoop(rig, world, library, robot, config=config, log=log, progress=progress,
@@ -413,6 +414,10 @@ def _check_loop_options(opts: Options) -> None:
         raise SessionError(f"--steer must be one of {', '.join(STEERING)}, not {opts.steering!r}")
     if opts.loop == "classic" and opts.steering != "auto":
         raise SessionError("--steer is the uncertainty loop's: the classic loop always follows plans")
+    if opts.steer_by not in STEER_BY:
+        raise SessionError(f"--steer-by must be one of {', '.join(STEER_BY)}, not {opts.steer_by!r}")
+    if opts.loop == "classic" and opts.steer_by != "field":
+        raise SessionError("--steer-by is the uncertainty loop's: the classic loop does not steer")
 
 
 def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP_CM) -> list:

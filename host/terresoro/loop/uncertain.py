@@ -45,6 +45,7 @@ from terresoro.plan import steer
 from terresoro.plan.gait_estimate import GaitEstimator
 from terresoro.plan.planner import Planner, PlanningError
 from terresoro.plan.spread import compose_cov, to_rad_cov
+from terresoro.plan.steer_value import SteeringValue
 
 from .closed_loop import ClosedLoop, LoopFailure
 from .plan_choice import Prospect, choose
@@ -65,6 +66,7 @@ RISK_FACTOR = 10.0
 # plan_choice.choose; the fixed ones (threshold, every_n_cycles: the paper's settings) replace.
 EVIDENCE = ("mahalanobis", "collision_risk")
 STEERING = ("auto", "always", "never")      # when the loop steers cycle by cycle (plan/steer.py)
+STEER_BY = ("field", "value")               # how it chooses: steer.choose, or plan/steer_value.py
 
 
 class UncertaintyLoop(ClosedLoop):
@@ -79,7 +81,8 @@ class UncertaintyLoop(ClosedLoop):
     LEARNED_D2 = CHI2_3_99
 
     def __init__(self, rig, world, library, robot, *, planner: Planner, learn: bool = True,
-                 mahalanobis_d2: float | None = None, steering: str = "auto", **kw):
+                 mahalanobis_d2: float | None = None, steering: str = "auto", steer_by: str = "field",
+                 **kw):
         super().__init__(rig, world, library, robot, planner=planner, **kw)
         self.cfg = replace(self.cfg, guard_cm=-math.inf)     # the chance check subsumes the guard
         if not planner.chance:
@@ -102,9 +105,14 @@ class UncertaintyLoop(ClosedLoop):
         if steering not in STEERING:
             raise ValueError(f"steering must be one of {STEERING}, got {steering!r}")
         self.steer_mode = steering
+        if steer_by not in STEER_BY:
+            raise ValueError(f"steer_by must be one of {STEER_BY}, got {steer_by!r}")
+        self.steer_by = steer_by
         self.steering = False                        # steering now (plan/steer.py), not planning
         self.steers = 0                              # steering commands sent
         self._steer_cache: tuple | None = None       # (estimates' key, library, planner or None)
+        self._value: SteeringValue | None = None     # steering's value, of the gaits it was solved for
+        self._value_age = 0                          # choices made from it
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:
@@ -186,10 +194,43 @@ class UncertaintyLoop(ClosedLoop):
         self._set_steering(want, t_s, pose)
         return want
 
-    def _send_steer(self, t_s, reason, start, cov, mode, start_state, predicted_from) -> None:
-        """Send the steering choice from ``start`` (spread ``cov``, curl state ``start_state``)."""
+    # With --steer-by value, steering's value is solved again for the learned gaits when a gait's
+    # mean has moved by more than VALUE_SHIFT_SIGMA of its cycle's spread, or its spread by more
+    # than VALUE_SPREAD_RATIO, since the gaits it was solved for; and no sooner than
+    # VALUE_MIN_CHOICES after the last solve: a solve from the last value costs 5-25 s of CPU
+    # (World 1, the exp2 robot), and in a first run the gaits move that much every few cycles
+    # for a minute (at 0.5 sigma, 1.25x and 5 choices a run solved at every fifth choice). The
+    # cycle chosen is priced by the latest gaits in any case (SteeringValue.choose).
+    VALUE_SHIFT_SIGMA = 1.0
+    VALUE_SPREAD_RATIO = 1.5
+    VALUE_MIN_CHOICES = 20
+
+    def _choose_steer(self, planner: Planner, start, cov, state, t_s: float):
+        """The steering choice from ``start`` (spread ``cov``, curl state ``state``), by the
+        field (steer.choose) or by value (``--steer-by``)."""
+        if self.steer_by == "value":
+            return self._steer_value(planner, t_s).choose(start, cov, state, planner)
+        return steer.choose(planner, start, cov, state)
+
+    def _steer_value(self, planner: Planner, t_s: float) -> SteeringValue:
+        """Steering's value for ``planner``'s gaits: solved when first needed, then again from
+        the last one when the gaits moved (VALUE_SHIFT_SIGMA, VALUE_SPREAD_RATIO)."""
+        v = self._value
+        if v is None or (v.library is not planner.library and self._value_age >= self.VALUE_MIN_CHOICES
+                         and _gaits_moved(v.library, planner.library, self.VALUE_SHIFT_SIGMA,
+                                          self.VALUE_SPREAD_RATIO)):
+            self._value = SteeringValue(planner, warm=v)
+            self._value_age = 0
+            self.log.write("steer_value", t_s, improvements=self._value.improvements,
+                           solve_s=round(self._value.solve_s, 3))
+        self._value_age += 1
+        return self._value
+
+    def _send_steer(self, t_s, reason, start, cov, mode, start_state, predicted_from, choice=None) -> None:
+        """Send the steering choice from ``start`` (spread ``cov``, curl state ``start_state``):
+        ``choice``, or the one made here."""
         planner = self._steer_planner()
-        ch = steer.choose(planner, start, cov, start_state)
+        ch = choice or self._choose_steer(planner, start, cov, start_state, t_s)
         plan = planner.plan_of_steps(start, [(ch.gait, self.STEER_SEND_CYCLES)], cov, start_state)
         self.steers += 1
         self._send(t_s, reason, start, cov, mode=mode, predicted_from=predicted_from, planner=planner,
@@ -233,11 +274,11 @@ class UncertaintyLoop(ClosedLoop):
             return
         planner = self._steer_planner()
         start, cov, state = self._predicted_start(planner, running)
-        ch = steer.choose(planner, start, cov, state)
+        ch = self._choose_steer(planner, start, cov, state, t_s)
         if ch.gait == following:
             return
         self._send_steer(t_s, "steer", start, cov, mode="after_cycle", start_state=state,
-                         predicted_from=list(s.est.pose))
+                         predicted_from=list(s.est.pose), choice=ch)
 
     def _predicted_start(self, planner: Planner, running: str):
         """The pose (x, y, theta_deg), spread (cm, rad) and curl state at the end of the running
@@ -659,3 +700,18 @@ class UncertaintyLoop(ClosedLoop):
         out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
         out["noise_scale"] = round(self.estimator.noise_scale(), 3)
         return out
+
+
+def _gaits_moved(old, new, shift_sigma: float, spread_ratio: float) -> bool:
+    """Whether a gait of ``new`` has its mean more than ``shift_sigma`` of its cycle's spread
+    (Mahalanobis, under new's covariance) from ``old``'s, or its spread (the covariance's
+    trace in cm and rad) more than ``spread_ratio`` times wider or narrower."""
+    for a, b in zip(old.gaits, new.gaits):
+        qa, qb = to_rad_cov(a.covariance), to_rad_cov(b.covariance)
+        d = np.asarray(b.motion, float) - np.asarray(a.motion, float)
+        if float(d @ np.linalg.solve(qb, d)) > shift_sigma ** 2:
+            return True
+        ratio = float(np.trace(qb) / np.trace(qa))
+        if not 1.0 / spread_ratio <= ratio <= spread_ratio:
+            return True
+    return False

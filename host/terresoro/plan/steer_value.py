@@ -1,0 +1,225 @@
+"""Steering by value: the expected time to the goal over (x, y, heading), touches priced in.
+
+steer.py's TimeToGo guesses the time to go from a pose by a 2-D cost-to-go and the time to turn
+the best gait onto it. For the exp2 robot that guess leaves contacts: every gait turns it
+counter-clockwise (3-7 deg a cycle, spread 6-13 deg) and moves it 0.2-1.1 cm a cycle in one of
+three body directions, so where it can go next depends on its heading as much as on its place,
+and a robot beside a wall facing the wrong way turns for dozens of cycles while its spread takes
+it in. Even with a perfect model and measurement, choosing by the guess touched on 8 of 100
+World 1 routes (bench/steer_routes.py --as-the-loop).
+
+Here the question is answered exactly for the grid: the robot is a Markov decision process on
+cells of VALUE_CELL_CM and HEADING_BINS headings; each cycle of gait g costs its period and
+moves the robot by a draw from the gait's Gaussian (the transition kernel, from KERNEL_SAMPLES
+draws splatted trilinearly onto the grid); a state where the body touches is absorbing at
+TOUCH_COST_S, the goal circle at 0. The value V = min_g (T_g + E V(next)) is found by modified
+policy iteration with Gauss-Seidel sweeps (plan/value_sweep.py), warm-started from TimeToGo or
+from the value of a previous library. Steering then chooses, from the predicted pose and its
+spread, the gait of least T_g + E V(pose (+) cycle), the expectation over QUADRATURE draws.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from terresoro import se2
+
+from .spread import to_rad_cov
+from .steer import COMMIT_CYCLES, Steer, TimeToGo
+from .value_sweep import sweep
+
+VALUE_CELL_CM = 1.34         # [cm] two planner cells: a cycle moves the robot 0.2-1.1 cm
+HEADING_BINS = 36            # 10 deg each: a cycle's heading spread is 6-13 deg
+# A touch costs as much time as this: about four routes' time on World 1, so a policy pays up
+# to 20 s of walking to lower a route's chance of a touch by one percent.
+TOUCH_COST_S = 2000.0
+KERNEL_SAMPLES = 4000        # draws per gait and heading that make its transition kernel
+KERNEL_MIN_WEIGHT = 1e-4     # kernel entries lighter than this are dropped (and the rest renormalised)
+KERNEL_SEED = 0              # the draws are fixed: one library gives one value
+EVAL_SWEEPS = 12             # policy-evaluation sweeps after each improvement sweep
+CONVERGED_S = 0.05           # [s] solved when an improvement sweep changes no value by more
+MAX_IMPROVEMENTS = 400       # a bound on the solve (World 1 from TimeToGo: 25)
+QUADRATURE = 128             # draws of the start's spread and the cycle for a choice's expectation
+QUADRATURE_SEED = 12345
+
+
+def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = HEADING_BINS):
+    """Per gait and heading bin k, the cycle's transition on the grid as (offsets (n, 3) in
+    cells x, y and heading bins; weights (n,) summing to 1): KERNEL_SAMPLES draws of the gait's
+    Gaussian (cm, rad) from heading k, each spread over the 8 grid points round it."""
+    rng = np.random.default_rng(KERNEL_SEED)
+    dth = 2 * math.pi / headings
+    out = []
+    for g in library.gaits:
+        draws = rng.multivariate_normal(np.asarray(g.motion, float), to_rad_cov(g.covariance),
+                                        size=KERNEL_SAMPLES)
+        per = []
+        for k in range(headings):
+            c, s = math.cos(k * dth), math.sin(k * dth)
+            pos = np.column_stack([(c * draws[:, 0] - s * draws[:, 1]) / cell_cm,
+                                   (s * draws[:, 0] + c * draws[:, 1]) / cell_cm,
+                                   draws[:, 2] / dth])
+            low = np.floor(pos)
+            frac = pos - low
+            keys, wts = [], []
+            for corner in np.ndindex(2, 2, 2):
+                corner = np.asarray(corner)
+                keys.append(low + corner)
+                wts.append(np.prod(np.where(corner, frac, 1.0 - frac), axis=1))
+            keys = np.concatenate(keys).astype(np.int64)
+            lo = keys.min(axis=0)
+            span = keys.max(axis=0) - lo + 1
+            code = ((keys[:, 0] - lo[0]) * span[1] + keys[:, 1] - lo[1]) * span[2] + keys[:, 2] - lo[2]
+            w = np.bincount(code, np.concatenate(wts), minlength=int(np.prod(span))) / KERNEL_SAMPLES
+            keep = np.flatnonzero(w > KERNEL_MIN_WEIGHT)
+            uniq = np.column_stack(np.unravel_index(keep, tuple(span))) + lo
+            w = w[keep]
+            per.append((uniq, w / w.sum()))
+        out.append(per)
+    return out
+
+
+class SteeringValue:
+    """The value (s) of every (x, y, heading) for the planner's gaits, world and goal, and the
+    steering choice it gives. ``warm``: a value of the same world and goal to start from (the
+    previous library's); otherwise TimeToGo."""
+
+    def __init__(self, planner, warm: "SteeringValue | None" = None):
+        t0 = time.perf_counter()
+        self.planner, self.library = planner, planner.library
+        self.h, self.headings = VALUE_CELL_CM, HEADING_BINS
+        self.dth = 2 * math.pi / self.headings
+        cm, world = planner.costmap, planner.world
+        rows, cols = cm.shape
+        self.ny = int(math.ceil(rows * cm.cell_cm / self.h))
+        self.nx = int(math.ceil(cols * cm.cell_cm / self.h))
+        self.origin = cm.origin_cm
+        kernels = transition_kernels(self.library, self.h, self.headings)
+        self.pad = 1 + max(int(np.abs(off[:, :2]).max()) for per in kernels for off, _ in per)
+        xs, ys = self._centres()
+        d, _ = cm.distance_at(xs.ravel(), ys.ravel())
+        touch = (d < planner.touch_cm).reshape(xs.shape)
+        goal = np.hypot(xs - world.goal[0], ys - world.goal[1]) <= world.goal_radius_cm
+        gy, gx = self._index(*world.goal)
+        goal[int(gy), int(gx)] = True              # the goal's own cell, whatever the radius
+        self.touch = touch & ~goal
+        self.values = self._start_values(warm, goal, xs, ys)
+        self.period_s = np.array([g.period_s for g in self.library.gaits])
+        self.improvements = self._solve(kernels, goal)
+        self.solve_s = time.perf_counter() - t0
+        zr = np.random.default_rng(QUADRATURE_SEED)
+        self._z = (zr.standard_normal((QUADRATURE, 3)), zr.standard_normal((QUADRATURE, 3)))
+
+    # ---- the grid ------------------------------------------------------------------------
+    def _centres(self):
+        xs = self.origin[0] + (np.arange(self.nx) + 0.5) * self.h
+        ys = self.origin[1] + (np.arange(self.ny) + 0.5) * self.h
+        return np.meshgrid(xs, ys)
+
+    def _index(self, x, y):
+        """Fractional grid coordinates (iy, ix) of points: cell centres at integers."""
+        return ((np.asarray(y, float) - self.origin[1]) / self.h - 0.5,
+                (np.asarray(x, float) - self.origin[0]) / self.h - 0.5)
+
+    def _padded(self):
+        """(rows, cols) of the padded grid: ``pad`` cells round it, valued as touching."""
+        return self.ny + 2 * self.pad, self.nx + 2 * self.pad
+
+    def _start_values(self, warm, goal, xs, ys):
+        rows, cols = self._padded()
+        p = self.pad
+        v = np.full((rows, cols, self.headings), TOUCH_COST_S)
+        if warm is not None and warm.values.shape == v.shape and warm.origin == self.origin:
+            inner = warm.values[p:p + self.ny, p:p + self.nx].copy()
+        else:
+            th = np.arange(self.headings) * self.dth
+            poses = np.column_stack([np.repeat(xs.ravel(), self.headings),
+                                     np.repeat(ys.ravel(), self.headings),
+                                     np.tile(th, xs.size)])
+            with np.errstate(invalid="ignore"):
+                guess = TimeToGo(self.planner)(poses).reshape(self.ny, self.nx, self.headings)
+            inner = np.where(np.isfinite(guess), np.minimum(guess, TOUCH_COST_S), TOUCH_COST_S)
+        inner[self.touch] = TOUCH_COST_S
+        inner[goal] = 0.0
+        v[p:p + self.ny, p:p + self.nx] = inner
+        return v
+
+    # ---- the solve -----------------------------------------------------------------------
+    def _solve(self, kernels, goal) -> int:
+        """Modified policy iteration: an improvement sweep, then EVAL_SWEEPS sweeps of its
+        policy, each in the next of four orders (x and y up or down), until an improvement
+        changes no value by more than CONVERGED_S. Returns the improvement sweeps made."""
+        rows, cols = self._padded()
+        p, nth = self.pad, self.headings
+        n = max(len(w) for per in kernels for _, w in per)
+        offsets = np.zeros((len(kernels), nth, n), np.int64)
+        weights = np.zeros((len(kernels), nth, n))
+        counts = np.zeros((len(kernels), nth), np.int64)
+        for g, per in enumerate(kernels):
+            for k, (off, w) in enumerate(per):
+                counts[g, k] = len(w)
+                offsets[g, k, :len(w)] = (off[:, 1] * cols + off[:, 0]) * nth + (k + off[:, 2]) % nth - k
+                weights[g, k, :len(w)] = w
+        free = np.zeros((rows, cols), bool)
+        free[p:p + self.ny, p:p + self.nx] = ~(self.touch | goal)
+        iy, ix = np.nonzero(free)
+        orders = []
+        for sx in (1, -1):
+            for sy in (1, -1):
+                o = np.lexsort((sx * ix, sy * iy))
+                orders.append(np.ascontiguousarray(iy[o] * cols + ix[o]))
+        flat = self.values.reshape(-1)
+        policy = np.zeros(flat.size, np.int64)
+        for it in range(MAX_IMPROVEMENTS):
+            delta = sweep(flat, orders[it % 4], nth, self.period_s, offsets, weights, counts, policy, True)
+            for e in range(EVAL_SWEEPS):
+                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, offsets, weights, counts,
+                      policy, False)
+            if delta < CONVERGED_S:
+                return it + 1
+        return MAX_IMPROVEMENTS
+
+    # ---- what steering asks --------------------------------------------------------------
+    def __call__(self, poses) -> np.ndarray:
+        """The value (s) at poses (N, 3) x_cm, y_cm, theta_rad: trilinear in the grid; a
+        pose off the grid counts as touching."""
+        poses = np.asarray(poses, float).reshape(-1, 3)
+        fy, fx = self._index(poses[:, 0], poses[:, 1])
+        fy, fx = fy + self.pad, fx + self.pad
+        ft = (poses[:, 2] % (2 * math.pi)) / self.dth
+        rows, cols = self._padded()
+        out = np.zeros(len(poses))
+        for dy, dx, dt in np.ndindex(2, 2, 2):
+            iy, ix, it = np.floor(fy) + dy, np.floor(fx) + dx, np.floor(ft) + dt
+            w = ((1 - abs(fy - iy)) * (1 - abs(fx - ix)) * (1 - abs(ft - it)))
+            inside = (iy >= 0) & (iy < rows) & (ix >= 0) & (ix < cols)
+            v = np.full(len(poses), TOUCH_COST_S)
+            v[inside] = self.values[iy[inside].astype(int), ix[inside].astype(int),
+                                    it[inside].astype(int) % self.headings]
+            out += w * v
+        return out
+
+    def choose(self, start, start_cov, start_state: int | None, planner=None) -> Steer:
+        """The gait to run from ``start`` (x_cm, y_cm, theta_deg; spread ``start_cov`` in cm and
+        rad; curl state ``start_state``): the least period + expected value after its cycle
+        (its first cycle's motion from that state). ``planner``: that cycle by this planner's
+        gaits (the loop's latest estimates) instead of those the value was solved for, which
+        then only prices what follows. ``risk`` is the planner's chance check of that cycle,
+        for the record; the choice has priced touches in already."""
+        planner = planner or self.planner
+        pose0 = np.array([start[0], start[1], math.radians(start[2])])
+        lz = np.linalg.cholesky(np.asarray(start_cov, float) + 1e-12 * np.eye(3))
+        starts = pose0[None, :] + self._z[0] @ lz.T
+        best = None
+        for g in planner.library.gaits:
+            motion, q = g.cycle_from(start_state)
+            lq = np.linalg.cholesky(to_rad_cov(q) + 1e-12 * np.eye(3))
+            ends = se2.compose(starts, np.asarray(motion, float)[None, :] + self._z[1] @ lq.T)
+            t = g.period_s + float(self(ends).mean())
+            if best is None or t < best[0]:
+                best = (t, g)
+        t, g = best
+        risk = float(planner.risk(start, [(g.name, COMMIT_CYCLES)], start_cov, start_state)[2].max())
+        return Steer(g.name, 1, t, risk, risk <= planner.params["epsilon"])

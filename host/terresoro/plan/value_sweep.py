@@ -1,0 +1,49 @@
+"""The inner loop of steering's value iteration (plan/steer_value.py), compiled by numba.
+
+A sweep visits every free cell of the padded (y, x, heading) grid, flattened, in a given order,
+and sets each state's value to the Bellman backup T_g + sum_i w_i V[s + off_i] over its
+transition kernel: the least over the gaits (``improve``, recording the gait in ``policy``), or
+that of the gait in ``policy`` (an evaluation sweep of modified policy iteration). Updates are
+in place (Gauss-Seidel), so a sweep carries values along its order. Plain numpy would need a
+shifted copy of the grid per kernel entry: 0.43 s a sweep against 0.03-0.1 s here, and
+Gauss-Seidel is not expressible in it at all (docs/closed-loop.md, "Steering by value").
+"""
+from __future__ import annotations
+
+import numba
+
+
+@numba.njit(cache=True, nogil=True)
+def sweep(values, cells, headings, period_s, offsets, weights, counts, policy, improve):
+    """One Gauss-Seidel sweep over ``cells`` (flat (y, x) indices, in order); returns the
+    largest change of a value (s)."""
+    delta = 0.0
+    gaits = period_s.shape[0]
+    for j in range(cells.shape[0]):
+        base = cells[j] * headings
+        for jk in range(headings):
+            # headings downwards: the gaits turn the robot both ways, but counter-clockwise
+            # more (every exp2 gait), so the state a backup reads has mostly been updated
+            k = headings - 1 - jk
+            s = base + k
+            if improve:
+                best = 1e300
+                arg = 0
+                for g in range(gaits):
+                    acc = period_s[g]
+                    for i in range(counts[g, k]):
+                        acc += weights[g, k, i] * values[s + offsets[g, k, i]]
+                    if acc < best:
+                        best = acc
+                        arg = g
+                policy[s] = arg
+            else:
+                g = policy[s]
+                best = period_s[g]
+                for i in range(counts[g, k]):
+                    best += weights[g, k, i] * values[s + offsets[g, k, i]]
+            d = abs(best - values[s])
+            if d > delta:
+                delta = d
+            values[s] = best
+    return delta
