@@ -156,7 +156,7 @@ def main() -> int:
     ap.add_argument("--csv", default="loop_uncertainty.csv", help="every run's row, written as it ends")
     ap.add_argument("--table", metavar="CSV", help="print the table of an earlier run's CSV and exit")
     ap.add_argument("--markdown", action="store_true", help="with --table: as markdown")
-    ap.add_argument("--steer-by", choices=("field", "value"), default="field",
+    ap.add_argument("--steer-by", choices=("value", "field"), default="value",
                     help="the uncertainty loop's steering choice (plan-and-send --steer-by)")
     args = ap.parse_args()
     if args.table:

@@ -251,7 +251,7 @@ CASES = [
     ("pas-classic-steer", SIM + ["--loop", "classic", "--steer", "always"], 2,
      ["--steer", "uncertainty loop"], ["run"]),
     ("pas-steer-by-unknown", SIM + ["--steer-by", "luck"], 2, ["--steer-by", "luck"], ["run"]),
-    ("pas-classic-steer-by", SIM + ["--loop", "classic", "--steer-by", "value"], 2,
+    ("pas-classic-steer-by", SIM + ["--loop", "classic", "--steer-by", "field"], 2,
      ["--steer-by", "uncertainty loop"], ["run"]),
     ("send-plan-huge-cycles", ["send", "--port", "/dev/null", "--plan", "{in}/plan-huge-cycles.json"], 2,
      ["steps[0].cycles"], []),

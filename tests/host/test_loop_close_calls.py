@@ -99,9 +99,11 @@ def test_a_close_pass_reaches_the_goal_and_the_simulator_sees_what_the_judge_see
     assert summary["final_error_true_cm"] == pytest.approx(math.hypot(tx - goal[0], ty - goal[1]), abs=0.01)
 
 
-def test_a_body_on_an_obstacle_is_a_collision_and_the_run_fails(tmp_path):
+def test_a_body_on_an_obstacle_is_a_collision_and_is_counted(tmp_path):
     """Start with the hub 7 cm from World 2's first block, facing it: limbs of 11 cm reach into
-    it. The run cannot plan from there; the contact is counted, and plan-and-send fails."""
+    it. The run cannot plan from there; the contact is counted. (Steering by the field could
+    not lead the robot off the block and the run failed on no progress; steering by value
+    takes it off and on to the goal: the contact is counted all the same.)"""
     judge = Judge("world2")
     # find the point 7 cm from the block's left edge, at the height of its middle
     spec = yaml.safe_load((REPO / "worlds" / "world2.yaml").read_text())
@@ -114,4 +116,3 @@ def test_a_body_on_an_obstacle_is_a_collision_and_the_run_fails(tmp_path):
     summary, frames = run(tmp_path, "world2", start, tuple(spec["goal"].values()))
     assert frames[0]["collided"]
     assert summary["collisions"] >= 1
-    assert not summary["reached"]

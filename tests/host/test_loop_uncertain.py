@@ -186,7 +186,7 @@ def test_a_robot_too_noisy_for_plans_steers_cycle_by_cycle_to_the_goal(tmp_path)
     assert summary["reached"], summary["failure"]
     # no collision count here: one run of a robot this noisy touches or not by luck (this
     # seed: none with the banded field, 9 contacts with the risk-weighted one); how often
-    # steering touches is test_plan_steer's, over 20 routes
+    # steering touches is test_plan_steer_value's, over 25 routes
     assert summary["steers"] > 0 and summary["replans"] == 0
     steering = records(out, "steering")
     assert steering and steering[0]["on"] and steering[0]["t"] == 0.0
@@ -195,18 +195,20 @@ def test_a_robot_too_noisy_for_plans_steers_cycle_by_cycle_to_the_goal(tmp_path)
     sent_at = sorted(p["t"] for p in records(out, "plan") if p["reason"] == "steer")
     period = min(g["period_s"] for g in json.loads(lib.read_text())["gaits"])
     assert min(np.diff(sent_at)) < 1.5 * period
+    # by value (the default): solved when steering begins, and again only when a gait moved,
+    # far fewer times than it chooses
+    solves = records(out, "steer_value")
+    assert solves and solves[0]["t"] == 0.0 and solves[0]["improvements"] > 0
+    assert len(solves) < summary["steers"] / 5
 
 
-def test_steering_by_value_solves_for_the_gaits_and_steers_to_the_goal(tmp_path):
-    # The same robot, --steer-by value: the value is solved when steering begins (for the
-    # oracle library, which learning then moves little) and each choice is made from it.
+def test_steering_by_the_field_steers_to_the_goal_without_a_value(tmp_path):
+    # The same robot, --steer-by field (the choice by the risk-weighted cost-to-go and the
+    # turning charge, steering's baseline): it steers to the goal and solves no value.
     lib = tmp_path / "exp2.json"
     lib.write_text(json.dumps(exp2_library().to_json()))
-    summary, out = run(tmp_path, "world1", seed=101, gaits=str(lib), steer_by="value",
+    summary, out = run(tmp_path, "world1", seed=101, gaits=str(lib), steer_by="field",
                        primitives=["data/primitives/terresoro-exp2.csv"])
     assert summary["reached"], summary["failure"]
     assert summary["steers"] > 0 and summary["replans"] == 0
-    solves = records(out, "steer_value")
-    assert solves and solves[0]["t"] == 0.0 and solves[0]["improvements"] > 0
-    # a solve again only when a gait moved: not at every choice
-    assert len(solves) < summary["steers"] / 5
+    assert not records(out, "steer_value")

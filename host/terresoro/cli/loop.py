@@ -218,11 +218,11 @@ def add_commands(sub) -> None:
                    help="--loop uncertainty: choose each gait cycle by cycle from the measured pose"
                         " instead of following plans; auto (the default): where the widest corridor"
                         " to the goal is narrower than a plan's spread allows (docs/closed-loop.md)")
-    p.add_argument("--steer-by", choices=("field", "value"), default="field",
-                   help="--loop uncertainty: how steering chooses; field (the default): by a"
-                        " cost-to-go that prices clearance and the time to turn; value: by the"
+    p.add_argument("--steer-by", choices=("value", "field"), default="value",
+                   help="--loop uncertainty: how steering chooses; value (the default): by the"
                         " expected time to the goal over position and heading, touches priced in"
-                        " (value iteration, seconds of CPU a solve; docs/closed-loop.md)")
+                        " (value iteration, seconds of CPU a solve); field: by a cost-to-go that"
+                        " prices clearance, and the time to turn (docs/closed-loop.md)")
     p.add_argument("--replan-threshold-cm", type=argtypes.float_range(0.0, allow_inf=True), default=None,
                    help="replan at a gait switch when the position error exceeds this (inf: never;"
                         " default 3 classic, inf uncertainty)")

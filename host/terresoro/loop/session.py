@@ -149,7 +149,7 @@ class Options:
     learn: bool = True                  # uncertainty: learn the gaits while walking
     learn_out: str | None = None        # uncertainty: write the learned library here
     steering: str = "auto"              # uncertainty: steer cycle by cycle: auto, always, never
-    steer_by: str = "field"             # uncertainty: steering's choice: field or value
+    steer_by: str = "value"             # uncertainty: steering's choice: value or field
     primitives_model: object = None     # sim: a primitives.EdgeModel as the truth (tests)
     realtime: bool = False              # sim: the firmware's free-running clock instead of lockstep
     frame_latency_ms: float = FRAME_LATENCY_MS   # sim lockstep: frame exposure -> loop acts
@@ -416,7 +416,7 @@ def _check_loop_options(opts: Options) -> None:
         raise SessionError("--steer is the uncertainty loop's: the classic loop always follows plans")
     if opts.steer_by not in STEER_BY:
         raise SessionError(f"--steer-by must be one of {', '.join(STEER_BY)}, not {opts.steer_by!r}")
-    if opts.loop == "classic" and opts.steer_by != "field":
+    if opts.loop == "classic" and opts.steer_by != "value":
         raise SessionError("--steer-by is the uncertainty loop's: the classic loop does not steer")
 
 

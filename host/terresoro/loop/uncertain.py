@@ -66,7 +66,7 @@ RISK_FACTOR = 10.0
 # plan_choice.choose; the fixed ones (threshold, every_n_cycles: the paper's settings) replace.
 EVIDENCE = ("mahalanobis", "collision_risk")
 STEERING = ("auto", "always", "never")      # when the loop steers cycle by cycle (plan/steer.py)
-STEER_BY = ("field", "value")               # how it chooses: steer.choose, or plan/steer_value.py
+STEER_BY = ("value", "field")               # how it chooses: plan/steer_value.py, or steer.choose
 
 
 class UncertaintyLoop(ClosedLoop):
@@ -81,7 +81,7 @@ class UncertaintyLoop(ClosedLoop):
     LEARNED_D2 = CHI2_3_99
 
     def __init__(self, rig, world, library, robot, *, planner: Planner, learn: bool = True,
-                 mahalanobis_d2: float | None = None, steering: str = "auto", steer_by: str = "field",
+                 mahalanobis_d2: float | None = None, steering: str = "auto", steer_by: str = "value",
                  **kw):
         super().__init__(rig, world, library, robot, planner=planner, **kw)
         self.cfg = replace(self.cfg, guard_cm=-math.inf)     # the chance check subsumes the guard
@@ -194,7 +194,7 @@ class UncertaintyLoop(ClosedLoop):
         self._set_steering(want, t_s, pose)
         return want
 
-    # With --steer-by value, steering's value is solved again for the learned gaits when a gait's
+    # Steering's value (--steer-by value, the default) is solved again for the learned gaits when a gait's
     # mean has moved by more than VALUE_SHIFT_SIGMA of its cycle's spread, or its spread by more
     # than VALUE_SPREAD_RATIO, since the gaits it was solved for; and no sooner than
     # VALUE_MIN_CHOICES after the last solve: a solve from the last value costs 5-25 s of CPU

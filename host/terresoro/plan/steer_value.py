@@ -8,7 +8,7 @@ and a robot beside a wall facing the wrong way turns for dozens of cycles while 
 it in. Even with a perfect model and measurement, choosing by the guess touched on 8 of 100
 World 1 routes (bench/steer_routes.py --as-the-loop).
 
-Here the question is answered exactly for the grid: the robot is a Markov decision process on
+Here the question is answered on a grid: the robot is a Markov decision process on
 cells of VALUE_CELL_CM and HEADING_BINS headings; each cycle of gait g costs its period and
 moves the robot by a draw from the gait's Gaussian (the transition kernel, from KERNEL_SAMPLES
 draws splatted trilinearly onto the grid); a state where the body touches is absorbing at
@@ -40,7 +40,7 @@ KERNEL_MIN_WEIGHT = 1e-4     # kernel entries lighter than this are dropped (and
 KERNEL_SEED = 0              # the draws are fixed: one library gives one value
 EVAL_SWEEPS = 12             # policy-evaluation sweeps after each improvement sweep
 CONVERGED_S = 0.05           # [s] solved when an improvement sweep changes no value by more
-MAX_IMPROVEMENTS = 400       # a bound on the solve (World 1 from TimeToGo: 25)
+MAX_IMPROVEMENTS = 400       # a bound on the solve (World 1 from TimeToGo: 27)
 QUADRATURE = 128             # draws of the start's spread and the cycle for a choice's expectation
 QUADRATURE_SEED = 12345
 
