@@ -212,3 +212,23 @@ def test_steering_by_the_field_steers_to_the_goal_without_a_value(tmp_path):
     assert summary["reached"], summary["failure"]
     assert summary["steers"] > 0 and summary["replans"] == 0
     assert not records(out, "steer_value")
+
+
+def test_steerings_value_is_solved_again_only_when_a_gait_moved():
+    # the rule that bounds how often the loop solves its value (uncertain._gaits_moved):
+    # judged against moves made by hand, in units of the gait's own spread
+    from dataclasses import replace
+
+    from terresoro.loop.uncertain import _gaits_moved
+    lib = exp2_library()
+    r = lib["R"]
+    sd_x = float(np.sqrt(r.covariance[0][0]))
+
+    def with_r(**kw):
+        return replace(lib, gaits=tuple(replace(g, **kw) if g.name == "R" else g for g in lib.gaits))
+    assert not _gaits_moved(lib, lib, 1.0, 1.5)
+    assert not _gaits_moved(lib, with_r(dx_cm=r.dx_cm + 0.5 * sd_x), 1.0, 1.5)
+    assert _gaits_moved(lib, with_r(dx_cm=r.dx_cm + 1.5 * sd_x), 1.0, 1.5)
+    assert not _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 1.2), 1.0, 1.5)
+    assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 2.0), 1.0, 1.5)
+    assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) / 2.0), 1.0, 1.5)

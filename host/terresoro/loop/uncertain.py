@@ -194,13 +194,13 @@ class UncertaintyLoop(ClosedLoop):
         self._set_steering(want, t_s, pose)
         return want
 
-    # Steering's value (--steer-by value, the default) is solved again for the learned gaits when a gait's
-    # mean has moved by more than VALUE_SHIFT_SIGMA of its cycle's spread, or its spread by more
-    # than VALUE_SPREAD_RATIO, since the gaits it was solved for; and no sooner than
-    # VALUE_MIN_CHOICES after the last solve: a solve from the last value costs 5-25 s of CPU
-    # (World 1, the exp2 robot), and in a first run the gaits move that much every few cycles
-    # for a minute (at 0.5 sigma, 1.25x and 5 choices a run solved at every fifth choice). The
-    # cycle chosen is priced by the latest gaits in any case (SteeringValue.choose).
+    # Steering's value (--steer-by value, the default) is solved again for the learned gaits
+    # when a gait's mean has moved by more than VALUE_SHIFT_SIGMA of its cycle's spread, or its
+    # spread by more than VALUE_SPREAD_RATIO, since the gaits it was solved for; and no sooner
+    # than VALUE_MIN_CHOICES after the last solve: a solve from the last value costs 4-15 s of
+    # CPU (World 1, the exp2 robot), and in a first run the gaits move that much every few
+    # cycles for a minute (at 0.5 sigma, 1.25x and 5 choices a run solved at every fifth
+    # choice). The cycle chosen is priced by the latest gaits in any case (SteeringValue.choose).
     VALUE_SHIFT_SIGMA = 1.0
     VALUE_SPREAD_RATIO = 1.5
     VALUE_MIN_CHOICES = 20
@@ -709,9 +709,9 @@ def _gaits_moved(old, new, shift_sigma: float, spread_ratio: float) -> bool:
     for a, b in zip(old.gaits, new.gaits):
         qa, qb = to_rad_cov(a.covariance), to_rad_cov(b.covariance)
         d = np.asarray(b.motion, float) - np.asarray(a.motion, float)
-        if float(d @ np.linalg.solve(qb, d)) > shift_sigma ** 2:
+        if float(d @ np.linalg.pinv(qb) @ d) > shift_sigma ** 2:    # pinv: a gait without spread
             return True
-        ratio = float(np.trace(qb) / np.trace(qa))
-        if not 1.0 / spread_ratio <= ratio <= spread_ratio:
+        wa, wb = float(np.trace(qa)), float(np.trace(qb))
+        if not wa / spread_ratio <= wb <= wa * spread_ratio:
             return True
     return False
