@@ -257,3 +257,27 @@ def test_a_gait_run_often_keeps_its_own_spread_whatever_the_others_show():
     assert np.all(ratio_r < 1.6)
     ratio_t1 = np.diag(steering["T1"].covariance) / np.diag(t1.covariance)
     assert np.all(ratio_t1 > 5.0)
+
+
+def test_a_robot_noisier_than_its_library_is_learned_not_held_as_glitches():
+    # A robot 14 times noisier (in variance) than the library in every gait, T1 run first and
+    # then R and T2 taking turns, as steering runs them: once T1 has shown the noise, R's and
+    # T2's cycles are ordinary cycles, none a glitch, and each is learned. Against the
+    # library's spread they fell past the gate and were dropped with the next gait's cycle
+    # (mismatch_exp2 seed 109: 9 of R's 19). Judge: the draws' own truth, no glitch among
+    # them. (T1's first few cycles, while the scale is still near 1, may be held: 0-4 of 30
+    # over generator seeds 0-39; R and T2 lost none on any of them.)
+    rng = np.random.default_rng(4)
+    est = GaitEstimator(SIM)
+
+    def draw(name):
+        g = SIM[name]
+        return rng.multivariate_normal([g.dx_cm, g.dy_cm, g.dtheta_deg], 14.0 * np.asarray(g.covariance))
+
+    for _ in range(30):
+        est.update("T1", draw("T1"))
+    for _ in range(20):
+        for name in ("R", "T2"):
+            est.update(name, draw(name))
+    assert [est.snapshot(n)["rejected"] for n in ("R", "T2")] == [0, 0]
+    assert est.snapshot("R")["cycles"] == 20

@@ -29,8 +29,9 @@ from terresoro.gaitlib import EntryMotion, GaitLibrary
 from .spread import compose_cov, to_rad, to_rad_cov
 
 D = 3
-# A twist this far off the current estimate (squared Mahalanobis distance, 5 sigma) is held
-# before it is learned: it may be a localizer glitch (GaitEstimator.update).
+# A twist this far off the current estimate (squared Mahalanobis distance, 5 sigma, under
+# GaitEstimator._gate_cov) is held before it is learned: it may be a localizer glitch
+# (GaitEstimator.update).
 GATE_D2 = 25.0
 # Held twists in a row are judged together at most this many at a time; that many held twists
 # of one gait in a row that agree with each other better than with the estimate re-seed it.
@@ -139,7 +140,7 @@ class GaitEstimator:
         if not follows:
             self._resolve(None)
         e = x - self.post[gait].mu
-        if float(e @ np.linalg.solve(self.post[gait].predictive_cov(), e)) > GATE_D2:
+        if float(e @ np.linalg.solve(self._gate_cov(self.post[gait]), e)) > GATE_D2:
             self.held.append((gait, x))
             return len(self.held) == RUN_CYCLES and self._resolve(None) == "learned"
         if self.held and self._resolve((gait, x)) == "dropped with it":
@@ -166,6 +167,16 @@ class GaitEstimator:
             self._learn(self.post[g], x)
         return "learned"
 
+    def _gate_cov(self, p: _NIW) -> np.ndarray:
+        """The spread a measured twist is judged by at the gate: the estimate's predictive
+        covariance, times the pooled noise scale where the robot has shown itself noisier than
+        its library (``noise_scale`` above 1). Why: a gait run a few times is still believed
+        its library's spread, and on a robot that is noisier in every gait its ordinary cycles
+        fell past the gate and were dropped as glitches with the next gait's cycle: on the exp2
+        truth (noise scale 22) 9 of R's 19 cycles, and R stayed the sim library's estimate
+        (mismatch_exp2 seed 109, first run, which ended "no progress")."""
+        return p.predictive_cov() * max(1.0, self.noise_scale())
+
     def _likely(self, run) -> bool:
         """Whether the composition of consecutive twists [(gait, twist)] is within the gate of
         the composition of those gaits' estimates (SE(2), first-order spread)."""
@@ -173,7 +184,7 @@ class GaitEstimator:
         for g, x in run:
             pose = se2.compose(pose, to_rad(x))
             p = self.post[g]
-            mean, cov = compose_cov(mean, cov, to_rad(p.mu), to_rad_cov(p.predictive_cov()))
+            mean, cov = compose_cov(mean, cov, to_rad(p.mu), to_rad_cov(self._gate_cov(p)))
         e = pose - mean
         e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
         return float(e @ np.linalg.solve(cov, e)) <= GATE_D2
