@@ -48,11 +48,14 @@ def test_a_transition_kernel_has_the_moments_of_its_gait_turned_to_the_heading(k
         mean = scale @ rot @ np.asarray(g.motion, float)
         cov = scale @ rot @ to_rad_cov(g.covariance) @ rot.T @ scale
         got = w @ off
-        # the draws' sampling error (4000 of them) and the trilinear splat's added variance
-        # (at most 1/4 cell^2 per axis) bound the difference
+        # the draws' sampling error (4000 of them) bounds the difference; the splat's own
+        # variance (about 1/6 cell^2 an axis: 17-190 % of these gaits') is compensated, and
+        # an axis narrower than the splat's worst (1/4 cell^2) keeps at most that
         assert np.allclose(got, mean, atol=4 * np.sqrt(np.diag(cov) / 4000) + 0.01)
-        got_cov = (off - got).T @ ((off - got) * w[:, None])
-        assert np.allclose(np.diag(got_cov), np.diag(cov), rtol=0.1, atol=0.26)
+        got_var, want = np.diag((off - got).T @ ((off - got) * w[:, None])), np.diag(cov)
+        wide = want > 0.25
+        assert np.allclose(got_var[wide], want[wide], rtol=0.1)
+        assert np.all(got_var[~wide] <= 0.25 * 1.1)
 
 
 def test_a_warm_solve_of_the_same_gaits_gives_the_cold_solves_value(world1_exp2):

@@ -38,6 +38,7 @@ TOUCH_COST_S = 2000.0
 KERNEL_SAMPLES = 4000        # draws per gait and heading that make its transition kernel
 KERNEL_MIN_WEIGHT = 1e-4     # kernel entries lighter than this are dropped (and the rest renormalised)
 KERNEL_SEED = 0              # the draws are fixed: one library gives one value
+SHRINK_BISECTIONS = 20       # the splat's compensation to 1e-6 of the spread (_consistent)
 EVAL_SWEEPS = 12             # policy-evaluation sweeps after each improvement sweep
 CONVERGED_S = 0.05           # [s] solved when an improvement sweep changes no value by more
 MAX_IMPROVEMENTS = 400       # a bound on the solve (World 1 from TimeToGo: 27)
@@ -48,7 +49,8 @@ QUADRATURE_SEED = 12345
 def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = HEADING_BINS):
     """Per gait and heading bin k, the cycle's transition on the grid as (offsets (n, 3) in
     cells x, y and heading bins; weights (n,) summing to 1): KERNEL_SAMPLES draws of the gait's
-    Gaussian (cm, rad) from heading k, each spread over the 8 grid points round it."""
+    Gaussian (cm, rad) from heading k, each spread over the 8 grid points round it, the draws
+    first drawn in towards their mean by the variance that spreading adds (``_consistent``)."""
     rng = np.random.default_rng(KERNEL_SEED)
     dth = 2 * math.pi / headings
     out = []
@@ -58,9 +60,9 @@ def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = 
         per = []
         for k in range(headings):
             c, s = math.cos(k * dth), math.sin(k * dth)
-            pos = np.column_stack([(c * draws[:, 0] - s * draws[:, 1]) / cell_cm,
-                                   (s * draws[:, 0] + c * draws[:, 1]) / cell_cm,
-                                   draws[:, 2] / dth])
+            pos = _consistent(np.column_stack([(c * draws[:, 0] - s * draws[:, 1]) / cell_cm,
+                                               (s * draws[:, 0] + c * draws[:, 1]) / cell_cm,
+                                               draws[:, 2] / dth]))
             low = np.floor(pos)
             frac = pos - low
             keys, wts = [], []
@@ -79,6 +81,36 @@ def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = 
             per.append((uniq, w / w.sum()))
         out.append(per)
     return out
+
+
+def _consistent(pos: np.ndarray) -> np.ndarray:
+    """Draws (n, 3) in grid units, each axis's spread about the mean shrunk by the factor s that
+    gives the kernel the draws' own variance after the trilinear splat. Splatting a point
+    whose fractional part along an axis is f onto the two grid points either side keeps its
+    mean and adds f (1 - f), so the kernel's variance is s^2 var + mean(f (1 - f)) exactly
+    (total variance; the splat is separable by axis); s is found by bisection. The chain's
+    step is then locally consistent with the gait (Kushner and Dupuis, Numerical Methods for
+    Stochastic Control Problems in Continuous Time, ch. 4). Why: unshrunk, the kernels of the
+    exp2 robot's gaits had 1.2-5 times their gaits' variance (about 1/6 cell^2 added per
+    axis), so the value believed the robot noisier than it is, the more so the better its
+    gaits were learned (mismatch_exp2 seeds 101 and 112 hovered before the passage over World
+    1's wall in their second runs). Where even s = 0 leaves more than the draws' variance (a
+    gait narrower than about sd 0.55 cm or 4 deg a cycle along that axis) s is 0: the kernel
+    keeps the splat's spread of the mean."""
+    mean, var = pos.mean(axis=0), pos.var(axis=0)
+    dev = pos - mean
+
+    def kernel_var(shrink):
+        p = mean + dev * shrink
+        f = p - np.floor(p)
+        return shrink ** 2 * var + (f * (1.0 - f)).mean(axis=0)
+
+    lo, hi = np.zeros(3), np.ones(3)
+    for _ in range(SHRINK_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        over = kernel_var(mid) > var
+        hi, lo = np.where(over, mid, hi), np.where(over, lo, mid)
+    return mean + dev * lo
 
 
 class SteeringValue:
