@@ -281,3 +281,23 @@ def test_a_robot_noisier_than_its_library_is_learned_not_held_as_glitches():
             est.update(name, draw(name))
     assert [est.snapshot(n)["rejected"] for n in ("R", "T2")] == [0, 0]
     assert est.snapshot("R")["cycles"] == 20
+
+
+def test_a_gait_learned_a_few_times_is_believed_as_noisy_as_the_robot_shows_in_steering():
+    # A robot 14 times noisier (in variance) than the library in every gait; T1 run 60 times,
+    # then R 5 times: R's estimate is still half its prior, and the steering's library takes
+    # that half at the library's spread times the pooled noise scale, not at the library's.
+    # Judge: R's true covariance (14 times the library's), over 30 walks: the median ratio of
+    # the steering's trace to the truth's is near 1 (0.88 here; at the library's prior 0.50).
+    ratios = []
+    for walk in range(30):
+        rng = np.random.default_rng(walk)
+        est = GaitEstimator(SIM)
+        for name, cycles in (("T1", 60), ("R", 5)):
+            g = SIM[name]
+            for x in rng.multivariate_normal([g.dx_cm, g.dy_cm, g.dtheta_deg],
+                                             14.0 * np.asarray(g.covariance), size=cycles):
+                est.update(name, x)
+        steering = est.library(evidence_d2=11.34, learned_spread=True)["R"]
+        ratios.append(np.trace(steering.covariance) / np.trace(14.0 * np.asarray(SIM["R"].covariance)))
+    assert 0.75 < float(np.median(ratios)) < 1.3

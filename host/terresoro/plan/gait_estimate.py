@@ -51,9 +51,16 @@ class _NIW:
     rejected: int = 0   # cycles dropped as a localizer glitch
     cov0: np.ndarray | None = None    # the prior's (library's) covariance: noise_scale's unit
     reseeded: int = 0
+    prior_w: float = 0.0    # the prior's remaining weight in psi, in cycles (cov0 * prior_w)
 
-    def predictive_cov(self) -> np.ndarray:
-        return self.psi * (self.kappa + 1.0) / (self.kappa * (self.nu - D + 1.0))
+    def predictive_cov(self, prior_scale: float = 1.0) -> np.ndarray:
+        """The posterior predictive covariance; ``prior_scale``: as if the prior's covariance
+        had been the library's times that (the prior's share of psi scaled, the rest as
+        learned)."""
+        psi = self.psi
+        if prior_scale != 1.0 and self.cov0 is not None:
+            psi = psi + (prior_scale - 1.0) * self.prior_w * self.cov0
+        return psi * (self.kappa + 1.0) / (self.kappa * (self.nu - D + 1.0))
 
     def mean_cov(self) -> np.ndarray:
         """The posterior spread of the mean itself (the scale of its Student-t marginal)."""
@@ -109,7 +116,8 @@ class GaitEstimator:
             cov = cov + unknown
         nu = self._prior_cycles + D + 1.0
         cov = np.asarray(cov, float)
-        return _NIW(np.array(mean, float), self._prior_cycles, nu, cov * (nu - D - 1.0), cov0=cov)
+        return _NIW(np.array(mean, float), self._prior_cycles, nu, cov * (nu - D - 1.0), cov0=cov,
+                    prior_w=nu - D - 1.0)
 
     def update_entry(self, gait: str, from_state: int, twist) -> None:
         """Learn from one measured first cycle of ``gait`` entered from ``from_state`` (a switch:
@@ -205,6 +213,7 @@ class GaitEstimator:
         p.kappa *= lam
         p.nu = D + 1.0 + lam * (p.nu - D - 1.0)
         p.psi = p.psi * lam
+        p.prior_w *= lam
         k1 = p.kappa + 1.0
         p.psi = p.psi + (p.kappa / k1) * np.outer(e, e)
         p.mu = (p.kappa * p.mu + x) / k1
@@ -224,6 +233,8 @@ class GaitEstimator:
             return False
         k = float(len(xs))
         new_cov = cov + np.cov(xs.T, ddof=1)
+        # the prior's share of the predictive (cov) carried into the new psi (approximately)
+        p.prior_w *= k * (p.kappa + 1.0) / (p.kappa * (p.nu - D + 1.0))
         p.mu, p.kappa, p.nu = m, k, k + D + 1.0
         p.psi = new_cov * (p.nu - D - 1.0)
         p.n += len(xs)
@@ -312,16 +323,24 @@ class GaitEstimator:
         (always, when that is None); with ``learned_spread``, (None, the spread shown about the
         base's mean) when wider than the base's, and for a motion with no cycle learned yet
         (None, the base's spread times ``scale``, the pooled noise scale) when that is above
-        1; None: the base as it is."""
+        1; None: the base as it is. With ``learned_spread`` the spreads learned are the
+        predictive's with the prior's share taken at the library's spread times ``scale``
+        (above 1): an estimate of a few cycles is mostly its prior, and the library's spread
+        is the robot's only as the pooled scale says. Why: with the value's kernels made
+        faithful to the gaits (steer_value._consistent), first runs of mismatch_exp2 touched
+        on 7 of the first 15 seeds; seed 100's touched the left border at 218 s on an R
+        cycle entered from T3, R learned from 6 cycles and believed sd 0.71 and 0.55 cm
+        against the truth's 1.03 and 1.04."""
         if p.n == 0:
             if learned_spread and scale > 1.0 and base_cov is not None:
                 return None, np.round(np.asarray(base_cov) * scale, 6)
             return None
         e = np.asarray(base_mean, dtype=float) - p.mu
+        prior_scale = max(1.0, scale) if learned_spread else 1.0
         if evidence_d2 is None or _mean_d2(p, base_mean) > evidence_d2:
-            return p.mu, np.round(p.predictive_cov(), 6)
+            return p.mu, np.round(p.predictive_cov(prior_scale), 6)
         if learned_spread:
-            shown = p.predictive_cov() + np.outer(e, e)
+            shown = p.predictive_cov(prior_scale) + np.outer(e, e)
             if _wider(shown, base_cov):
                 return None, np.round(shown, 6)
         return None

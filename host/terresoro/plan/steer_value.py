@@ -11,7 +11,8 @@ World 1 routes (bench/steer_routes.py --as-the-loop).
 Here the question is answered on a grid: the robot is a Markov decision process on
 cells of VALUE_CELL_CM and HEADING_BINS headings; each cycle of gait g costs its period and
 moves the robot by a draw from the gait's Gaussian (the transition kernel, from KERNEL_SAMPLES
-draws splatted trilinearly onto the grid); a state where the body touches is absorbing at
+draws splatted trilinearly onto the grid, drawn in first so that the splat adds no variance
+of its own); a state where the body touches is absorbing at
 TOUCH_COST_S, the goal circle at 0. The value V = min_g (T_g + E V(next)) is found by modified
 policy iteration with Gauss-Seidel sweeps (plan/value_sweep.py), warm-started from TimeToGo or
 from the value of a previous library. Steering then chooses, from the predicted pose and its
