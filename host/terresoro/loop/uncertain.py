@@ -230,7 +230,7 @@ class UncertaintyLoop(ClosedLoop):
         """Send the steering choice from ``start`` (spread ``cov``, curl state ``start_state``):
         ``choice``, or the one made here."""
         planner = self._steer_planner()
-        ch = choice or self._choose_steer(planner, start, cov, start_state, t_s)
+        ch = choice if choice is not None else self._choose_steer(planner, start, cov, start_state, t_s)
         plan = planner.plan_of_steps(start, [(ch.gait, self.STEER_SEND_CYCLES)], cov, start_state)
         self.steers += 1
         self._send(t_s, reason, start, cov, mode=mode, predicted_from=predicted_from, planner=planner,
