@@ -8,6 +8,7 @@ robot through World 1 drawn from the gaits' Gaussians and chained by exact SE(2)
 (spread_judges.steered_route), not the grid the value was solved on.
 """
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +68,24 @@ def test_a_warm_solve_of_the_same_gaits_gives_the_cold_solves_value(world1_exp2)
     a = cold.values[p:p + cold.ny, p:p + cold.nx][free]
     b = warm.values[p:p + warm.ny, p:p + warm.nx][free]
     assert np.abs(a - b).max() < 1.0          # s, against values of 0-2000
+
+
+def test_a_warm_start_is_taken_from_a_value_solved_with_a_wider_pad(world1_exp2):
+    # exp2's kernels reach 4 cells (pad 4); at half their spread 3. Taking the previous value
+    # by its padded shape dropped the warm start without a word: 22 improvements, the cold
+    # solve's count, where the warm start takes 20.
+    planner, exp2, wide = world1_exp2
+    narrow = replace(exp2, gaits=tuple(replace(g, covariance=np.asarray(g.covariance) * 0.5)
+                                       for g in exp2.gaits))
+    narrow_planner = Planner(planner.world, narrow, collision_check="chance")
+    cold = SteeringValue(narrow_planner)
+    warm = SteeringValue(narrow_planner, warm=wide)
+    assert (wide.pad, warm.pad) == (4, 3)
+    assert warm.improvements < cold.improvements
+    free = ~cold.touch
+    a = cold.values[cold.pad:cold.pad + cold.ny, cold.pad:cold.pad + cold.nx][free]
+    b = warm.values[warm.pad:warm.pad + warm.ny, warm.pad:warm.pad + warm.nx][free]
+    assert np.abs(a - b).max() < 1.0
 
 
 def test_the_value_falls_towards_the_goal_and_is_the_touch_cost_in_a_wall(world1_exp2):

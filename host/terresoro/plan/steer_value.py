@@ -164,8 +164,12 @@ class SteeringValue:
         rows, cols = self._padded()
         p = self.pad
         v = np.full((rows, cols, self.headings), TOUCH_COST_S)
-        if warm is not None and warm.values.shape == v.shape and warm.origin == self.origin:
-            inner = warm.values[p:p + self.ny, p:p + self.nx].copy()
+        # The pad is the widest kernel's reach, so a wider library pads more: the previous
+        # value is taken by its inner grid, whatever pad it was solved with.
+        if warm is not None and (warm.ny, warm.nx, warm.headings, warm.origin) == (
+                self.ny, self.nx, self.headings, self.origin):
+            wp = warm.pad
+            inner = warm.values[wp:wp + self.ny, wp:wp + self.nx].copy()
         else:
             th = np.arange(self.headings) * self.dth
             poses = np.column_stack([np.repeat(xs.ravel(), self.headings),
