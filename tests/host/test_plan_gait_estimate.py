@@ -222,6 +222,20 @@ def test_switch_cycles_are_learned_for_steering():
     assert planning is r                                  # the plans' library: the base's R
 
 
+def test_switch_cycles_learned_are_written_for_the_next_run(tmp_path):
+    rng = np.random.default_rng(4)
+    base, _ = SIM["R"].cycle_from(0)
+    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
+    est = GaitEstimator(SIM)
+    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
+        est.update_entry("R", 0, x)
+    est.library(learned_entries=True).save(tmp_path / "learned.json")
+    entry = load_library(tmp_path / "learned.json")["R"].entries[0]
+    assert (entry.dx_cm, entry.dy_cm) == pytest.approx(tuple(truth[:2]), abs=0.35)
+    assert entry.dtheta_deg == pytest.approx(truth[2], abs=2.0) and entry.cycles == 30
+    assert est.library()["R"] == SIM["R"] and est.library()["R"].entries == SIM["R"].entries
+
+
 def test_a_gait_not_run_yet_takes_the_noise_the_robot_shows_in_the_others():
     # A robot three times noisier (in sd) than the library in every gait, run in R only: the
     # pooled noise scale comes to about 9, and the steering's library gives T1, never run,
