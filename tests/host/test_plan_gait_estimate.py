@@ -229,7 +229,7 @@ def test_switch_cycles_learned_are_written_for_the_next_run(tmp_path):
     est = GaitEstimator(SIM)
     for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
         est.update_entry("R", 0, x)
-    est.library(learned_entries=True).save(tmp_path / "learned.json")
+    est.library(learned_spread=True).save(tmp_path / "learned.json")     # as --learn-out
     entry = load_library(tmp_path / "learned.json")["R"].entries[0]
     assert (entry.dx_cm, entry.dy_cm) == pytest.approx(tuple(truth[:2]), abs=0.35)
     assert entry.dtheta_deg == pytest.approx(truth[2], abs=2.0) and entry.cycles == 30

@@ -266,8 +266,7 @@ class GaitEstimator:
         g = self.base[gait]
         return _mean_d2(self.post[gait], (g.dx_cm, g.dy_cm, g.dtheta_deg))
 
-    def library(self, evidence_d2: float | None = None, learned_spread: bool = False,
-                learned_entries: bool = False) -> GaitLibrary:
+    def library(self, evidence_d2: float | None = None, learned_spread: bool = False) -> GaitLibrary:
         """The library with the estimated motions and covariances (same gaits, states, hash).
 
         ``evidence_d2``: only gaits whose base mean the estimate rules out (``differs`` above
@@ -281,10 +280,12 @@ class GaitEstimator:
         replace the library's entry motions by the same rule. Why: steering switches gaits
         often, and the exp2 truth's R entered from state 0 moved 3 cm off the sim library's
         entry motion, cycle after cycle, into the border (world1 seed 104, second run).
-        ``learned_entries`` (``--learn-out``): the switch cycles learned replace the entry
-        motions by the rule of the gaits' own cycles (``evidence_d2``), so the next run starts
-        from them: steering runs most of its cycles as switch cycles, and its value prices them
-        (plan/steer_value.py)."""
+        ``learned_spread`` without ``evidence_d2`` is what ``--learn-out`` writes for the next
+        run: every motion's estimate, switch cycles included (steering runs most of its cycles
+        as switch cycles, and its value prices them: plan/steer_value.py), each spread with its
+        prior's share at the pooled noise scale, so a motion seen a few times is not written as
+        narrow as the library it was learned from (mismatch_exp2 seed 100: T1 entered from R's
+        last state, 2 cycles, would be written at sd 0.31 cm against the truth's 1.57)."""
         gaits = []
         scale = max(1.0, self.noise_scale()) if learned_spread else 1.0
         for g in self.base.gaits:
@@ -295,8 +296,7 @@ class GaitEstimator:
                 g = replace(g, covariance=cov) if mean is None else replace(
                     g, dx_cm=round(float(mean[0]), 4), dy_cm=round(float(mean[1]), 4),
                     dtheta_deg=round(float(mean[2]), 3), covariance=cov)
-            entries = (self._entries(g, evidence_d2, learned_spread, scale)
-                       if learned_spread or learned_entries else {})
+            entries = self._entries(g, evidence_d2, scale) if learned_spread else {}
             if entries:
                 g = replace(g, entries={**g.entries, **entries})
             gaits.append(g)     # the base's own object where nothing was taken
@@ -305,7 +305,7 @@ class GaitEstimator:
                 f" cycles per gait {learned}.") if learned else ""
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
 
-    def _entries(self, g, evidence_d2, learned_spread: bool, scale: float = 1.0) -> dict:
+    def _entries(self, g, evidence_d2, scale: float = 1.0) -> dict:
         """The learned switch cycles of gait ``g`` as EntryMotions (``library``'s rule)."""
         out = {}
         for (name, state), p in self.entry_post.items():
@@ -313,7 +313,7 @@ class GaitEstimator:
                 continue
             motion, cov = g.cycle_from(state)
             base = np.array([motion[0], motion[1], math.degrees(motion[2])])
-            took = self._take(p, base, cov, evidence_d2, learned_spread, scale)
+            took = self._take(p, base, cov, evidence_d2, True, scale)
             if took is None:
                 continue
             mean, cov = took
