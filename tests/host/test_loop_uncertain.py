@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from terresoro import gaitlib
+from terresoro.gaitlib import EntryMotion
 from terresoro.loop import session
 from terresoro.primitives import N_EDGES, EdgeModel
 
@@ -232,3 +233,9 @@ def test_steerings_value_is_solved_again_only_when_a_gait_moved():
     assert not _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 1.2), 1.0, 1.5)
     assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 2.0), 1.0, 1.5)
     assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) / 2.0), 1.0, 1.5)
+    # a switch cycle (R entered from rest), which the value prices as well
+    entry = EntryMotion(0, r.dx_cm, r.dy_cm, r.dtheta_deg, np.asarray(r.covariance))
+    with_entry = with_r(entries={0: entry})
+    assert not _gaits_moved(with_entry, with_r(entries={0: replace(entry, dx_cm=r.dx_cm + 0.5 * sd_x)}), 1.0, 1.5)
+    assert _gaits_moved(with_entry, with_r(entries={0: replace(entry, dx_cm=r.dx_cm + 1.5 * sd_x)}), 1.0, 1.5)
+    assert _gaits_moved(with_entry, with_r(entries={0: replace(entry, covariance=entry.covariance * 2.0)}), 1.0, 1.5)

@@ -57,6 +57,7 @@ def check_frame_size(frame_wh, calibration: Calibration | None, world, calibrati
 
 class HardwareRig:
     kind = "hardware"
+    clock_mode = "realtime"     # the robot walks on while the host computes (SimRig: "lockstep")
 
     def __init__(self, port: str, camera, library, world, calibration: Calibration | None = None,
                  calibration_name: str = "", fps: float = 30.0):

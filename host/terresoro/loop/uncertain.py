@@ -49,6 +49,7 @@ from terresoro.plan.steer_value import SteeringValue
 
 from .closed_loop import ClosedLoop, LoopFailure
 from .plan_choice import Prospect, choose
+from .value_solver import ValueSolver
 
 CHI2_3_999 = 16.27      # chi-square quantile, 3 dof, 0.999: a false alarm every ~1000 cycles
 CHI2_3_99 = 11.34       # chi-square quantile, 3 dof, 0.99
@@ -113,6 +114,9 @@ class UncertaintyLoop(ClosedLoop):
         self._steer_cache: tuple | None = None       # (estimates' key, library, planner or None)
         self._value: SteeringValue | None = None     # steering's value, of the gaits it was solved for
         self._value_age = 0                          # choices made from it
+        # a value is solved at once where the clock stands still while the host computes
+        # (lockstep), in the background where the robot walks on (loop/value_solver.py)
+        self._solver = ValueSolver(background=rig.clock_mode != "lockstep")
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:
@@ -208,23 +212,34 @@ class UncertaintyLoop(ClosedLoop):
     def _choose_steer(self, planner: Planner, start, cov, state, t_s: float):
         """The steering choice from ``start`` (spread ``cov``, curl state ``state``), by the
         field (steer.choose) or by value (``--steer-by``)."""
-        if self.steer_by == "value":
-            return self._steer_value(planner, t_s).choose(start, cov, state, planner)
-        return steer.choose(planner, start, cov, state)
+        value = self._steer_value(planner, t_s) if self.steer_by == "value" else None
+        if value is not None:
+            return value.choose(start, cov, state, planner)
+        return steer.choose(planner, start, cov, state)   # by field, or until the first value
 
-    def _steer_value(self, planner: Planner, t_s: float) -> SteeringValue:
+    def _steer_value(self, planner: Planner, t_s: float) -> SteeringValue | None:
         """Steering's value for ``planner``'s gaits: solved when first needed, then again from
-        the last one when the gaits moved (VALUE_SHIFT_SIGMA, VALUE_SPREAD_RATIO)."""
+        the last one when the gaits moved (VALUE_SHIFT_SIGMA, VALUE_SPREAD_RATIO). None while
+        the first is being solved in the background (``_solver``)."""
+        done = self._solver.ready()
+        if done is not None:
+            self._take_value(done, t_s)
         v = self._value
-        if v is None or (v.library is not planner.library and self._value_age >= self.VALUE_MIN_CHOICES
-                         and _gaits_moved(v.library, planner.library, self.VALUE_SHIFT_SIGMA,
-                                          self.VALUE_SPREAD_RATIO)):
-            self._value = SteeringValue(planner, warm=v)
-            self._value_age = 0
-            self.log.write("steer_value", t_s, improvements=self._value.improvements,
-                           solve_s=round(self._value.solve_s, 3))
-        self._value_age += 1
+        if not self._solver.solving() and (v is None or (
+                v.library is not planner.library and self._value_age >= self.VALUE_MIN_CHOICES
+                and _gaits_moved(v.library, planner.library, self.VALUE_SHIFT_SIGMA,
+                                 self.VALUE_SPREAD_RATIO))):
+            done = self._solver.request(planner, warm=v)
+            if done is not None:
+                self._take_value(done, t_s)
+        if self._value is not None:
+            self._value_age += 1
         return self._value
+
+    def _take_value(self, value: SteeringValue, t_s: float) -> None:
+        self._value, self._value_age = value, 0
+        self.log.write("steer_value", t_s, improvements=value.improvements,
+                       solve_s=round(value.solve_s, 3), background=self._solver.background)
 
     def _send_steer(self, t_s, reason, start, cov, mode, start_state, predicted_from, choice=None) -> None:
         """Send the steering choice from ``start`` (spread ``cov``, curl state ``start_state``):
@@ -703,15 +718,19 @@ class UncertaintyLoop(ClosedLoop):
 
 
 def _gaits_moved(old, new, shift_sigma: float, spread_ratio: float) -> bool:
-    """Whether a gait of ``new`` has its mean more than ``shift_sigma`` of its cycle's spread
+    """Whether a cycle of a gait of ``new``, its own or entered from another state (the value
+    prices both: plan/steer_value.py), has its mean more than ``shift_sigma`` of its spread
     (Mahalanobis, under new's covariance) from ``old``'s, or its spread (the covariance's
     trace in cm and rad) more than ``spread_ratio`` times wider or narrower."""
     for a, b in zip(old.gaits, new.gaits):
-        qa, qb = to_rad_cov(a.covariance), to_rad_cov(b.covariance)
-        d = np.asarray(b.motion, float) - np.asarray(a.motion, float)
-        if float(d @ np.linalg.pinv(qb) @ d) > shift_sigma ** 2:    # pinv: a gait without spread
-            return True
-        wa, wb = float(np.trace(qa)), float(np.trace(qb))
-        if not wa / spread_ratio <= wb <= wa * spread_ratio:
-            return True
+        for state in [None, *sorted(set(a.entries) | set(b.entries))]:
+            (ma, ca), (mb, cb) = a.cycle_from(state), b.cycle_from(state)
+            qa = to_rad_cov(a.covariance if ca is None else ca)
+            qb = to_rad_cov(b.covariance if cb is None else cb)
+            d = np.asarray(mb, float) - np.asarray(ma, float)
+            if float(d @ np.linalg.pinv(qb) @ d) > shift_sigma ** 2:    # pinv: a cycle without spread
+                return True
+            wa, wb = float(np.trace(qa)), float(np.trace(qb))
+            if not wa / spread_ratio <= wb <= wa * spread_ratio:
+                return True
     return False
