@@ -252,6 +252,12 @@ def test_a_gait_not_run_yet_takes_the_noise_the_robot_shows_in_the_others():
     ratio = np.diag(steering.covariance) / np.diag(t1.covariance)
     assert np.all(ratio == pytest.approx(est.noise_scale(), rel=1e-3))
     assert est.library(evidence_d2=11.34)["T1"] is t1
+    # and so does a switch cycle never run yet (T1 entered from R's last state): the value
+    # prices those too
+    _, entry_cov = t1.cycle_from(r.states[-1])
+    _, learned_cov = steering.cycle_from(r.states[-1])
+    ratio = np.diag(learned_cov) / np.diag(entry_cov)
+    assert np.all(ratio == pytest.approx(est.noise_scale(), rel=1e-3))
 
 
 def test_a_gait_run_often_keeps_its_own_spread_whatever_the_others_show():

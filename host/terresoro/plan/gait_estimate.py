@@ -306,13 +306,23 @@ class GaitEstimator:
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
 
     def _entries(self, g, evidence_d2, scale: float = 1.0) -> dict:
-        """The learned switch cycles of gait ``g`` as EntryMotions (``library``'s rule)."""
+        """The switch cycles of gait ``g`` as EntryMotions (``library``'s rule): those learned,
+        and the library's not learned yet at their spread times the noise ``scale`` (as a gait
+        not run yet). Why the second: the value prices every switch cycle (plan/steer_value.py),
+        and a first run of mismatch_exp2 that believed the sim library's switch cycles of T1
+        and T4 after R, never run yet, at a third of the truth's spread touched (seed 101, 9
+        contacts; seed 111, 17)."""
         out = {}
-        for (name, state), p in self.entry_post.items():
-            if name != g.name or not p.n:
-                continue
+        states = set(g.entries) | {st for name, st in self.entry_post if name == g.name}
+        for state in sorted(states):
+            p = self.entry_post.get((g.name, state))
             motion, cov = g.cycle_from(state)
             base = np.array([motion[0], motion[1], math.degrees(motion[2])])
+            if p is None:
+                if state not in g.entries or cov is None or not scale > 1.0:
+                    continue
+                out[state] = replace(g.entries[state], covariance=np.round(np.asarray(cov) * scale, 6))
+                continue
             took = self._take(p, base, cov, evidence_d2, True, scale)
             if took is None:
                 continue
