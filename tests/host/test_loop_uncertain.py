@@ -188,9 +188,14 @@ def test_a_robot_too_noisy_for_plans_steers_cycle_by_cycle_to_the_goal(tmp_path)
     # no collision count here: one run of a robot this noisy touches or not by luck (this
     # seed: none with the banded field, 9 contacts with the risk-weighted one); how often
     # steering touches is test_plan_steer_value's, over 25 routes
-    assert summary["steers"] > 0 and summary["replans"] == 0
+    assert summary["steers"] > 0
     steering = records(out, "steering")
     assert steering and steering[0]["on"] and steering[0]["t"] == 0.0
+    # no replan while steering: a plan is made only where steering ends (near the goal, where
+    # a plan's blind stretch fits)
+    replans = [p for p in records(out, "plan") if p["reason"] not in ("start", "steer")]
+    assert all(p["reason"] == "steering_ended" for p in replans), [p["reason"] for p in replans]
+    assert len(replans) == summary["replans"]
     # choices are made at consecutive cycle ends (a command that has just begun is replaced
     # after its first cycle; waiting for it to begin put two cycles between any two)
     sent_at = sorted(p["t"] for p in records(out, "plan") if p["reason"] == "steer")
