@@ -3,7 +3,7 @@ when the steering knows its gaits exactly and measures its pose every cycle, by 
 (plan/steer_value.py, the loop's) against the field's choice (steer.choose, its baseline).
 
     .venv/bin/python bench/steer_routes.py [--generator-seeds 0 1 2 3 4] [--routes 25] [--as-the-loop]
-                                          [--choosers value field]
+                                          [--choosers value field] [--gaits L.json [--blind-to-switches]]
 
 Each route: from the world's start, a choice from the true pose every cycle; each cycle a draw
 from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes closer
@@ -13,6 +13,11 @@ test_plan_steer_value). What is left is the robot's own spread, not the loop's e
 one, from the pose predicted at the running cycle's end with that cycle's spread added
 (uncertain.py's _steer_ahead), rather than from the pose at the start of the cycle chosen.
 Each chooser meets the same draws (one generator per seed and chooser).
+``--gaits L.json``: the robot's library (default: the exp2 primitives' cycles, without switch
+cycles), e.g. ``terresoro sim-characterize --primitives data/primitives/terresoro-exp2.csv``'s,
+whose switch cycles the draws then follow; ``--blind-to-switches``: the choosers are given that
+library without its switch cycles (the value of the gaits' own cycles only, as before the
+eleventh session).
 """
 import argparse
 import sys
@@ -24,7 +29,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "host"))     # the tests' judge and the exp2 library
 
+from dataclasses import replace  # noqa: E402
+
 from spread_judges import exp2_library, steered_route   # noqa: E402
+from terresoro.gaitlib import GaitLibraryError, load_library  # noqa: E402
 from terresoro.plan import Planner, load_world, steer  # noqa: E402
 from terresoro.plan.steer_value import SteeringValue  # noqa: E402
 
@@ -46,14 +54,25 @@ def main() -> None:
                     help="choose one cycle ahead, from the pose predicted at the running"
                          " cycle's end")
     ap.add_argument("--choosers", nargs="+", choices=("value", "field"), default=["value", "field"])
+    ap.add_argument("--gaits", metavar="L.json", help="the robot's gait library (default: the exp2"
+                    " primitives' cycles, without switch cycles)")
+    ap.add_argument("--blind-to-switches", action="store_true",
+                    help="the choosers get the library without its switch cycles")
     args = ap.parse_args()
     if args.routes < 1:
         ap.error(f"--routes must be at least 1, not {args.routes}")
+    try:
+        exp2 = load_library(args.gaits) if args.gaits else exp2_library()
+    except GaitLibraryError as exc:
+        ap.error(str(exc))
     world = load_world(REPO / "worlds" / "world1.yaml")
-    exp2 = exp2_library()
     planner = Planner(world, exp2, collision_check="chance")
+    told = exp2
+    if args.blind_to_switches:
+        told = replace(exp2, gaits=tuple(replace(g, entries={}) for g in exp2.gaits))
+    told_planner = Planner(world, told, collision_check="chance")
     for name in args.choosers:
-        choose = chooser(name, planner)
+        choose = chooser(name, told_planner)
         total = reached = touched = 0
         for seed in args.generator_seeds:
             rng = np.random.default_rng(seed)

@@ -19,7 +19,7 @@ from terresoro import se2
 from terresoro.gaitlib import EntryMotion, load_library
 from terresoro.plan import Planner, load_world, steer
 from terresoro.plan.spread import to_rad_cov
-from terresoro.plan.steer_value import (HEADING_BINS, VALUE_CELL_CM, SteeringValue,
+from terresoro.plan.steer_value import (HEADING_BINS, TOUCH_COST_S, VALUE_CELL_CM, SteeringValue,
                                         transition_kernels)
 
 from spread_judges import boxed_world, exp2_library, steered_route
@@ -68,7 +68,7 @@ def test_a_warm_solve_of_the_same_gaits_gives_the_cold_solves_value(world1_exp2)
     p = cold.pad
     a = cold.values[:, p:p + cold.ny, p:p + cold.nx][:, free]
     b = warm.values[:, p:p + warm.ny, p:p + warm.nx][:, free]
-    assert np.abs(a - b).max() < 1.0          # s, against values of 0-2000
+    assert np.abs(a - b).max() < 1.0          # s, against values of 0-TOUCH_COST_S
 
 
 def test_a_warm_start_is_taken_from_a_value_solved_with_a_wider_pad(world1_exp2):
@@ -125,9 +125,9 @@ def test_the_value_falls_towards_the_goal_and_is_the_touch_cost_in_a_wall(world1
     w = planner.world
     th = math.radians(90.0)
     start, near = value([(w.start[0], w.start[1], th)])[0], value([(w.goal[0] - 5.0, w.goal[1], th)])[0]
-    assert 0 < near < start < 2000.0
+    assert 0 < near < start < TOUCH_COST_S
     # inside the first wall (x 36-38 cm at y 40 cm)
-    assert value([(37.0, 40.0, th)])[0] == pytest.approx(2000.0)
+    assert value([(37.0, 40.0, th)])[0] == pytest.approx(TOUCH_COST_S)
 
 
 @pytest.mark.parametrize("heading_deg", [90.0, 180.0, 270.0])
