@@ -36,12 +36,15 @@ from .value_sweep import sweep
 
 VALUE_CELL_CM = 1.34         # [cm] two planner cells: a cycle moves the robot 0.2-1.1 cm
 HEADING_BINS = 36            # 10 deg each: a cycle's heading spread is 6-13 deg
-# A touch costs as much time as this: about twenty routes' time on World 1, so a policy pays
-# up to 80 s of walking to lower a route's chance of a touch by one percent. Routes of the exp2
-# robot with its own library (switch cycles included) and a perfect measurement, choosing as
-# the loop does, 100 each: at 2000 s 4 touched, 396 s a route; at 8000 s none, 436 s; at
-# 30000 s 1, 497 s. The issue asks 99 % without a contact of the loop, whose model is learned.
-TOUCH_COST_S = 8000.0
+# A touch costs as much time as this: about four routes' time on World 1, so a policy pays up
+# to 20 s of walking to lower a route's chance of a touch by one percent. Dearer is safer with
+# a perfect model (routes of the exp2 robot with its own library, switch cycles included, and
+# a perfect measurement, choosing as the loop does, 100 each: at 2000 s 4 touched, 396 s a
+# route; at 8000 s none, 436 s; at 30000 s 1, 497 s), but not in the loop, whose model is
+# learned and believed wider than the robot while it is: at 8000 s first runs of
+# mismatch_exp2 took 1.3-1.8 times as long, and a second run hovered before World 1's passage
+# and ended "no progress" (seed 100; docs/closed-loop.md, eleventh session).
+TOUCH_COST_S = 2000.0
 KERNEL_SAMPLES = 4000        # draws per gait and heading that make its transition kernel
 KERNEL_MIN_WEIGHT = 1e-4     # kernel entries lighter than this are dropped (and the rest renormalised)
 KERNEL_SEED = 0              # the draws are fixed: one library gives one value
