@@ -16,8 +16,8 @@ Each chooser meets the same draws (one generator per seed and chooser).
 ``--gaits L.json``: the robot's library (default: the exp2 primitives' cycles, without switch
 cycles), e.g. ``terresoro sim-characterize --primitives data/primitives/terresoro-exp2.csv``'s,
 whose switch cycles the draws then follow; ``--blind-to-switches``: the choosers are given that
-library without its switch cycles (the value of the gaits' own cycles only, as before the
-eleventh session).
+library without its switch cycles (a choice's first cycle after a switch then priced as the
+gait's own; the value prices the cycles after it so in any case).
 """
 import argparse
 import sys

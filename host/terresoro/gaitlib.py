@@ -31,7 +31,6 @@ FORMAT = "terresoro-gait-library/1"
 KINDS = ("rotation", "translation")
 MAX_NAME_LEN = 8       # proto/terresoro.options: Step.gait max_size
 MAX_STATES = 16        # a simple cycle visits each of the 16 states at most once
-REST_STATE = 0         # no limb curled: the robot's state at boot and after Stop
 DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "gaits" / "reference.json"
 
 

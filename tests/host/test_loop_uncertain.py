@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from terresoro import gaitlib
-from terresoro.gaitlib import EntryMotion
 from terresoro.loop import session
 from terresoro.primitives import N_EDGES, EdgeModel
 
@@ -188,14 +187,9 @@ def test_a_robot_too_noisy_for_plans_steers_cycle_by_cycle_to_the_goal(tmp_path)
     # no collision count here: one run of a robot this noisy touches or not by luck (this
     # seed: none with the banded field, 9 contacts with the risk-weighted one); how often
     # steering touches is test_plan_steer_value's, over 25 routes
-    assert summary["steers"] > 0
+    assert summary["steers"] > 0 and summary["replans"] == 0
     steering = records(out, "steering")
     assert steering and steering[0]["on"] and steering[0]["t"] == 0.0
-    # no replan while steering: a plan is made only where steering ends (near the goal, where
-    # a plan's blind stretch fits)
-    replans = [p for p in records(out, "plan") if p["reason"] not in ("start", "steer")]
-    assert all(p["reason"] == "steering_ended" for p in replans), [p["reason"] for p in replans]
-    assert len(replans) == summary["replans"]
     # choices are made at consecutive cycle ends (a command that has just begun is replaced
     # after its first cycle; waiting for it to begin put two cycles between any two)
     sent_at = sorted(p["t"] for p in records(out, "plan") if p["reason"] == "steer")
@@ -238,9 +232,3 @@ def test_steerings_value_is_solved_again_only_when_a_gait_moved():
     assert not _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 1.2), 1.0, 1.5)
     assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 2.0), 1.0, 1.5)
     assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) / 2.0), 1.0, 1.5)
-    # a switch cycle (R entered from rest), which the value prices as well
-    entry = EntryMotion(0, r.dx_cm, r.dy_cm, r.dtheta_deg, np.asarray(r.covariance))
-    with_entry = with_r(entries={0: entry})
-    assert not _gaits_moved(with_entry, with_r(entries={0: replace(entry, dx_cm=r.dx_cm + 0.5 * sd_x)}), 1.0, 1.5)
-    assert _gaits_moved(with_entry, with_r(entries={0: replace(entry, dx_cm=r.dx_cm + 1.5 * sd_x)}), 1.0, 1.5)
-    assert _gaits_moved(with_entry, with_r(entries={0: replace(entry, covariance=entry.covariance * 2.0)}), 1.0, 1.5)

@@ -222,20 +222,6 @@ def test_switch_cycles_are_learned_for_steering():
     assert planning is r                                  # the plans' library: the base's R
 
 
-def test_switch_cycles_learned_are_written_for_the_next_run(tmp_path):
-    rng = np.random.default_rng(4)
-    base, _ = SIM["R"].cycle_from(0)
-    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
-    est = GaitEstimator(SIM)
-    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
-        est.update_entry("R", 0, x)
-    est.library(learned_spread=True).save(tmp_path / "learned.json")     # as --learn-out
-    entry = load_library(tmp_path / "learned.json")["R"].entries[0]
-    assert (entry.dx_cm, entry.dy_cm) == pytest.approx(tuple(truth[:2]), abs=0.35)
-    assert entry.dtheta_deg == pytest.approx(truth[2], abs=2.0) and entry.cycles == 30
-    assert est.library()["R"] == SIM["R"] and est.library()["R"].entries == SIM["R"].entries
-
-
 def test_a_gait_not_run_yet_takes_the_noise_the_robot_shows_in_the_others():
     # A robot three times noisier (in sd) than the library in every gait, run in R only: the
     # pooled noise scale comes to about 9, and the steering's library gives T1, never run,
@@ -252,12 +238,6 @@ def test_a_gait_not_run_yet_takes_the_noise_the_robot_shows_in_the_others():
     ratio = np.diag(steering.covariance) / np.diag(t1.covariance)
     assert np.all(ratio == pytest.approx(est.noise_scale(), rel=1e-3))
     assert est.library(evidence_d2=11.34)["T1"] is t1
-    # and so does a switch cycle never run yet (T1 entered from R's last state): the value
-    # prices those too
-    _, entry_cov = t1.cycle_from(r.states[-1])
-    _, learned_cov = steering.cycle_from(r.states[-1])
-    ratio = np.diag(learned_cov) / np.diag(entry_cov)
-    assert np.all(ratio == pytest.approx(est.noise_scale(), rel=1e-3))
 
 
 def test_a_gait_run_often_keeps_its_own_spread_whatever_the_others_show():

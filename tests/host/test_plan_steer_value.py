@@ -8,18 +8,16 @@ robot through World 1 drawn from the gaits' Gaussians and chained by exact SE(2)
 (spread_judges.steered_route), not the grid the value was solved on.
 """
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from terresoro import se2
-from terresoro.gaitlib import EntryMotion, load_library
+from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world, steer
 from terresoro.plan.spread import to_rad_cov
-from terresoro.plan.steer_value import (HEADING_BINS, TOUCH_COST_S, VALUE_CELL_CM, SteeringValue,
+from terresoro.plan.steer_value import (HEADING_BINS, VALUE_CELL_CM, SteeringValue,
                                         transition_kernels)
 
 from spread_judges import boxed_world, exp2_library, steered_route
@@ -66,58 +64,9 @@ def test_a_warm_solve_of_the_same_gaits_gives_the_cold_solves_value(world1_exp2)
     assert warm.improvements < cold.improvements
     free = ~cold.touch
     p = cold.pad
-    a = cold.values[:, p:p + cold.ny, p:p + cold.nx][:, free]
-    b = warm.values[:, p:p + warm.ny, p:p + warm.nx][:, free]
-    assert np.abs(a - b).max() < 1.0          # s, against values of 0-TOUCH_COST_S
-
-
-def test_a_warm_start_is_taken_from_a_value_solved_with_a_wider_pad(world1_exp2):
-    # exp2's kernels reach 4 cells (pad 4); at half their spread 3. Taking the previous value
-    # by its padded shape dropped the warm start without a word: 22 improvements, the cold
-    # solve's count, where the warm start takes 20.
-    planner, exp2, wide = world1_exp2
-    narrow = replace(exp2, gaits=tuple(replace(g, covariance=np.asarray(g.covariance) * 0.5)
-                                       for g in exp2.gaits))
-    narrow_planner = Planner(planner.world, narrow, collision_check="chance")
-    cold = SteeringValue(narrow_planner)
-    warm = SteeringValue(narrow_planner, warm=wide)
-    assert (wide.pad, warm.pad) == (4, 3)
-    assert warm.improvements < cold.improvements
-    free = ~cold.touch
-    a = cold.values[:, cold.pad:cold.pad + cold.ny, cold.pad:cold.pad + cold.nx][:, free]
-    b = warm.values[:, warm.pad:warm.pad + warm.ny, warm.pad:warm.pad + warm.nx][:, free]
-    assert np.abs(a - b).max() < 1.0
-
-
-def test_the_value_prices_gaits_that_move_only_as_their_first_cycle_after_a_switch(tmp_path):
-    # R moves the robot 2 cm straight ahead only when entered from rest (after a T gait), T1
-    # only when entered from R's last state; in a cycle of its own R turns on the spot and T1
-    # stands still; T2..T4 never move. Only R, T1, R, T1, ... gets anywhere: 4 cm in R's and T1's periods (2.25 + 1.35 s),
-    # so a goal circle 47 cm ahead is 0.9 s/cm x 47 cm away. A value of the gaits' own cycles
-    # alone sees a robot that cannot move.
-    doc = yaml.safe_load((REPO / "worlds" / "open.yaml").read_text())
-    doc.update(image=str(REPO / "worlds" / "open.png"), start={"x_cm": 40.0, "y_cm": 57.0, "theta_deg": 0.0},
-               goal={"x_cm": 90.0, "y_cm": 57.0}, goal_radius_cm=3.0)
-    (tmp_path / "ahead.yaml").write_text(yaml.safe_dump(doc))
-    world = load_world(tmp_path / "ahead.yaml")
-    still = np.diag([0.01, 0.01, 0.1])
-
-    def ahead(state):
-        return {state: EntryMotion(state, 2.0, 0.0, 0.0, still)}
-    gaits = tuple(replace(g, dx_cm=0.0, dy_cm=0.0, dtheta_deg=10.0 if g.name == "R" else 0.0,
-                          covariance=still,
-                          entries=ahead(0) if g.name == "R" else ahead(13) if g.name == "T1" else {})
-                  for g in SIM.gaits)      # (the planner wants a rotation that turns)
-    assert (SIM["R"].states[-1], SIM["T1"].states[-1]) == (13, 0)
-    planner = Planner(world, replace(SIM, gaits=gaits), collision_check="chance")
-    value = SteeringValue(planner)
-    pose = (40.0, 57.0, 0.0)
-    want = (2.25 + 1.35) / 4.0 * 47.0
-    assert value([pose], 0)[0] == pytest.approx(want, abs=4.0)
-    assert value([pose], 13)[0] == pytest.approx(want, abs=4.0)
-    cov = np.diag([0.01, 0.01, 1e-4])
-    assert value.choose((40.0, 57.0, 0.0), cov, 0).gait == "R"
-    assert value.choose((40.0, 57.0, 0.0), cov, 13).gait == "T1"
+    a = cold.values[p:p + cold.ny, p:p + cold.nx][free]
+    b = warm.values[p:p + warm.ny, p:p + warm.nx][free]
+    assert np.abs(a - b).max() < 1.0          # s, against values of 0-2000
 
 
 def test_the_value_falls_towards_the_goal_and_is_the_touch_cost_in_a_wall(world1_exp2):
@@ -125,9 +74,9 @@ def test_the_value_falls_towards_the_goal_and_is_the_touch_cost_in_a_wall(world1
     w = planner.world
     th = math.radians(90.0)
     start, near = value([(w.start[0], w.start[1], th)])[0], value([(w.goal[0] - 5.0, w.goal[1], th)])[0]
-    assert 0 < near < start < TOUCH_COST_S
+    assert 0 < near < start < 2000.0
     # inside the first wall (x 36-38 cm at y 40 cm)
-    assert value([(37.0, 40.0, th)])[0] == pytest.approx(TOUCH_COST_S)
+    assert value([(37.0, 40.0, th)])[0] == pytest.approx(2000.0)
 
 
 @pytest.mark.parametrize("heading_deg", [90.0, 180.0, 270.0])

@@ -213,7 +213,7 @@ def add_commands(sub) -> None:
                    " per gait cycle (default: the world's planner epsilon, 0.01)")
     p.add_argument("--no-learn", action="store_true", help="--loop uncertainty: do not learn the gaits")
     p.add_argument("--learn-out", metavar="L.json", help="--loop uncertainty: write the learned gait"
-                   " library here (same gaits and hash, learned motions, switch cycles and covariances)")
+                   " library here (same gaits and hash, learned motions and covariances)")
     p.add_argument("--steer", choices=("auto", "always", "never"), default="auto",
                    help="--loop uncertainty: choose each gait cycle by cycle from the measured pose"
                         " instead of following plans; auto (the default): where the widest corridor"

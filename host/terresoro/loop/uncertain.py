@@ -718,19 +718,15 @@ class UncertaintyLoop(ClosedLoop):
 
 
 def _gaits_moved(old, new, shift_sigma: float, spread_ratio: float) -> bool:
-    """Whether a cycle of a gait of ``new``, its own or entered from another state (the value
-    prices both: plan/steer_value.py), has its mean more than ``shift_sigma`` of its spread
+    """Whether a gait of ``new`` has its mean more than ``shift_sigma`` of its cycle's spread
     (Mahalanobis, under new's covariance) from ``old``'s, or its spread (the covariance's
     trace in cm and rad) more than ``spread_ratio`` times wider or narrower."""
     for a, b in zip(old.gaits, new.gaits):
-        for state in [None, *sorted(set(a.entries) | set(b.entries))]:
-            (ma, ca), (mb, cb) = a.cycle_from(state), b.cycle_from(state)
-            qa = to_rad_cov(a.covariance if ca is None else ca)
-            qb = to_rad_cov(b.covariance if cb is None else cb)
-            d = np.asarray(mb, float) - np.asarray(ma, float)
-            if float(d @ np.linalg.pinv(qb) @ d) > shift_sigma ** 2:    # pinv: a cycle without spread
-                return True
-            wa, wb = float(np.trace(qa)), float(np.trace(qb))
-            if not wa / spread_ratio <= wb <= wa * spread_ratio:
-                return True
+        qa, qb = to_rad_cov(a.covariance), to_rad_cov(b.covariance)
+        d = np.asarray(b.motion, float) - np.asarray(a.motion, float)
+        if float(d @ np.linalg.pinv(qb) @ d) > shift_sigma ** 2:    # pinv: a gait without spread
+            return True
+        wa, wb = float(np.trace(qa)), float(np.trace(qb))
+        if not wa / spread_ratio <= wb <= wa * spread_ratio:
+            return True
     return False

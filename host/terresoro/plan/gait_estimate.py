@@ -279,13 +279,7 @@ class GaitEstimator:
         base's mean as the estimate sees it); and the switch cycles learned (``update_entry``)
         replace the library's entry motions by the same rule. Why: steering switches gaits
         often, and the exp2 truth's R entered from state 0 moved 3 cm off the sim library's
-        entry motion, cycle after cycle, into the border (world1 seed 104, second run).
-        ``learned_spread`` without ``evidence_d2`` is what ``--learn-out`` writes for the next
-        run: every motion's estimate, switch cycles included (steering runs most of its cycles
-        as switch cycles, and its value prices them: plan/steer_value.py), each spread with its
-        prior's share at the pooled noise scale, so a motion seen a few times is not written as
-        narrow as the library it was learned from (mismatch_exp2 seed 100: T1 entered from R's
-        last state, 2 cycles, would be written at sd 0.31 cm against the truth's 1.57)."""
+        entry motion, cycle after cycle, into the border (world1 seed 104, second run)."""
         gaits = []
         scale = max(1.0, self.noise_scale()) if learned_spread else 1.0
         for g in self.base.gaits:
@@ -306,23 +300,13 @@ class GaitEstimator:
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
 
     def _entries(self, g, evidence_d2, scale: float = 1.0) -> dict:
-        """The switch cycles of gait ``g`` as EntryMotions (``library``'s rule): those learned,
-        and the library's not learned yet at their spread times the noise ``scale`` (as a gait
-        not run yet). Why the second: the value prices every switch cycle (plan/steer_value.py),
-        and a first run of mismatch_exp2 that believed the sim library's switch cycles of T1
-        and T4 after R, never run yet, at a third of the truth's spread touched (seed 101, 9
-        contacts; seed 111, 17)."""
+        """The learned switch cycles of gait ``g`` as EntryMotions (``library``'s rule)."""
         out = {}
-        states = set(g.entries) | {st for name, st in self.entry_post if name == g.name}
-        for state in sorted(states):
-            p = self.entry_post.get((g.name, state))
+        for (name, state), p in self.entry_post.items():
+            if name != g.name or not p.n:
+                continue
             motion, cov = g.cycle_from(state)
             base = np.array([motion[0], motion[1], math.degrees(motion[2])])
-            if p is None:
-                if state not in g.entries or cov is None or not scale > 1.0:
-                    continue
-                out[state] = replace(g.entries[state], covariance=np.round(np.asarray(cov) * scale, 6))
-                continue
             took = self._take(p, base, cov, evidence_d2, True, scale)
             if took is None:
                 continue

@@ -9,12 +9,10 @@ it in. Even with a perfect model and measurement, choosing by the guess touched 
 World 1 routes (bench/steer_routes.py --as-the-loop).
 
 Here the question is answered on a grid: the robot is a Markov decision process on
-cells of VALUE_CELL_CM and HEADING_BINS headings, in each curl state a cycle can begin from
-(rest, and each gait's last state); each cycle of gait g costs its period, moves the robot by a
-draw from the Gaussian of g's cycle entered from that curl state, and leaves it in g's last
-state (the transition kernel, from KERNEL_SAMPLES draws splatted trilinearly onto the grid,
-drawn in first so that the splat adds no variance of its own); a state where the body touches
-is absorbing at
+cells of VALUE_CELL_CM and HEADING_BINS headings; each cycle of gait g costs its period and
+moves the robot by a draw from the gait's Gaussian (the transition kernel, from KERNEL_SAMPLES
+draws splatted trilinearly onto the grid, drawn in first so that the splat adds no variance
+of its own); a state where the body touches is absorbing at
 TOUCH_COST_S, the goal circle at 0. The value V = min_g (T_g + E V(next)) is found by modified
 policy iteration with Gauss-Seidel sweeps (plan/value_sweep.py), warm-started from TimeToGo or
 from the value of a previous library. Steering then chooses, from the predicted pose and its
@@ -28,7 +26,6 @@ import time
 import numpy as np
 
 from terresoro import se2
-from terresoro.gaitlib import REST_STATE
 
 from .spread import to_rad_cov
 from .steer import COMMIT_CYCLES, Steer, TimeToGo
@@ -37,13 +34,7 @@ from .value_sweep import sweep
 VALUE_CELL_CM = 1.34         # [cm] two planner cells: a cycle moves the robot 0.2-1.1 cm
 HEADING_BINS = 36            # 10 deg each: a cycle's heading spread is 6-13 deg
 # A touch costs as much time as this: about four routes' time on World 1, so a policy pays up
-# to 20 s of walking to lower a route's chance of a touch by one percent. Dearer is safer with
-# a perfect model (routes of the exp2 robot with its own library, switch cycles included, and
-# a perfect measurement, choosing as the loop does, 100 each: at 2000 s 4 touched, 396 s a
-# route; at 8000 s none, 436 s; at 30000 s 1, 497 s), but not in the loop, whose model is
-# learned and believed wider than the robot while it is: at 8000 s first runs of
-# mismatch_exp2 took 1.3-1.8 times as long, and a second run hovered before World 1's passage
-# and ended "no progress" (seed 100; docs/closed-loop.md, eleventh session).
+# to 20 s of walking to lower a route's chance of a touch by one percent.
 TOUCH_COST_S = 2000.0
 KERNEL_SAMPLES = 4000        # draws per gait and heading that make its transition kernel
 KERNEL_MIN_WEIGHT = 1e-4     # kernel entries lighter than this are dropped (and the rest renormalised)
@@ -56,21 +47,17 @@ QUADRATURE = 128             # draws of the start's spread and the cycle for a c
 QUADRATURE_SEED = 12345
 
 
-def transition_kernels(library, from_state: int | None = None, cell_cm: float = VALUE_CELL_CM,
-                       headings: int = HEADING_BINS):
-    """Per gait and heading bin k, the transition on the grid of the gait's cycle entered from
-    curl state ``from_state`` (``Gait.cycle_from``; None: its own cycle) as (offsets (n, 3) in
-    cells x, y and heading bins; weights (n,) summing to 1): KERNEL_SAMPLES draws of that
-    cycle's Gaussian (cm, rad) from heading k, each spread over the 8 grid points round it, the
-    draws first drawn in towards their mean by the variance that spreading adds
-    (``_consistent``)."""
+def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = HEADING_BINS):
+    """Per gait and heading bin k, the cycle's transition on the grid as (offsets (n, 3) in
+    cells x, y and heading bins; weights (n,) summing to 1): KERNEL_SAMPLES draws of the gait's
+    Gaussian (cm, rad) from heading k, each spread over the 8 grid points round it, the draws
+    first drawn in towards their mean by the variance that spreading adds (``_consistent``)."""
     rng = np.random.default_rng(KERNEL_SEED)
     dth = 2 * math.pi / headings
     out = []
     for g in library.gaits:
-        motion, cov = g.cycle_from(from_state)
-        cov = g.covariance if cov is None else cov
-        draws = rng.multivariate_normal(np.asarray(motion, float), to_rad_cov(cov), size=KERNEL_SAMPLES)
+        draws = rng.multivariate_normal(np.asarray(g.motion, float), to_rad_cov(g.covariance),
+                                        size=KERNEL_SAMPLES)
         per = []
         for k in range(headings):
             c, s = math.cos(k * dth), math.sin(k * dth)
@@ -128,16 +115,9 @@ def _consistent(pos: np.ndarray) -> np.ndarray:
 
 
 class SteeringValue:
-    """The value (s) of every (curl state, x, y, heading) for the planner's gaits, world and
-    goal, and the steering choice it gives. ``warm``: a value of the same world and goal to
-    start from (the previous library's); otherwise TimeToGo.
-
-    Why the curl state: steering switches gait every cycle or two, and a gait's first cycle
-    after a switch moves as its entry motion, not as its own cycle. On the exp2 robot R entered
-    from rest (after any T gait) turns 12.9 deg against 2.7 deg a cycle of its own, and each
-    T gait entered from R's last state turns 2-6 deg clockwise where its own cycle turns
-    3.5-6.9 deg counter-clockwise; a value of own cycles only valued the steering's actual
-    moves by another robot (mismatch_exp2 seed 100's second run: 127 switches in 262 cycles)."""
+    """The value (s) of every (x, y, heading) for the planner's gaits, world and goal, and the
+    steering choice it gives. ``warm``: a value of the same world and goal to start from (the
+    previous library's); otherwise TimeToGo."""
 
     def __init__(self, planner, warm: "SteeringValue | None" = None):
         t0 = time.perf_counter()
@@ -149,11 +129,8 @@ class SteeringValue:
         self.ny = int(math.ceil(rows * cm.cell_cm / self.h))
         self.nx = int(math.ceil(cols * cm.cell_cm / self.h))
         self.origin = cm.origin_cm
-        self.states = tuple(sorted({REST_STATE} | {g.states[-1] for g in self.library.gaits}))
-        self._layer = {s: i for i, s in enumerate(self.states)}
-        kernels = [transition_kernels(self.library, s, self.h, self.headings) for s in self.states]
-        self.pad = 1 + max(int(np.abs(off[:, :2]).max())
-                           for layer in kernels for per in layer for off, _ in per)
+        kernels = transition_kernels(self.library, self.h, self.headings)
+        self.pad = 1 + max(int(np.abs(off[:, :2]).max()) for per in kernels for off, _ in per)
         xs, ys = self._centres()
         d, _ = cm.distance_at(xs.ravel(), ys.ravel())
         touch = (d < planner.touch_cm).reshape(xs.shape)
@@ -186,13 +163,9 @@ class SteeringValue:
     def _start_values(self, warm, goal, xs, ys):
         rows, cols = self._padded()
         p = self.pad
-        v = np.full((len(self.states), rows, cols, self.headings), TOUCH_COST_S)
-        # The pad is the widest kernel's reach, so a wider library pads more: the previous
-        # value is taken by its inner grid, whatever pad it was solved with.
-        if warm is not None and (warm.states, warm.ny, warm.nx, warm.headings, warm.origin) == (
-                self.states, self.ny, self.nx, self.headings, self.origin):
-            wp = warm.pad
-            inner = warm.values[:, wp:wp + self.ny, wp:wp + self.nx].copy()
+        v = np.full((rows, cols, self.headings), TOUCH_COST_S)
+        if warm is not None and warm.values.shape == v.shape and warm.origin == self.origin:
+            inner = warm.values[p:p + self.ny, p:p + self.nx].copy()
         else:
             th = np.arange(self.headings) * self.dth
             poses = np.column_stack([np.repeat(xs.ravel(), self.headings),
@@ -201,10 +174,9 @@ class SteeringValue:
             with np.errstate(invalid="ignore"):
                 guess = TimeToGo(self.planner)(poses).reshape(self.ny, self.nx, self.headings)
             inner = np.where(np.isfinite(guess), np.minimum(guess, TOUCH_COST_S), TOUCH_COST_S)
-            inner = np.repeat(inner[None], len(self.states), axis=0)
-        inner[:, self.touch] = TOUCH_COST_S
-        inner[:, goal] = 0.0
-        v[:, p:p + self.ny, p:p + self.nx] = inner
+        inner[self.touch] = TOUCH_COST_S
+        inner[goal] = 0.0
+        v[p:p + self.ny, p:p + self.nx] = inner
         return v
 
     # ---- the solve -----------------------------------------------------------------------
@@ -213,47 +185,39 @@ class SteeringValue:
         policy, each in the next of four orders (x and y up or down), until an improvement
         changes no value by more than CONVERGED_S. Returns the improvement sweeps made."""
         rows, cols = self._padded()
-        p, nth, layers = self.pad, self.headings, len(self.states)
-        gaits = self.library.gaits
-        n = max(len(w) for layer in kernels for per in layer for _, w in per)
-        offsets = np.zeros((layers, len(gaits), nth, n), np.int64)
-        weights = np.zeros((layers, len(gaits), nth, n))
-        counts = np.zeros((layers, len(gaits), nth), np.int64)
-        for li, layer in enumerate(kernels):
-            for g, per in enumerate(layer):
-                to_layer = (self._layer[gaits[g].states[-1]] - li) * rows * cols * nth
-                for k, (off, w) in enumerate(per):
-                    counts[li, g, k] = len(w)
-                    offsets[li, g, k, :len(w)] = (to_layer + (off[:, 1] * cols + off[:, 0]) * nth
-                                                  + (k + off[:, 2]) % nth - k)
-                    weights[li, g, k, :len(w)] = w
+        p, nth = self.pad, self.headings
+        n = max(len(w) for per in kernels for _, w in per)
+        offsets = np.zeros((len(kernels), nth, n), np.int64)
+        weights = np.zeros((len(kernels), nth, n))
+        counts = np.zeros((len(kernels), nth), np.int64)
+        for g, per in enumerate(kernels):
+            for k, (off, w) in enumerate(per):
+                counts[g, k] = len(w)
+                offsets[g, k, :len(w)] = (off[:, 1] * cols + off[:, 0]) * nth + (k + off[:, 2]) % nth - k
+                weights[g, k, :len(w)] = w
         free = np.zeros((rows, cols), bool)
         free[p:p + self.ny, p:p + self.nx] = ~(self.touch | goal)
         iy, ix = np.nonzero(free)
-        il = np.repeat(np.arange(layers), len(iy))
-        iy, ix = np.tile(iy, layers), np.tile(ix, layers)
         orders = []
         for sx in (1, -1):
             for sy in (1, -1):
-                o = np.lexsort((il, sx * ix, sy * iy))    # a cell's curl states one after another
-                orders.append(np.ascontiguousarray((il[o] * rows + iy[o]) * cols + ix[o]))
+                o = np.lexsort((sx * ix, sy * iy))
+                orders.append(np.ascontiguousarray(iy[o] * cols + ix[o]))
         flat = self.values.reshape(-1)
         policy = np.zeros(flat.size, np.int64)
-        args = (rows * cols, nth, self.period_s, offsets, weights, counts, policy)
         for it in range(MAX_IMPROVEMENTS):
-            delta = sweep(flat, orders[it % 4], *args, True)
+            delta = sweep(flat, orders[it % 4], nth, self.period_s, offsets, weights, counts, policy, True)
             for e in range(EVAL_SWEEPS):
-                sweep(flat, orders[(it + e + 1) % 4], *args, False)
+                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, offsets, weights, counts,
+                      policy, False)
             if delta < CONVERGED_S:
                 return it + 1
         return MAX_IMPROVEMENTS
 
     # ---- what steering asks --------------------------------------------------------------
-    def __call__(self, poses, state: int = REST_STATE) -> np.ndarray:
-        """The value (s) at poses (N, 3) x_cm, y_cm, theta_rad, the robot in curl state
-        ``state`` (one of ``states``): trilinear in the grid; a pose off the grid counts as
-        touching."""
-        layer = self.values[self._layer[state]]
+    def __call__(self, poses) -> np.ndarray:
+        """The value (s) at poses (N, 3) x_cm, y_cm, theta_rad: trilinear in the grid; a
+        pose off the grid counts as touching."""
         poses = np.asarray(poses, float).reshape(-1, 3)
         fy, fx = self._index(poses[:, 0], poses[:, 1])
         fy, fx = fy + self.pad, fx + self.pad
@@ -265,8 +229,8 @@ class SteeringValue:
             w = ((1 - abs(fy - iy)) * (1 - abs(fx - ix)) * (1 - abs(ft - it)))
             inside = (iy >= 0) & (iy < rows) & (ix >= 0) & (ix < cols)
             v = np.full(len(poses), TOUCH_COST_S)
-            v[inside] = layer[iy[inside].astype(int), ix[inside].astype(int),
-                              it[inside].astype(int) % self.headings]
+            v[inside] = self.values[iy[inside].astype(int), ix[inside].astype(int),
+                                    it[inside].astype(int) % self.headings]
             out += w * v
         return out
 
@@ -286,7 +250,7 @@ class SteeringValue:
             motion, q = g.cycle_from(start_state)
             lq = np.linalg.cholesky(to_rad_cov(q) + 1e-12 * np.eye(3))
             ends = se2.compose(starts, np.asarray(motion, float)[None, :] + self._z[1] @ lq.T)
-            t = g.period_s + float(self(ends, g.states[-1]).mean())
+            t = g.period_s + float(self(ends).mean())
             if best is None or t < best[0]:
                 best = (t, g)
         t, g = best

@@ -1,9 +1,8 @@
 """The inner loop of steering's value iteration (plan/steer_value.py), compiled by numba.
 
-A sweep visits every free cell of the padded (curl state, y, x, heading) grid, flattened, in a
-given order, and sets each state's value to the Bellman backup T_g + sum_i w_i V[s + off_i] over
-its transition kernel (that of gait g entered from the cell's curl state, whose offsets lead into
-the layer of g's last state): the least over the gaits (``improve``, recording the gait in ``policy``), or
+A sweep visits every free cell of the padded (y, x, heading) grid, flattened, in a given order,
+and sets each state's value to the Bellman backup T_g + sum_i w_i V[s + off_i] over its
+transition kernel: the least over the gaits (``improve``, recording the gait in ``policy``), or
 that of the gait in ``policy`` (an evaluation sweep of modified policy iteration). Updates are
 in place (Gauss-Seidel), so a sweep carries values along its order. Plain numpy would need a
 shifted copy of the grid per kernel entry: 0.43 s a sweep against 0.03-0.1 s here, and
@@ -15,13 +14,12 @@ import numba
 
 
 @numba.njit(cache=True, nogil=True)
-def sweep(values, cells, layer_cells, headings, period_s, offsets, weights, counts, policy, improve):
-    """One Gauss-Seidel sweep over ``cells`` (flat (curl state, y, x) indices, in order;
-    ``layer_cells`` (y, x) cells a curl state); returns the largest change of a value (s)."""
+def sweep(values, cells, headings, period_s, offsets, weights, counts, policy, improve):
+    """One Gauss-Seidel sweep over ``cells`` (flat (y, x) indices, in order); returns the
+    largest change of a value (s)."""
     delta = 0.0
     gaits = period_s.shape[0]
     for j in range(cells.shape[0]):
-        layer = cells[j] // layer_cells
         base = cells[j] * headings
         for jk in range(headings):
             # headings downwards: the gaits turn the robot both ways, but counter-clockwise
@@ -33,8 +31,8 @@ def sweep(values, cells, layer_cells, headings, period_s, offsets, weights, coun
                 arg = 0
                 for g in range(gaits):
                     acc = period_s[g]
-                    for i in range(counts[layer, g, k]):
-                        acc += weights[layer, g, k, i] * values[s + offsets[layer, g, k, i]]
+                    for i in range(counts[g, k]):
+                        acc += weights[g, k, i] * values[s + offsets[g, k, i]]
                     if acc < best:
                         best = acc
                         arg = g
@@ -42,8 +40,8 @@ def sweep(values, cells, layer_cells, headings, period_s, offsets, weights, coun
             else:
                 g = policy[s]
                 best = period_s[g]
-                for i in range(counts[layer, g, k]):
-                    best += weights[layer, g, k, i] * values[s + offsets[layer, g, k, i]]
+                for i in range(counts[g, k]):
+                    best += weights[g, k, i] * values[s + offsets[g, k, i]]
             d = abs(best - values[s])
             if d > delta:
                 delta = d
