@@ -2,7 +2,7 @@
 
 On the lockstep clock simulated time stands still while the host computes, so a solve costs
 the robot nothing and is made at once: the run stays a function of its seed. On hardware (and
-``--realtime``) the robot walks on while the host computes, and a solve takes 5-30 s of CPU on
+``--realtime``) the robot walks on while the host computes, and a solve takes 4-20 s of CPU on
 World 1; made inline it would leave the robot running the rest of its last steering command
 blind (10 cycles, 13-22 s) and stopped once the solve outlasted that. There the value is solved
 in a thread (the sweeps are numba code that releases the GIL), and the choices meanwhile come
