@@ -22,14 +22,13 @@ gait's own; the value prices the cycles after it so in any case).
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "host"))     # the tests' judge and the exp2 library
-
-from dataclasses import replace  # noqa: E402
 
 from spread_judges import exp2_library, steered_route   # noqa: E402
 from terresoro.gaitlib import GaitLibraryError, load_library  # noqa: E402
@@ -61,6 +60,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.routes < 1:
         ap.error(f"--routes must be at least 1, not {args.routes}")
+    if args.blind_to_switches and not args.gaits:
+        ap.error("--blind-to-switches takes the switch cycles of --gaits L.json away; the default"
+                 " library has none")
     try:
         exp2 = load_library(args.gaits) if args.gaits else exp2_library()
     except GaitLibraryError as exc:
