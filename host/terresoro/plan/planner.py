@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import threading
 import time
 from dataclasses import dataclass, field, replace
 
@@ -134,6 +135,35 @@ class Plan:
         return sum(library[s.gait].period_s * s.cycles for s in self.steps)
 
 
+class CostToGoCache:
+    """Cost-to-go grids by (goal, band), the oldest forgotten past ``size``: one cache shared
+    by a planner and those made from it (``with_library``, ``with_epsilon``).
+
+    Why a lock: on hardware steering's value is solved in a thread (loop/value_solver.py) with
+    the loop's planner while the loop's thread plans with it: with a plain dict a grid evicted
+    by one thread between the other's insert and its read is a KeyError, and an insert during
+    the other's eviction "dictionary changed size during iteration". A grid is computed outside the lock, so a thread never
+    waits for the other's computation; the worst case is a grid computed twice."""
+
+    def __init__(self, size: int):
+        self.size = int(size)
+        self._grids: dict = {}
+        self._lock = threading.Lock()
+
+    def get(self, key, make):
+        """The entry for ``key``: cached, or ``make()``'s (then kept)."""
+        with self._lock:
+            hit = self._grids.get(key)
+        if hit is not None:
+            return hit
+        made = make()
+        with self._lock:
+            made = self._grids.setdefault(key, made)
+            while len(self._grids) > self.size:            # forget the oldest
+                self._grids.pop(next(iter(self._grids)))
+        return made
+
+
 class Planner:
     """Cost map, successor table and cost-to-go of one world and one gait library.
 
@@ -144,7 +174,7 @@ class Planner:
     CTG_CACHE = 8   # (goal, band) cost-to-go grids kept
 
     def __init__(self, world: World, library: GaitLibrary, *, costmap: CostMap | None = None,
-                 ctg_cache: dict | None = None, **overrides):
+                 ctg_cache: CostToGoCache | None = None, **overrides):
         where = f"{world.path or world.name}: planner overrides"
         try:
             self.params = check_planner_params({**world.planner, **overrides}, where)
@@ -169,7 +199,7 @@ class Planner:
         # the footprint may touch when the hub is closer than this (the grid's error included)
         self.touch_cm = self.params["robot_radius_cm"] + self.params["cell_cm"]
         self._z = z_of(self.params["epsilon"])
-        self._ctg: dict = ctg_cache if ctg_cache is not None else {}
+        self._ctg = ctg_cache if ctg_cache is not None else CostToGoCache(self.CTG_CACHE)
         try:
             self.cost_to_go(world.goal)
         except PlanningError:
@@ -219,23 +249,23 @@ class Planner:
         ``band_cm`` > 0 (the chance search): cells whose clearance (distance less the touch
         distance) is below it are blocked as well: no plan can pass there (``_band_cm``)."""
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
-        key = (goal, float(band_cm))
-        if key not in self._ctg:
+        return self._cost_to_go_timed(goal, float(band_cm))[0]
+
+    def _cost_to_go_timed(self, goal: tuple, band_cm: float):
+        """(grid, seconds it took to compute) of ``cost_to_go``, from the shared cache."""
+        def make():
             t0 = time.perf_counter()
             blocked = (self.costmap.distance_cm < self.touch_cm + band_cm) if band_cm > 0 else None
             try:
                 ctg = cost_to_go(self.costmap, goal, blocked=blocked)
             except ValueError as exc:
                 raise GoalUnreachable(f"world {self.world.name}: {exc}") from None
-            self._ctg[key] = (ctg, time.perf_counter() - t0)
-            while len(self._ctg) > self.CTG_CACHE:            # forget the oldest
-                self._ctg.pop(next(iter(self._ctg)))
-        return self._ctg[key][0]
+            return ctg, time.perf_counter() - t0
+        return self._ctg.get((goal, band_cm), make)
 
     def cost_to_go_time_s(self, goal=None) -> float:
         goal = tuple(float(v) for v in (goal if goal is not None else self.world.goal))
-        self.cost_to_go(goal)
-        return self._ctg[(goal, 0.0)][1]
+        return self._cost_to_go_timed(goal, 0.0)[1]
 
     def _band_cm(self, cov0) -> float:
         """Clearance below which no node of a plan from a start with spread cov0 can be.
