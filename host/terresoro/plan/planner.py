@@ -142,8 +142,9 @@ class CostToGoCache:
     Why a lock: on hardware steering's value is solved in a thread (loop/value_solver.py) with
     the loop's planner while the loop's thread plans with it: with a plain dict a grid evicted
     by one thread between the other's insert and its read is a KeyError, and an insert during
-    the other's eviction "dictionary changed size during iteration". A grid is computed outside the lock, so a thread never
-    waits for the other's computation; the worst case is a grid computed twice."""
+    the other's eviction "dictionary changed size during iteration". A grid is computed
+    outside the lock, so a thread never waits for the other's computation; the worst case is
+    a grid computed twice."""
 
     def __init__(self, size: int):
         self.size = int(size)
