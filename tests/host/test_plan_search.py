@@ -193,6 +193,23 @@ def test_rotation_gait_of_largest_omega_is_chosen():
     assert p.lattice.rot.name == "R"
 
 
+def test_a_rotation_gait_that_barely_turns_gives_a_bounded_lattice_that_still_plans():
+    # A learned R of a robot whose limbs barely turn it (a robot that cannot move learns
+    # 0.025 deg a cycle) would make N_R = 90 / |dtheta| cycles: its spread tables grow as N_R^2
+    # (3.5 GB for one at N_R = 3600). At 0.5 deg a cycle N_R would be 179; it is bounded.
+    from terresoro.plan.lattice import MAX_ROTATION_CYCLES
+    doc = LIB.to_json()
+    for g in doc["gaits"]:
+        if g["name"] == "R":
+            g["motion_per_cycle"] = dict(g["motion_per_cycle"], dtheta_deg=0.5)
+    slow = parse_library(doc)
+    p = Planner(world("open"), slow, collision_check="chance", objective="time")
+    assert p.lattice.n_r == MAX_ROTATION_CYCLES < 179
+    plan = p.plan(start=(20.0, 20.0, 180.0), search="complete")   # facing away from the goal
+    check_plan(p.world, plan, slow)
+    assert any(s.gait == "R" for s in plan.steps)
+
+
 def test_replan_reuses_maps(planners):
     p = planners("world2")
     plan = p.plan()

@@ -35,9 +35,18 @@ def choose_gaits(library: GaitLibrary) -> tuple[Gait, list[Gait]]:
     return rot, translations
 
 
+# N_R's bound: the lattice's spread tables grow as N_R^2 (3.5 GB for one of them at N_R = 3600,
+# the learned R of a robot that cannot move, 0.025 deg a cycle), and a gait that turns less
+# than 0.75 deg a cycle would take over MAX_ROTATION_CYCLES cycles for a quarter turn. The
+# slowest R of a library here, the sim robot's 2.6 deg a cycle, has N_R = 34. Beyond the
+# bound a successor turns less than a quarter turn; the search chains successors for more.
+MAX_ROTATION_CYCLES = 120
+
+
 def max_rotation_cycles(rot: Gait) -> int:
-    """N_R: the most cycles with |omega_R| * N_R below pi/2 (strictly), whatever the sign."""
-    return max(0, math.ceil(90.0 / abs(rot.dtheta_deg)) - 1)
+    """N_R: the most cycles with |omega_R| * N_R below pi/2 (strictly), whatever the sign, and
+    at most MAX_ROTATION_CYCLES."""
+    return min(MAX_ROTATION_CYCLES, max(0, math.ceil(90.0 / abs(rot.dtheta_deg)) - 1))
 
 
 @dataclass
