@@ -103,15 +103,27 @@ def test_plan_and_send_runs_the_uncertainty_loop_unless_told_classic():
     assert parse(base + ["--loop", "classic"]).loop == "classic"
 
 
-@pytest.mark.parametrize("loop", ["classic", "uncertainty"])
-def test_no_progress_fails_on_a_robot_that_cannot_move(tmp_path, loop):
+@pytest.mark.parametrize("loop, steering, window", [
+    ("classic", None, 40),
+    ("uncertainty", "never", 40),
+    # plans that make no progress hand over to steering, which fails in its own window
+    ("uncertainty", "auto", 150),
+])
+def test_no_progress_fails_on_a_robot_that_cannot_move(tmp_path, loop, steering, window):
     # every transition of the truth model moves the robot by nothing
     still = EdgeModel(np.zeros((N_EDGES, 3)), np.zeros((N_EDGES, 3, 3)), np.full(N_EDGES, 5),
                       source="all-zero motion")
-    summary, out = run(tmp_path, "world1", loop=loop, primitives_model=still)
+    kw = {} if steering is None else {"steering": steering}
+    summary, out = run(tmp_path, "world1", loop=loop, primitives_model=still, **kw)
     assert not summary["reached"]
     assert summary["failure"].startswith("no progress: the cost-to-go"), summary["failure"]
-    assert 40 <= summary["gait_cycles"] <= 60
+    assert window <= summary["gait_cycles"] <= window + 20
+    stalled = records(out, "plans_stalled")
+    if steering == "auto":
+        # handed over once, at the plans' window; steering was tried before the run failed
+        assert [r["cycles"] for r in stalled] == [40] and summary["steers"] > 0
+    else:
+        assert not stalled
 
 
 def test_a_mismatched_library_is_replanned_on_evidence(tmp_path):

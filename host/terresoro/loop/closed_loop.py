@@ -480,10 +480,16 @@ class ClosedLoop:
             return
         s.cycles_without_progress += 1
         if s.cycles_without_progress >= self._progress_window_cycles():
-            raise LoopFailure(
-                f"no progress: the cost-to-go to the goal has not fallen below "
-                f"{s.best_ctg_cm:.1f} cm (by {cfg.progress_min_cm:g} cm) in the last "
-                f"{s.cycles_without_progress} gait cycles")
+            self._no_progress(t)
+
+    def _no_progress(self, t: float) -> None:
+        """The cost-to-go has not improved over the window: the run fails (the uncertainty
+        loop hands over to steering first)."""
+        s = self.s
+        raise LoopFailure(
+            f"no progress: the cost-to-go to the goal has not fallen below "
+            f"{s.best_ctg_cm:.1f} cm (by {self.cfg.progress_min_cm:g} cm) in the last "
+            f"{s.cycles_without_progress} gait cycles")
 
     # ---- firmware resets ------------------------------------------------------------------------
     def _check_boot(self, ev) -> None:

@@ -110,6 +110,7 @@ class UncertaintyLoop(ClosedLoop):
             raise ValueError(f"steer_by must be one of {STEER_BY}, got {steer_by!r}")
         self.steer_by = steer_by
         self.steering = False                        # steering now (plan/steer.py), not planning
+        self.plans_stalled = False                   # plans made no progress: steer to the end
         self.steers = 0                              # steering commands sent
         self._steer_cache: tuple | None = None       # (estimates' key, library, planner or None)
         self._value: SteeringValue | None = None     # steering's value, of the gaits it was solved for
@@ -183,6 +184,8 @@ class UncertaintyLoop(ClosedLoop):
         sigma of a plan's blind stretch (steer.needs_steering)."""
         if self.steer_mode != "auto":
             return self.steer_mode == "always"
+        if self.plans_stalled:
+            return True
         return steer.needs_steering(self.base_planner, pose, steering=self.steering,
                                     library=self._steer_library())
 
@@ -259,7 +262,27 @@ class UncertaintyLoop(ClosedLoop):
 
     def _progress_window_cycles(self) -> int:
         base = super()._progress_window_cycles()
-        return max(base, self.STEER_PROGRESS_WINDOW_CYCLES) if self.steering else base
+        steering = self.steering or self.plans_stalled     # handed over, or to be at the next cycle
+        return max(base, self.STEER_PROGRESS_WINDOW_CYCLES) if steering else base
+
+    def _no_progress(self, t: float) -> None:
+        """Plans that have stopped gaining on the goal hand over to steering (``--steer auto``)
+        for the rest of the run, which then fails only when steering makes no progress either
+        (its window, from the last gain). Why: a plan's chance check weighs the whole blind
+        stretch ahead, and on a route where that stretch is near the bound a few per cent of
+        spread more make each replan turn away before the passage: with the spreads its first
+        run wrote at the pooled noise scale, mismatch_ref seed 102's second run replanned for
+        risk five times in front of World 1's passage and ended "no progress" at 70 cm; handed
+        over, it steered through in 329 s without a contact (a choice made every cycle needs
+        only that cycle's spread)."""
+        if self.steering or self.plans_stalled or self.steer_mode != "auto":
+            super()._no_progress(t)     # raises
+        self.plans_stalled = True
+        s = self.s
+        self.log.write("plans_stalled", t, cycles=s.cycles_without_progress,
+                       best_ctg_cm=round(s.best_ctg_cm, 2))
+        self.progress.say(f"t={t:.1f}s no progress by plans in {s.cycles_without_progress} cycles:"
+                          f" steering to the goal")
 
     # A steering command runs its gait this long unless the next choice differs (it is sent
     # again when fewer than two of its cycles are left, so it never ends on its own).
@@ -712,6 +735,7 @@ class UncertaintyLoop(ClosedLoop):
         out["loop"] = "uncertainty"
         out["replans_declined"] = self.replans_declined
         out["steers"] = self.steers
+        out["plans_stalled"] = self.plans_stalled
         out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
         out["noise_scale"] = round(self.estimator.noise_scale(), 3)
         return out
