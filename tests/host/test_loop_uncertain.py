@@ -55,6 +55,16 @@ def test_reaches_a_goal_learns_and_writes_the_library(tmp_path):
     lib = gaitlib.load_library(learned)
     assert lib.hash == base.hash and lib.names() == base.names()
     assert [g.motion for g in lib.gaits] != [g.motion for g in base.gaits]     # something was learned
+    # a gait the run never ran is written at its library spread times the noise the robot
+    # showed in the others (the summary's pooled noise_scale), not as narrow as its library
+    never = [n for n, e in summary["learned"].items() if e["cycles"] == 0]
+    assert never and summary["noise_scale"] > 1.02, (never, summary["noise_scale"])
+    for n in never:
+        ratio = np.diag(lib[n].covariance) / np.diag(base[n].covariance)
+        assert ratio == pytest.approx(summary["noise_scale"], rel=0.005), n
+    # and the switch cycles learned are written as entry motions (this run learns R's from rest)
+    assert lib["R"].entries[0].cycles != base["R"].entries[0].cycles
+    assert lib["R"].entries[0].dx_cm != base["R"].entries[0].dx_cm
 
 
 def test_a_plan_after_the_running_cycle_starts_in_that_gaits_last_state(tmp_path):

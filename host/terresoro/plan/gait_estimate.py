@@ -279,7 +279,15 @@ class GaitEstimator:
         base's mean as the estimate sees it); and the switch cycles learned (``update_entry``)
         replace the library's entry motions by the same rule. Why: steering switches gaits
         often, and the exp2 truth's R entered from state 0 moved 3 cm off the sim library's
-        entry motion, cycle after cycle, into the border (world1 seed 104, second run)."""
+        entry motion, cycle after cycle, into the border (world1 seed 104, second run).
+        ``learned_spread`` without ``evidence_d2`` is what ``--learn-out`` writes for the next
+        run: every motion's estimate, switch cycles included, each spread with its prior's
+        share at the pooled noise scale and a motion not run yet at its library spread times
+        that scale, so a motion seen a few times is not written as narrow as the library it
+        was learned from. Why: with the plain posterior and the library's entry motions
+        written, mismatch_exp2's second runs (seeds 100-119) took 1.42 times their prediction,
+        with these 1.20 (docs/closed-loop.md, thirteenth session, for what it costs the
+        reference library's second runs)."""
         gaits = []
         scale = max(1.0, self.noise_scale()) if learned_spread else 1.0
         for g in self.base.gaits:
