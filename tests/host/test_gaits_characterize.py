@@ -1,5 +1,4 @@
 """Characterization over a runner: per-cycle motions, their mean and covariance, provenance."""
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from terresoro.link import CommandRejected, RobotLink
-from terresoro.link.frame import crc16, encode_frame
+from terresoro.link.frame import encode_frame
 from terresoro.link.messages import encode_command, pb
 from terresoro.link.native import DEFAULT_BINARY
 

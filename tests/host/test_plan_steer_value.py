@@ -15,12 +15,12 @@ import pytest
 
 from terresoro import se2
 from terresoro.gaitlib import load_library
-from terresoro.plan import Planner, load_world, steer
+from terresoro.plan import Planner, load_world
 from terresoro.plan.spread import to_rad_cov
 from terresoro.plan.steer_value import (HEADING_BINS, VALUE_CELL_CM, SteeringValue,
                                         transition_kernels)
 
-from spread_judges import boxed_world, exp2_library, steered_route
+from spread_judges import exp2_library, steered_route
 
 REPO = Path(__file__).resolve().parents[2]
 SIM = load_library(REPO / "gaits" / "sim.json")

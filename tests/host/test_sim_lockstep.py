@@ -2,7 +2,6 @@
 the harness says so, every millisecond on the way is handled, and a simulated run is fixed by its
 world, seed and options whatever else the machine is doing."""
 import json
-import os
 import subprocess
 import sys
 import time

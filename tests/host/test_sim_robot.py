@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from terresoro import gaitlib, primitives, se2
-from terresoro.link import NativeFirmware, RobotLink
 from terresoro.link.native import parse_trace
 from terresoro.localize.robot import load_robot
 from terresoro.plan.world import load_world

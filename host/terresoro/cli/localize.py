@@ -301,8 +301,6 @@ def _board_views(src, inner, want: int, timeout_s: float):
 
 
 def cmd_calibrate_camera(args):
-    from terresoro.localize.calibrate import camera_from_chessboards
-    from terresoro.localize.plane import save_calibration
     cols, rows = args.board
     check_output(args.out, "--out")
     if args.camera is not None:

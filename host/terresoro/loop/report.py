@@ -119,8 +119,6 @@ def _lost_spans(records, t_end):
         spans.append((t0, t_end, last))
     return spans
 
-from terresoro.outfile import atomic_path  # noqa: E402
-
 
 def write_report(path, world, records, summary) -> None:
     fig = plt.figure(figsize=(13, 6.2))

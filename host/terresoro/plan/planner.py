@@ -25,7 +25,7 @@ from terresoro.gaitlib import GaitLibrary
 from .costmap import CostMap, build_costmap, cost_to_go, widest_corridor_cm
 from .lattice import (Lattice, LatticeError, build_lattice, child_spread, choose_gaits,
                       successors, successors_chance)
-from .spread import collision_probability, compose_cov, directional_var, propagate, to_rad_cov, z_of
+from .spread import collision_probability, directional_var, propagate, to_rad_cov, z_of
 from .world import World, WorldError, check_planner_params
 
 
