@@ -54,17 +54,22 @@ class Gait:
     # turns 12.4 deg on the simulated robot against 3.3 deg a cycle after that). from_state ->
     # EntryMotion; a state missing here is taken to move like the gait's own cycle.
     entries: dict = field(default_factory=dict, compare=False, repr=False)
+    # The switch cycles a run learned (GaitEstimator.library, ``--learn-out``), from_state ->
+    # EntryMotion: the steering's, which takes them over ``entries``; plans keep ``entries``.
+    learned_entries: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def motion(self) -> tuple[float, float, float]:
         """Mean motion per cycle as (dx_cm, dy_cm, dtheta_rad)."""
         return (self.dx_cm, self.dy_cm, math.radians(self.dtheta_deg))
 
-    def cycle_from(self, from_state: int | None):
+    def cycle_from(self, from_state: int | None, learned: bool = False):
         """(mean motion (dx_cm, dy_cm, dtheta_rad), covariance over (cm, cm, deg) or None) of one
         cycle entered from ``from_state``: the gait's own cycle when that is its own last state,
-        unknown (None) or not characterized."""
-        e = None if from_state is None or from_state == self.states[-1] else self.entries.get(int(from_state))
+        unknown (None) or not characterized. ``learned``: a switch cycle a run learned
+        (``learned_entries``) over the measured one."""
+        table = {**self.entries, **self.learned_entries} if learned else self.entries
+        e = None if from_state is None or from_state == self.states[-1] else table.get(int(from_state))
         if e is None:
             return self.motion, self.covariance
         return (e.dx_cm, e.dy_cm, math.radians(e.dtheta_deg)), e.covariance
@@ -127,6 +132,9 @@ class GaitLibrary:
                      "covariance": None if g.covariance is None else g.covariance.tolist()}
             if g.entries:
                 entry["entry_motions"] = [g.entries[k].to_json() for k in sorted(g.entries)]
+            if g.learned_entries:
+                entry["learned_entry_motions"] = [g.learned_entries[k].to_json()
+                                                  for k in sorted(g.learned_entries)]
             out["gaits"].append(entry)
         return out
 
@@ -198,10 +206,12 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
         if cov is not None:
             cov = _covariance(cov, w + "covariance", path)
         entries = _entries(g.get("entry_motions", []), w + "entry_motions", path)
+        learned = _entries(g.get("learned_entry_motions", []), w + "learned_entry_motions", path)
         known = {"name", "kind", "states", "period_s", "motion_per_cycle", "covariance", "bits",
-                 "entry_motions"}
+                 "entry_motions", "learned_entry_motions"}
         extra = {k: v for k, v in g.items() if k not in known}
-        gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra, entries))
+        gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra, entries,
+                          learned))
     return GaitLibrary(name=str(name), transition_ms=transition_ms, gaits=tuple(gaits),
                        path=Path(path) if not str(path).startswith("<") else None,
                        description=str(doc.get("description", "")),

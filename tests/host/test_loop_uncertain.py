@@ -62,9 +62,13 @@ def test_reaches_a_goal_learns_and_writes_the_library(tmp_path):
     for n in never:
         ratio = np.diag(lib[n].covariance) / np.diag(base[n].covariance)
         assert ratio == pytest.approx(summary["noise_scale"], rel=0.005), n
-    # and the switch cycles learned are written as entry motions (this run learns R's from rest)
-    assert lib["R"].entries[0].cycles != base["R"].entries[0].cycles
-    assert lib["R"].entries[0].dx_cm != base["R"].entries[0].dx_cm
+    # the switch cycles learned (this run learns R's from rest) are written apart, for the
+    # next run's steering; the plans' entry motions are the library's, as measured
+    def entry_motions(library):
+        return [g.get("entry_motions") for g in library.to_json()["gaits"]]
+    assert entry_motions(lib) == entry_motions(base)
+    learned_r = lib["R"].learned_entries[0]
+    assert learned_r.cycles > 0 and learned_r.dx_cm != base["R"].entries[0].dx_cm
 
 
 def test_a_plan_after_the_running_cycle_starts_in_that_gaits_last_state(tmp_path):

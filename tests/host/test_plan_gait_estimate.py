@@ -222,6 +222,28 @@ def test_switch_cycles_are_learned_for_steering():
     assert planning is r                                  # the plans' library: the base's R
 
 
+def test_switch_cycles_learned_are_written_apart_and_steer_the_next_run_not_its_plans():
+    # --learn-out writes the switch cycles learned as learned_entries, the measured entry
+    # motions as they were; a run from that library gives them to steering (over the measured
+    # ones, and as the prior of its own learning) but plans with the measured ones.
+    rng = np.random.default_rng(3)
+    r = SIM["R"]
+    base, _ = r.cycle_from(0)
+    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
+    est = GaitEstimator(SIM)
+    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
+        est.update_entry("R", 0, x)
+    out = est.library(learned_spread=True, learned_apart=True)       # as --learn-out
+    assert out["R"].entries == SIM["R"].entries
+    assert out["R"].learned_entries[0].cycles == 30
+    nxt = GaitEstimator(out)
+    steering = nxt.library(evidence_d2=11.34, learned_spread=True)["R"].cycle_from(0)[0]
+    assert steering[1] == pytest.approx(truth[1], abs=0.35)
+    assert nxt.library(evidence_d2=11.34)["R"].cycle_from(0)[0] == base     # the plans'
+    nxt.update_entry("R", 0, truth)                    # its prior: the learned switch cycle
+    assert nxt.entry_post[("R", 0)].mu[1] == pytest.approx(truth[1], abs=0.35)
+
+
 def test_a_gait_not_run_yet_takes_the_noise_the_robot_shows_in_the_others():
     # A robot three times noisier (in sd) than the library in every gait, run in R only: the
     # pooled noise scale comes to about 9, and the steering's library gives T1, never run,

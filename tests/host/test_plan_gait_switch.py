@@ -48,6 +48,23 @@ def test_entry_motions_round_trip_and_bad_fields_are_named():
         parse_library(bad, "lib.json")
 
 
+def test_learned_entry_motions_round_trip_and_are_taken_only_when_asked():
+    # A run's learned switch cycles (--learn-out) sit beside the measured ones: cycle_from gives
+    # the measured one (the plans'), cycle_from(learned=True) the learned one (the steering's).
+    doc = SIM.to_json()
+    measured = doc["gaits"][0]["entry_motions"][0]
+    doc["gaits"][0]["learned_entry_motions"] = [dict(measured, dx_cm=measured["dx_cm"] + 2.0, cycles=7)]
+    lib = parse_library(json.loads(json.dumps(parse_library(doc).to_json())))
+    r, state = lib["R"], measured["from_state"]
+    assert lib["R"].learned_entries[state].cycles == 7
+    assert r.cycle_from(state)[0][0] == pytest.approx(measured["dx_cm"])
+    assert r.cycle_from(state, learned=True)[0][0] == pytest.approx(measured["dx_cm"] + 2.0)
+    assert r.cycle_from(r.states[-1], learned=True)[0] == r.motion      # its own cycle still
+    doc["gaits"][0]["learned_entry_motions"][0]["from_state"] = -1
+    with pytest.raises(GaitLibraryError, match=r"gaits\[0\]\.learned_entry_motions\[0\]\.from_state"):
+        parse_library(doc, "lib.json")
+
+
 def test_cycle_from_own_last_state_or_unknown_is_the_gait_cycle():
     r = SIM["R"]
     assert r.cycle_from(r.states[-1])[0] == r.motion

@@ -309,9 +309,9 @@ def _run(opts: Options) -> dict:
         summary["gaits_path"] = str(lib_path)
         summary["loop"] = opts.loop
         if uncertain and opts.learn_out:
-            # every motion's estimate, switch cycles too, spreads at the noise scale
-            # (GaitEstimator.library)
-            loop.estimator.library(learned_spread=True).save(opts.learn_out)
+            # every motion's estimate, spreads at the noise scale, the switch cycles learned
+            # apart from the measured ones (GaitEstimator.library)
+            loop.estimator.library(learned_spread=True, learned_apart=True).save(opts.learn_out)
             summary["learn_out"] = str(opts.learn_out)
         summary["plans_detail"] = loop.plans
         # What `terresoro report RUN_DIR` needs to draw the run again from its folder alone.

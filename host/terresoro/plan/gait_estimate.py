@@ -127,7 +127,7 @@ class GaitEstimator:
         key = (gait, int(from_state))
         if key not in self.entry_post:
             g = self.base[gait]
-            motion, cov = g.cycle_from(from_state)
+            motion, cov = g.cycle_from(from_state, learned=True)
             self.entry_post[key] = self._prior((motion[0], motion[1], math.degrees(motion[2])), cov)
         self._learn(self.entry_post[key], np.asarray(twist, dtype=float))
 
@@ -266,7 +266,8 @@ class GaitEstimator:
         g = self.base[gait]
         return _mean_d2(self.post[gait], (g.dx_cm, g.dy_cm, g.dtheta_deg))
 
-    def library(self, evidence_d2: float | None = None, learned_spread: bool = False) -> GaitLibrary:
+    def library(self, evidence_d2: float | None = None, learned_spread: bool = False,
+                learned_apart: bool = False) -> GaitLibrary:
         """The library with the estimated motions and covariances (same gaits, states, hash).
 
         ``evidence_d2``: only gaits whose base mean the estimate rules out (``differs`` above
@@ -276,18 +277,22 @@ class GaitEstimator:
         ``learned_spread`` (the steering's library): those others still take the spread the
         robot has shown about the base's mean, when it is wider than the base's: the learned
         covariance plus the estimate's distance from that mean, d d^T (the error of keeping the
-        base's mean as the estimate sees it); and the switch cycles learned (``update_entry``)
-        replace the library's entry motions by the same rule. Why: steering switches gaits
-        often, and the exp2 truth's R entered from state 0 moved 3 cm off the sim library's
-        entry motion, cycle after cycle, into the border (world1 seed 104, second run).
-        ``learned_spread`` without ``evidence_d2`` is what ``--learn-out`` writes for the next
-        run: every motion's estimate, switch cycles included, each spread with its prior's
-        share at the pooled noise scale and a motion not run yet at its library spread times
-        that scale, so a motion seen a few times is not written as narrow as the library it
-        was learned from. Why: with the plain posterior and the library's entry motions
-        written, mismatch_exp2's second runs (seeds 100-119) took 1.42 times their prediction,
-        with these 1.20 (docs/closed-loop.md, thirteenth session, for what it costs the
-        reference library's second runs)."""
+        base's mean as the estimate sees it); and the switch cycles learned (``update_entry``;
+        a library's own ``learned_entries``, a run before's) replace the library's entry motions
+        by the same rule. Why: steering switches gaits often, and the exp2 truth's R entered
+        from state 0 moved 3 cm off the sim library's entry motion, cycle after cycle, into the
+        border (world1 seed 104, second run).
+        ``learned_spread`` and ``learned_apart`` without ``evidence_d2`` is what ``--learn-out``
+        writes for the next run: every motion's estimate, each spread with its prior's share at
+        the pooled noise scale and a motion not run yet at its library spread times that scale,
+        so a motion seen a few times is not written as narrow as the library it was learned
+        from; the switch cycles learned kept apart as ``learned_entries`` (the steering's in the
+        next run too) and the library's entry motions as they were (the plans'). Why: with the
+        plain posterior and the library's entry motions, mismatch_exp2's second runs (seeds
+        100-119) took 1.42 times their prediction, with these 1.15; with the learned switch
+        cycles written as entry motions, which the plans then took, the reference library's
+        second runs (mismatch_ref) lost their gain on the first (docs/closed-loop.md,
+        thirteenth session)."""
         gaits = []
         scale = max(1.0, self.noise_scale()) if learned_spread else 1.0
         for g in self.base.gaits:
@@ -299,8 +304,10 @@ class GaitEstimator:
                     g, dx_cm=round(float(mean[0]), 4), dy_cm=round(float(mean[1]), 4),
                     dtheta_deg=round(float(mean[2]), 3), covariance=cov)
             entries = self._entries(g, evidence_d2, scale) if learned_spread else {}
-            if entries:
-                g = replace(g, entries={**g.entries, **entries})
+            if learned_apart:
+                g = replace(g, learned_entries={**g.learned_entries, **entries})
+            elif learned_spread and (entries or g.learned_entries):
+                g = replace(g, entries={**g.entries, **g.learned_entries, **entries})
             gaits.append(g)     # the base's own object where nothing was taken
         learned = {n: p.n for n, p in self.post.items() if p.n}
         note = (f" Learned online (terresoro.plan.gait_estimate, forgetting {self.forgetting}):"
@@ -313,7 +320,7 @@ class GaitEstimator:
         for (name, state), p in self.entry_post.items():
             if name != g.name or not p.n:
                 continue
-            motion, cov = g.cycle_from(state)
+            motion, cov = g.cycle_from(state, learned=True)
             base = np.array([motion[0], motion[1], math.degrees(motion[2])])
             took = self._take(p, base, cov, evidence_d2, True, scale)
             if took is None:
