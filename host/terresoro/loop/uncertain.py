@@ -270,11 +270,11 @@ class UncertaintyLoop(ClosedLoop):
         for the rest of the run, which then fails only when steering makes no progress either
         (its window, from the last gain). Why: a plan's chance check weighs the whole blind
         stretch ahead, and on a route where that stretch is near the bound a few per cent of
-        spread more make each replan turn away before the passage: with the spreads its first
-        run wrote at the pooled noise scale, mismatch_ref seed 102's second run replanned for
-        risk five times in front of World 1's passage and ended "no progress" at 70 cm; handed
-        over, it steered through in 329 s without a contact (a choice made every cycle needs
-        only that cycle's spread)."""
+        spread more make each replan turn away before the passage: with the library its first
+        run wrote at 922feec (spreads at the pooled noise scale, switch cycles as entry
+        motions), mismatch_ref seed 102's second run replanned for risk five times in front of
+        World 1's passage and ended "no progress" at 70 cm; handed over, it steered through in
+        329 s without a contact (a choice made every cycle needs only that cycle's spread)."""
         if self.steering or self.plans_stalled or self.steer_mode != "auto":
             super()._no_progress(t)     # raises
         self.plans_stalled = True
