@@ -203,16 +203,24 @@ def test_a_kept_mean_takes_the_spread_the_robot_showed_about_it():
     assert shown.covariance[0, 0] > 2 * base.covariance[0, 0]
 
 
+def _r_from_rest_learned(cycles=30):
+    """An estimator that has learned R entered from state 0 (after a translation) from
+    ``cycles`` cycles of a truth 3 cm and 4 deg off the sim library's entry motion; with the
+    library's entry motion (cm, cm, rad) and the truth (cm, cm, deg)."""
+    rng = np.random.default_rng(3)
+    base, _ = SIM["R"].cycle_from(0)
+    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
+    est = GaitEstimator(SIM)
+    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=cycles):
+        est.update_entry("R", 0, x)
+    return est, base, truth
+
+
 def test_switch_cycles_are_learned_for_steering():
     # R entered from state 0 (after a translation) moves 3 cm off the library's entry motion:
     # 30 such cycles replace that entry in the steering's library, not in the plans'.
-    rng = np.random.default_rng(3)
     r = SIM["R"]
-    base, _ = r.cycle_from(0)
-    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
-    est = GaitEstimator(SIM)
-    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
-        est.update_entry("R", 0, x)
+    est, base, truth = _r_from_rest_learned()
     steering = est.library(evidence_d2=11.34, learned_spread=True)["R"]
     mean, cov = steering.cycle_from(0)
     assert mean[0] == pytest.approx(truth[0], abs=0.35) and mean[1] == pytest.approx(truth[1], abs=0.35)
@@ -226,13 +234,7 @@ def test_switch_cycles_learned_are_written_apart_and_steer_the_next_run_not_its_
     # --learn-out writes the switch cycles learned as learned_entries, the measured entry
     # motions as they were; a run from that library gives them to steering (over the measured
     # ones, and as the prior of its own learning) but plans with the measured ones.
-    rng = np.random.default_rng(3)
-    r = SIM["R"]
-    base, _ = r.cycle_from(0)
-    truth = np.array([base[0], base[1] + 3.0, math.degrees(base[2]) + 4.0])
-    est = GaitEstimator(SIM)
-    for x in rng.multivariate_normal(truth, np.diag([0.3, 0.3, 9.0]), size=30):
-        est.update_entry("R", 0, x)
+    est, base, truth = _r_from_rest_learned()
     out = est.library(learned_spread=True, learned_apart=True)       # as --learn-out
     assert out["R"].entries == SIM["R"].entries
     assert out["R"].learned_entries[0].cycles == 30

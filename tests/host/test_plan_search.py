@@ -16,6 +16,7 @@ import pytest
 from terresoro.gaitlib import load_library, parse_library
 from terresoro.plan import Planner, PlanningError, load_world
 from terresoro.plan.costmap import build_costmap
+from terresoro.plan.lattice import MAX_ROTATION_CYCLES
 
 REPO = Path(__file__).resolve().parents[2]
 LIB = load_library()
@@ -197,7 +198,6 @@ def test_a_rotation_gait_that_barely_turns_gives_a_bounded_lattice_that_still_pl
     # A learned R of a robot whose limbs barely turn it (a robot that cannot move learns
     # 0.025 deg a cycle) would make N_R = 90 / |dtheta| cycles: its spread tables grow as N_R^2
     # (3.5 GB for one at N_R = 3600). At 0.5 deg a cycle N_R would be 179; it is bounded.
-    from terresoro.plan.lattice import MAX_ROTATION_CYCLES
     doc = LIB.to_json()
     for g in doc["gaits"]:
         if g["name"] == "R":
