@@ -4,11 +4,15 @@ when the steering knows its gaits exactly and measures its pose every cycle, by 
 
     .venv/bin/python bench/steer_routes.py [--generator-seeds 0 1 2 3 4] [--routes 25] [--as-the-loop]
                                           [--choosers value field] [--gaits L.json [--blind-to-switches]]
+                                          [--touch-cost-s S]
 
 Each route: from the world's start, a choice from the true pose every cycle; each cycle a draw
 from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes closer
 than the touch distance (spread_judges.steered_route, the judge of test_plan_steer and
 test_plan_steer_value). What is left is the robot's own spread, not the loop's estimates.
+Printed: routes reached and touched, each route's time (its cycles' periods, as the value prices
+them), and the value's expected time from the start (the prediction of a loop that knew the
+robot exactly).
 ``--as-the-loop``: choose as the loop does, at each cycle's end for the cycle after the running
 one, from the pose predicted at the running cycle's end with that cycle's spread added
 (uncertain.py's _steer_ahead), rather than from the pose at the start of the cycle chosen.
@@ -20,6 +24,7 @@ library without its switch cycles (a choice's first cycle after a switch then pr
 gait's own; the value prices the cycles after it so in any case).
 """
 import argparse
+import math
 import sys
 import time
 from dataclasses import replace
@@ -33,15 +38,20 @@ sys.path.insert(0, str(REPO / "tests" / "host"))     # the tests' judge and the 
 from spread_judges import exp2_library, steered_route   # noqa: E402
 from terresoro.gaitlib import GaitLibraryError, load_library  # noqa: E402
 from terresoro.plan import Planner, load_world, steer  # noqa: E402
-from terresoro.plan.steer_value import SteeringValue  # noqa: E402
+from terresoro.plan.steer_value import TOUCH_COST_S, SteeringValue  # noqa: E402
 
 
-def chooser(name, planner):
+def chooser(name, planner, touch_cost_s):
     if name == "field":
         return lambda start, cov, state: steer.choose(planner, start, cov, state)
     t0 = time.perf_counter()
-    value = SteeringValue(planner)
+    value = SteeringValue(planner, touch_cost_s=touch_cost_s)
     print(f"value solved in {time.perf_counter() - t0:.1f} s ({value.improvements} improvement sweeps)")
+    x, y, theta_deg = planner.world.start
+    # What a loop that knew this robot exactly would predict from the start: the bound under
+    # a run's time over its first plan's prediction when that plan was made with another library.
+    expected = float(value(np.array([[x, y, math.radians(theta_deg)]]))[0])
+    print(f"value: expected time from the start {expected:.0f} s")
     return value.choose
 
 
@@ -55,11 +65,15 @@ def main() -> None:
     ap.add_argument("--choosers", nargs="+", choices=("value", "field"), default=["value", "field"])
     ap.add_argument("--gaits", metavar="L.json", help="the robot's gait library (default: the exp2"
                     " primitives' cycles, without switch cycles)")
+    ap.add_argument("--touch-cost-s", type=float, default=TOUCH_COST_S, metavar="S",
+                    help="the value's price of a touch (default: the loop's, %(default)s s)")
     ap.add_argument("--blind-to-switches", action="store_true",
                     help="the choosers get the library without its switch cycles")
     args = ap.parse_args()
     if args.routes < 1:
         ap.error(f"--routes must be at least 1, not {args.routes}")
+    if not args.touch_cost_s > 0:
+        ap.error(f"--touch-cost-s must be a positive number of seconds, not {args.touch_cost_s}")
     if args.blind_to_switches and not args.gaits:
         ap.error("--blind-to-switches takes the switch cycles of --gaits L.json away; the default"
                  " library has none")
@@ -74,17 +88,20 @@ def main() -> None:
         told = replace(exp2, gaits=tuple(replace(g, entries={}) for g in exp2.gaits))
     told_planner = Planner(world, told, collision_check="chance")
     for name in args.choosers:
-        choose = chooser(name, told_planner)
+        choose = chooser(name, told_planner, args.touch_cost_s)
         total = reached = touched = 0
+        times = []
         for seed in args.generator_seeds:
             rng = np.random.default_rng(seed)
             rows = [steered_route(planner, exp2, rng, choose, args.as_the_loop)
                     for _ in range(args.routes)]
-            r, t = sum(a for a, _ in rows), sum(b for _, b in rows)
+            r, t = sum(row.reached for row in rows), sum(row.touched for row in rows)
             print(f"{name}: generator seed {seed}: {r}/{len(rows)} reached, {t} touched", flush=True)
             total, reached, touched = total + len(rows), reached + r, touched + t
+            times += [row.time_s for row in rows if row.reached]
         print(f"{name}: all: {reached}/{total} reached, {touched} touched"
-              f" ({100.0 * touched / total:.1f} %)")
+              f" ({100.0 * touched / total:.1f} %); time a route (reached) mean {np.mean(times):.0f} s,"
+              f" median {np.median(times):.0f} s")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ of a given width; the exp2 robot's library."""
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -34,9 +35,15 @@ def monte_carlo(library, steps, start, start_cov, n, rng):
     return out
 
 
-def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700):
+class Route(NamedTuple):
+    reached: bool
+    touched: bool
+    time_s: float       # the periods of the cycles walked (no gait-switch time: as the value prices)
+
+
+def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700) -> Route:
     """One closed-loop route from the world's start, ``choose(start, start_cov, state)`` (a
-    steer.Steer) every cycle, with a perfect measurement: (reached, touched). The robot: each
+    steer.Steer) every cycle, with a perfect measurement. The robot: each
     cycle a draw from the chosen gait's Gaussian (its first cycle's when entered from another
     state), chained by exact SE(2) composition; the body touches where the hub is closer than
     the touch distance. ``as_the_loop``: each choice one cycle ahead, as the loop makes it
@@ -44,11 +51,11 @@ def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=7
     that cycle's spread added; otherwise from the pose at the start of the cycle chosen."""
     w = planner.world
     pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
-    state, touched = 0, False
+    state, touched, time_s = 0, False, 0.0
     running = choose(w.start, planner.start_cov(), 0).gait if as_the_loop else None
     for _ in range(max_cycles):
         if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
-            return True, touched
+            return Route(True, touched, time_s)
         if as_the_loop:
             gait = library[running]
             motion, cov = gait.cycle_from(state)
@@ -59,9 +66,9 @@ def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=7
                                   state).gait]
             motion, cov = gait.cycle_from(state)
         pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
-        state = gait.states[-1]
+        state, time_s = gait.states[-1], time_s + gait.period_s
         touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
-    return False, touched
+    return Route(False, touched, time_s)
 
 
 def boxed_world(tmp_path, gap_cm):

@@ -149,5 +149,5 @@ def test_steering_takes_the_exp2_robot_through_world1_without_touching():
     rng = np.random.default_rng(0)
     choose = lambda start, cov, state: steer.choose(noisy, start, cov, state)  # noqa: E731
     routes = [steered_route(noisy, exp2, rng, choose) for _ in range(20)]
-    assert all(reached for reached, _ in routes)
-    assert sum(touched for _, touched in routes) <= 2
+    assert all(r.reached for r in routes)
+    assert sum(r.touched for r in routes) <= 2

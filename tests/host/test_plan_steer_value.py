@@ -17,7 +17,7 @@ from terresoro import se2
 from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world
 from terresoro.plan.spread import to_rad_cov
-from terresoro.plan.steer_value import (HEADING_BINS, VALUE_CELL_CM, SteeringValue,
+from terresoro.plan.steer_value import (HEADING_BINS, TOUCH_COST_S, VALUE_CELL_CM, SteeringValue,
                                         transition_kernels)
 
 from spread_judges import exp2_library, steered_route
@@ -57,6 +57,23 @@ def test_a_transition_kernel_has_the_moments_of_its_gait_turned_to_the_heading(k
         assert np.allclose(got_var[wide], want[wide], rtol=0.1)
         assert np.all(got_var[~wide] <= 0.25 * 1.1)
 
+
+def test_a_dearer_touch_raises_the_value_everywhere_and_prices_the_walls_at_it(world1_exp2):
+    # Judge: an expected cost is monotone in its terminal costs (the same policies, each
+    # paying more where it touches), so no state may become cheaper, and a start whose routes
+    # touch with any chance must become dearer. A price not taken through (the constant kept
+    # somewhere) fails the walls' or the off-grid value, or leaves the start's where it was.
+    planner, _, cheap = world1_exp2
+    dear = SteeringValue(planner, warm=cheap, touch_cost_s=2 * TOUCH_COST_S)
+    p = cheap.pad
+    inner = (slice(p, p + cheap.ny), slice(p, p + cheap.nx))
+    free = ~cheap.touch
+    assert np.all(dear.values[inner][cheap.touch] == 2 * TOUCH_COST_S)
+    assert np.all(dear.values[inner][free] >= cheap.values[inner][free] - 1.0)   # s: solved to 0.05
+    x, y, theta = planner.world.start
+    start = np.array([[x, y, math.radians(theta)]])
+    assert dear(start)[0] > cheap(start)[0] + 5.0
+    assert dear(np.array([[-1e3, -1e3, 0.0]]))[0] == 2 * TOUCH_COST_S
 
 def test_a_warm_solve_of_the_same_gaits_gives_the_cold_solves_value(world1_exp2):
     planner, _, cold = world1_exp2
@@ -100,5 +117,5 @@ def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_choos
     planner, exp2, value = world1_exp2
     rng = np.random.default_rng(0)
     routes = [steered_route(planner, exp2, rng, value.choose, as_the_loop=True) for _ in range(25)]
-    assert all(reached for reached, _ in routes)
-    assert sum(touched for _, touched in routes) <= 1
+    assert all(r.reached for r in routes)
+    assert sum(r.touched for r in routes) <= 1

@@ -117,11 +117,14 @@ def _consistent(pos: np.ndarray) -> np.ndarray:
 class SteeringValue:
     """The value (s) of every (x, y, heading) for the planner's gaits, world and goal, and the
     steering choice it gives. ``warm``: a value of the same world and goal to start from (the
-    previous library's); otherwise TimeToGo."""
+    previous library's); otherwise TimeToGo. ``touch_cost_s``: the price of a touch (benches
+    measure others)."""
 
-    def __init__(self, planner, warm: "SteeringValue | None" = None):
+    def __init__(self, planner, warm: "SteeringValue | None" = None,
+                 touch_cost_s: float = TOUCH_COST_S):
         t0 = time.perf_counter()
         self.planner, self.library = planner, planner.library
+        self.touch_cost_s = touch_cost_s
         self.h, self.headings = VALUE_CELL_CM, HEADING_BINS
         self.dth = 2 * math.pi / self.headings
         cm, world = planner.costmap, planner.world
@@ -163,7 +166,7 @@ class SteeringValue:
     def _start_values(self, warm, goal, xs, ys):
         rows, cols = self._padded()
         p = self.pad
-        v = np.full((rows, cols, self.headings), TOUCH_COST_S)
+        v = np.full((rows, cols, self.headings), self.touch_cost_s)
         if warm is not None and warm.values.shape == v.shape and warm.origin == self.origin:
             inner = warm.values[p:p + self.ny, p:p + self.nx].copy()
         else:
@@ -173,8 +176,9 @@ class SteeringValue:
                                      np.tile(th, xs.size)])
             with np.errstate(invalid="ignore"):
                 guess = TimeToGo(self.planner)(poses).reshape(self.ny, self.nx, self.headings)
-            inner = np.where(np.isfinite(guess), np.minimum(guess, TOUCH_COST_S), TOUCH_COST_S)
-        inner[self.touch] = TOUCH_COST_S
+            inner = np.where(np.isfinite(guess), np.minimum(guess, self.touch_cost_s),
+                             self.touch_cost_s)
+        inner[self.touch] = self.touch_cost_s
         inner[goal] = 0.0
         v[p:p + self.ny, p:p + self.nx] = inner
         return v
@@ -228,7 +232,7 @@ class SteeringValue:
             iy, ix, it = np.floor(fy) + dy, np.floor(fx) + dx, np.floor(ft) + dt
             w = ((1 - abs(fy - iy)) * (1 - abs(fx - ix)) * (1 - abs(ft - it)))
             inside = (iy >= 0) & (iy < rows) & (ix >= 0) & (ix < cols)
-            v = np.full(len(poses), TOUCH_COST_S)
+            v = np.full(len(poses), self.touch_cost_s)
             v[inside] = self.values[iy[inside].astype(int), ix[inside].astype(int),
                                     it[inside].astype(int) % self.headings]
             out += w * v
