@@ -96,7 +96,20 @@ def test_argument_types(parse, text, ok):
         assert parse(text) == ok
 
 
-def test_after_the_first_interrupt_the_clean_up_runs_to_its_end():
+@pytest.fixture
+def ctrl_c_handled_as_in_a_terminal():
+    # A process started in the background by a shell without job control begins with SIGINT
+    # ignored (CI's may); the test needs the handlers a terminal gives, which are neither the
+    # block's own nor SIG_IGN, so that "restored" can fail.
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield
+    for s, h in before.items():
+        signal.signal(s, h)
+
+
+def test_after_the_first_interrupt_the_clean_up_runs_to_its_end(ctrl_c_handled_as_in_a_terminal):
     done = []
     with pytest.raises(KeyboardInterrupt):
         with first_interrupt_only():
@@ -114,3 +127,4 @@ def test_after_the_first_interrupt_the_clean_up_runs_to_its_end():
                 raise
     assert done == ["stop sent"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler    # restored
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
