@@ -3,6 +3,8 @@
     .venv/bin/python bench/loop_uncertainty.py --seeds 20 --jobs 2 [--cases world1 mismatch_ref ...]
         [--loops classic uncertainty] [--csv rows.csv]
     .venv/bin/python bench/loop_uncertainty.py --table rows.csv     # the table of a (partial) run
+    .venv/bin/python bench/loop_uncertainty.py --cases mismatch_exp2 --loops uncertainty --gaits exp2.json
+        # the loop given the robot's own library (terresoro sim-characterize --primitives ...)
 
 Cases (issue 13's acceptance):
   world1, world2, world3   the paper's tasks, planning with gaits/sim.json (matched model)
@@ -31,10 +33,12 @@ import tempfile
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
+from typing import NamedTuple
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "host"))
 
+from terresoro.gaitlib import GaitLibraryError, load_library  # noqa: E402
 from terresoro.loop import session  # noqa: E402
 
 CASES = {
@@ -48,10 +52,22 @@ CASES = {
 MISMATCH = ("mismatch_exp2", "mismatch_ref")
 
 
+class Job(NamedTuple):
+    case: str
+    loop: str
+    seed: int
+    camera_scale: float
+    learn_from: str | None          # a second run: the library its first run learned
+    steer_by: str
+    gaits: str | None = None        # a first run: this library instead of the case's
+
+
 def one(job):
-    case, loop, seed, camera_scale, learn_from, steer_by = job
+    case, loop, seed, camera_scale, learn_from, steer_by, gaits = Job(*job)
     c = dict(CASES[case])
     world = c.pop("world")
+    if gaits is not None:
+        c["gaits"] = gaits
     with tempfile.TemporaryDirectory() as tmp:
         learned = str(Path(tmp) / "learned.json")
         extra = {}
@@ -158,7 +174,16 @@ def main() -> int:
     ap.add_argument("--markdown", action="store_true", help="with --table: as markdown")
     ap.add_argument("--steer-by", choices=("value", "field"), default="value",
                     help="the uncertainty loop's steering choice (plan-and-send --steer-by)")
+    ap.add_argument("--gaits", metavar="L.json",
+                    help="first runs plan with this library instead of their case's (second runs"
+                         " with what the first learned, as ever)")
     args = ap.parse_args()
+    if args.gaits:
+        try:
+            load_library(args.gaits)
+        except GaitLibraryError as exc:
+            ap.error(f"--gaits: {exc}")
+        args.gaits = str(Path(args.gaits).resolve())       # the runs work in their own folders
     if args.table:
         try:
             (markdown if args.markdown else summarise)(read_rows(args.table))
@@ -174,7 +199,7 @@ def main() -> int:
     writer = csv.DictWriter(out, fieldnames=FIELDS, extrasaction="ignore")
     writer.writeheader()
     out.flush()
-    jobs = [(c, lp, seed, args.camera_scale, None, args.steer_by)
+    jobs = [Job(c, lp, seed, args.camera_scale, None, args.steer_by, args.gaits)
             for seed in range(args.first_seed, args.first_seed + args.seeds)
             for c in args.cases for lp in args.loops]
     rows = []
@@ -207,13 +232,14 @@ def main() -> int:
                     try:
                         r = f.result()
                     except Exception as exc:       # a crashed run is a row, not the bench's end
-                        case, loop, seed, _, second, _ = job_of[f]
-                        r = dict(case=case, loop=loop, seed=seed, second=second is not None,
+                        job = job_of[f]
+                        r = dict(case=job.case, loop=job.loop, seed=job.seed,
+                                 second=job.learn_from is not None,
                                  error=f"{type(exc).__name__}: {exc}")
                     show(r)
                     if r.get("learned"):
-                        pending.appendleft((r["case"], "uncertainty", r["seed"], args.camera_scale,
-                                            r["learned"], args.steer_by))
+                        pending.appendleft(Job(r["case"], "uncertainty", r["seed"], args.camera_scale,
+                                               r["learned"], args.steer_by))
     except KeyboardInterrupt:
         print("interrupted: figures over the runs done so far", flush=True)
     out.close()
