@@ -12,6 +12,8 @@ REPO = Path(__file__).resolve().parents[2]
     (["--gaits", "no-such-library.json"], "no-such-library.json"),
     (["--blind-to-switches"], "--blind-to-switches"),
     (["--routes", "0"], "--routes"),
+    (["--touch-cost-s", "0"], "--touch-cost-s"),
+    (["--touch-cost-s", "nan"], "--touch-cost-s"),
 ])
 def test_bad_input_is_one_line_naming_it_and_a_non_zero_exit(args, names):
     r = subprocess.run([sys.executable, str(REPO / "bench" / "steer_routes.py"), *args],
