@@ -305,7 +305,8 @@ class GaitEstimator:
                     dtheta_deg=round(float(mean[2]), 3), covariance=cov)
             entries = self._entries(g, evidence_d2, scale) if learned_spread else {}
             if learned_apart:
-                g = replace(g, learned_entries={**g.learned_entries, **entries})
+                if entries:
+                    g = replace(g, learned_entries={**g.learned_entries, **entries})
             elif learned_spread and (entries or g.learned_entries):
                 g = replace(g, entries={**g.entries, **g.learned_entries, **entries})
             gaits.append(g)     # the base's own object where nothing was taken
