@@ -17,8 +17,8 @@ from terresoro import se2
 from terresoro.gaitlib import load_library
 from terresoro.plan import Planner, load_world
 from terresoro.plan.spread import to_rad_cov
-from terresoro.plan.steer_value import (HEADING_BINS, TOUCH_COST_S, VALUE_CELL_CM, SteeringValue,
-                                        transition_kernels)
+from terresoro.plan.steer_value import (DEEP_TOUCHES, HEADING_BINS, TOUCH_COST_S, VALUE_CELL_CM,
+                                        SteeringValue, transition_kernels)
 
 from spread_judges import exp2_library, steered_route
 
@@ -59,31 +59,37 @@ def test_a_transition_kernel_has_the_moments_of_its_gait_turned_to_the_heading(k
 
 
 def test_a_dearer_touch_raises_the_value_everywhere_and_prices_the_walls_at_it(world1_exp2):
-    # Judge: an expected cost is monotone in its terminal costs (the same policies, each
-    # paying more where it touches), so no state may become cheaper, and a start whose routes
-    # touch with any chance must become dearer. A price not taken through (the constant kept
+    # Judge: an expected cost is monotone in the costs it sums (the same policies, each paying
+    # more where it touches), so no state may become cheaper, and a start whose routes touch
+    # with any chance must become dearer. A price not taken through (the constant kept
     # somewhere) fails the walls' or the off-grid value, or leaves the start's where it was.
     planner, _, cheap = world1_exp2
     dear = SteeringValue(planner, warm=cheap, touch_cost_s=2 * TOUCH_COST_S)
     p = cheap.pad
     inner = (slice(p, p + cheap.ny), slice(p, p + cheap.nx))
-    free = ~cheap.touch
+    free, band = ~cheap.touch, cheap.touch & ~cheap.deep
     assert np.all(dear.values[inner][cheap.touch] == 2 * TOUCH_COST_S)
     assert np.all(dear.values[inner][free] >= cheap.values[inner][free] - 1.0)   # s: solved to 0.05
+    assert np.all(dear.escape[inner][band] >= cheap.escape[inner][band] - 1.0)
+    assert np.all(dear.escape[inner][cheap.deep] == 2 * DEEP_TOUCHES * TOUCH_COST_S)
     x, y, theta = planner.world.start
     start = np.array([[x, y, math.radians(theta)]])
     assert dear(start)[0] > cheap(start)[0] + 5.0
-    assert dear(np.array([[-1e3, -1e3, 0.0]]))[0] == 2 * TOUCH_COST_S
+    off_grid = np.array([[-1e3, -1e3, 0.0]])
+    assert dear(off_grid)[0] == 2 * TOUCH_COST_S
+    assert dear(off_grid, escape=True)[0] == 2 * DEEP_TOUCHES * TOUCH_COST_S
+
 
 def test_a_warm_solve_of_the_same_gaits_gives_the_cold_solves_value(world1_exp2):
     planner, _, cold = world1_exp2
     warm = SteeringValue(planner, warm=cold)
     assert warm.improvements < cold.improvements
-    free = ~cold.touch
+    assert warm.escape_improvements < cold.escape_improvements
     p = cold.pad
-    a = cold.values[p:p + cold.ny, p:p + cold.nx][free]
-    b = warm.values[p:p + warm.ny, p:p + warm.nx][free]
-    assert np.abs(a - b).max() < 1.0          # s, against values of 0-2000
+    inner = (slice(p, p + cold.ny), slice(p, p + cold.nx))
+    free, band = ~cold.touch, cold.touch & ~cold.deep
+    assert np.abs(cold.values[inner][free] - warm.values[inner][free]).max() < 1.0   # s, of 0-2000
+    assert np.abs(cold.escape[inner][band] - warm.escape[inner][band]).max() < 1.0
 
 
 def test_the_value_falls_towards_the_goal_and_is_the_touch_cost_in_a_wall(world1_exp2):
@@ -91,9 +97,65 @@ def test_the_value_falls_towards_the_goal_and_is_the_touch_cost_in_a_wall(world1
     w = planner.world
     th = math.radians(90.0)
     start, near = value([(w.start[0], w.start[1], th)])[0], value([(w.goal[0] - 5.0, w.goal[1], th)])[0]
-    assert 0 < near < start < 2000.0
-    # inside the first wall (x 36-38 cm at y 40 cm)
-    assert value([(37.0, 40.0, th)])[0] == pytest.approx(2000.0)
+    assert 0 < near < start < TOUCH_COST_S
+    # inside the first wall (x 42-47 cm at y 45 cm, by the planner's distance)
+    assert planner.clearance_cm(44.0, 45.0) == 0.0
+    assert value([(44.0, 45.0, th)])[0] == pytest.approx(TOUCH_COST_S)
+    assert value([(44.0, 45.0, th)], escape=True)[0] == pytest.approx(DEEP_TOUCHES * TOUCH_COST_S)
+
+
+def _touching_spots(planner, depth_cm):
+    """Hub positions depth_cm inside the touch distance: off World 1's left border (y 70 cm)
+    and off the first wall's left face (y 45 cm), by the planner's own distance."""
+    spots = []
+    for xs, y in [(np.linspace(2.0, 25.0, 2301), 70.0), (np.linspace(22.0, 40.0, 1801), 45.0)]:
+        clear = np.array([planner.clearance_cm(x, y) for x in xs])
+        spots.append((float(xs[np.argmin(np.abs(clear - (planner.touch_cm - depth_cm)))]), y))
+    return spots
+
+
+def test_escaping_costs_a_touch_and_more_the_deeper_the_touch(world1_exp2):
+    # Judge: every pose the body touches in costs a touch, and a deeper one is further from
+    # the way out (the gaits move the robot 0.2-1.1 cm a cycle), so at each heading the escape
+    # value rises with depth. V's touches, absorbing at their price (all steering had before
+    # the fifteenth session), give every depth the same value and fail the second assertion.
+    planner, _, value = world1_exp2
+    for heading_deg in (0.0, 90.0, 180.0, 270.0):
+        th = math.radians(heading_deg)
+        for near, far in zip(_touching_spots(planner, 1.0), _touching_spots(planner, 4.0)):
+            shallow, deep = value([(*near, th)], escape=True)[0], value([(*far, th)], escape=True)[0]
+            assert shallow > TOUCH_COST_S
+            assert deep > shallow + TOUCH_COST_S / 2
+
+
+def _cycles_to_leave_contact(planner, library, value, pose, rng, most=60):
+    """Cycles until the hub is at the touch distance or beyond, steering by value from the
+    true pose each cycle; each cycle a draw of the chosen gait's Gaussian chained by exact SE(2)
+    composition (the judge of steered_route); ``most`` if it never leaves."""
+    state = 0
+    for n in range(most):
+        if planner.clearance_cm(pose[0], pose[1]) >= planner.touch_cm:
+            return n
+        g = library[value.choose((pose[0], pose[1], math.degrees(pose[2])), planner.start_cov(),
+                                 state).gait]
+        motion, cov = g.cycle_from(state)
+        pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
+        state = g.states[-1]
+    return most
+
+
+def test_steering_by_value_takes_a_touching_robot_out_of_contact(world1_exp2):
+    # The exp2 robot put 2.5 cm inside the touch distance off the left border and the first
+    # wall, facing four ways, five routes each. By value it left in 7.7 cycles on average
+    # (the longest 30: facing the wall, every gait turns it counter-clockwise 3-7 deg a
+    # cycle); with touches absorbing, in 12.8, and 5 of the 40 routes had not left in 60.
+    planner, exp2, value = world1_exp2
+    rng = np.random.default_rng(0)
+    cycles = [_cycles_to_leave_contact(planner, exp2, value, np.array([x, y, math.radians(h)]), rng)
+              for x, y in _touching_spots(planner, 2.5) for h in (0.0, 90.0, 180.0, 270.0)
+              for _ in range(5)]
+    assert np.mean(cycles) < 10.0
+    assert max(cycles) < 45
 
 
 @pytest.mark.parametrize("heading_deg", [90.0, 180.0, 270.0])
@@ -112,10 +174,12 @@ def test_steering_by_value_beside_a_wall_leads_away_from_it(world1_exp2, heading
 
 def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_chooses(world1_exp2):
     # The truth's own library, a perfect measurement, each choice one cycle ahead from the
-    # predicted pose as the loop makes it. steer.choose (the field and the turning charge)
-    # touched on 3 of these 25 routes (8 of 100 over five generator seeds); by value on none.
+    # predicted pose as the loop makes it; each route its own generator, so a choice that
+    # differs on one route leaves the others' draws alone. steer.choose (the field and the
+    # turning charge) touched on 2 of these 25 routes (8 of 100 over five shared generators);
+    # by value on none (nor on 50 such routes; 3 of 100 over four shared generators).
     planner, exp2, value = world1_exp2
-    rng = np.random.default_rng(0)
-    routes = [steered_route(planner, exp2, rng, value.choose, as_the_loop=True) for _ in range(25)]
+    routes = [steered_route(planner, exp2, np.random.default_rng(i), value.choose, as_the_loop=True)
+              for i in range(25)]
     assert all(r.reached for r in routes)
     assert sum(r.touched for r in routes) <= 1

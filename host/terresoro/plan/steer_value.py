@@ -17,6 +17,8 @@ TOUCH_COST_S, the goal circle at 0. The value V = min_g (T_g + E V(next)) is fou
 policy iteration with Gauss-Seidel sweeps (plan/value_sweep.py), warm-started from TimeToGo or
 from the value of a previous library. Steering then chooses, from the predicted pose and its
 spread, the gait of least T_g + E V(pose (+) cycle), the expectation over QUADRATURE draws.
+From a pose where the body touches it chooses by the escape value instead: the time to leave
+the touch, each pose in it costing a touch, and then V from where it left.
 """
 from __future__ import annotations
 
@@ -36,6 +38,27 @@ HEADING_BINS = 36            # 10 deg each: a cycle's heading spread is 6-13 deg
 # A touch costs as much time as this: about four routes' time on World 1, so a policy pays up
 # to 20 s of walking to lower a route's chance of a touch by one percent.
 TOUCH_COST_S = 2000.0
+# Once the body touches, the question is another: how to leave. In V every touching state is
+# worth the one price, so steering in contact had nothing to choose by but the few draws that
+# happened to land outside: mismatch_exp2 seed 102's first run pushed on World 1's left border
+# for 27 s (15 contacts) running R, whose learned motion took it along the border, not off it.
+# So touching states have a second value, ``escape``: every pose the robot is in while its body
+# touches costs a touch, it walks on from there (as it does in the simulator and on a floor),
+# and where it gets out it is worth V of that free state; steering from a touching pose
+# chooses by it. Why not price the touches so in V itself, the robot walking on from every
+# touch: V grew dearer beside every wall (387 -> 432 s expected from World 1's start, the exp2
+# gaits), and mismatch_exp2's first runs walked slower (seed 100 849 s against 577 s) or hovered
+# (seed 101 ended "no progress").
+# The escape value is solved to this depth inside the touch distance [cm]; deeper states, and
+# poses off the grid, are fixed at DEEP_TOUCHES touches. The deepest contact in the benches'
+# runs was 4.7 cm (hub 7.0 cm from the border, seed 102 above); deeper states put the hub in or
+# nearly in a wall, where no robot goes, and are 31 % of World 1's grid (the band 25 %): solving
+# them as well would lengthen every solve for nothing.
+TOUCH_BAND_CM = 6.0
+# A pose deeper than the band is worth this many touches: more than any state of the band is
+# (World 1, the exp2 gaits: at most 89, at its worst depth and heading; within a cm of the
+# touch distance at the best heading, 1.6 on the median), so the band's policies lead outwards.
+DEEP_TOUCHES = 100.0
 KERNEL_SAMPLES = 4000        # draws per gait and heading that make its transition kernel
 KERNEL_MIN_WEIGHT = 1e-4     # kernel entries lighter than this are dropped (and the rest renormalised)
 KERNEL_SEED = 0              # the draws are fixed: one library gives one value
@@ -118,13 +141,15 @@ class SteeringValue:
     """The value (s) of every (x, y, heading) for the planner's gaits, world and goal, and the
     steering choice it gives. ``warm``: a value of the same world and goal to start from (the
     previous library's); otherwise TimeToGo. ``touch_cost_s``: the price of a touch (benches
-    measure others)."""
+    measure others). ``values`` and ``escape``: the padded (y, x, heading) grids of V and of
+    the escape value."""
 
     def __init__(self, planner, warm: "SteeringValue | None" = None,
                  touch_cost_s: float = TOUCH_COST_S):
         t0 = time.perf_counter()
         self.planner, self.library = planner, planner.library
         self.touch_cost_s = touch_cost_s
+        self.deep_cost_s = DEEP_TOUCHES * touch_cost_s
         self.h, self.headings = VALUE_CELL_CM, HEADING_BINS
         self.dth = 2 * math.pi / self.headings
         cm, world = planner.costmap, planner.world
@@ -136,14 +161,20 @@ class SteeringValue:
         self.pad = 1 + max(int(np.abs(off[:, :2]).max()) for per in kernels for off, _ in per)
         xs, ys = self._centres()
         d, _ = cm.distance_at(xs.ravel(), ys.ravel())
-        touch = (d < planner.touch_cm).reshape(xs.shape)
+        d = d.reshape(xs.shape)
+        touch = d < planner.touch_cm
         goal = np.hypot(xs - world.goal[0], ys - world.goal[1]) <= world.goal_radius_cm
         gy, gx = self._index(*world.goal)
         goal[int(gy), int(gx)] = True              # the goal's own cell, whatever the radius
         self.touch = touch & ~goal
-        self.values = self._start_values(warm, goal, xs, ys)
+        self.deep = self.touch & (d < planner.touch_cm - TOUCH_BAND_CM)
         self.period_s = np.array([g.period_s for g in self.library.gaits])
-        self.improvements = self._solve(kernels, goal)
+        packed = self._packed(kernels)
+        self.values = self._start_values(warm, goal, xs, ys)
+        self.improvements = self._solve(packed, self.values, ~(self.touch | goal), 0.0)
+        self.escape = self._start_escape(warm)
+        self.escape_improvements = self._solve(packed, self.escape, self.touch & ~self.deep,
+                                               touch_cost_s)
         self.solve_s = time.perf_counter() - t0
         zr = np.random.default_rng(QUADRATURE_SEED)
         self._z = (zr.standard_normal((QUADRATURE, 3)), zr.standard_normal((QUADRATURE, 3)))
@@ -183,13 +214,28 @@ class SteeringValue:
         v[p:p + self.ny, p:p + self.nx] = inner
         return v
 
+    def _start_escape(self, warm):
+        """The escape value's start: V's free states and goal, which it leaves to (fixed); the
+        band's touching states from ``warm``'s escape or at two touches; deeper ones and the
+        padding at DEEP_TOUCHES."""
+        p = self.pad
+        e = np.full(self.values.shape, self.deep_cost_s)
+        inner = self.values[p:p + self.ny, p:p + self.nx].copy()
+        band = self.touch & ~self.deep
+        if warm is not None and warm.escape.shape == e.shape and warm.origin == self.origin:
+            inner[band] = warm.escape[p:p + self.ny, p:p + self.nx][band]
+        else:
+            inner[band] = 2.0 * self.touch_cost_s
+        inner[self.deep] = self.deep_cost_s
+        e[p:p + self.ny, p:p + self.nx] = inner
+        return e
+
     # ---- the solve -----------------------------------------------------------------------
-    def _solve(self, kernels, goal) -> int:
-        """Modified policy iteration: an improvement sweep, then EVAL_SWEEPS sweeps of its
-        policy, each in the next of four orders (x and y up or down), until an improvement
-        changes no value by more than CONVERGED_S. Returns the improvement sweeps made."""
+    def _packed(self, kernels):
+        """The kernels as the sweep reads them: (offsets in the flat padded grid, weights,
+        entries) per gait and heading bin."""
         rows, cols = self._padded()
-        p, nth = self.pad, self.headings
+        nth = self.headings
         n = max(len(w) for per in kernels for _, w in per)
         offsets = np.zeros((len(kernels), nth, n), np.int64)
         weights = np.zeros((len(kernels), nth, n))
@@ -199,29 +245,44 @@ class SteeringValue:
                 counts[g, k] = len(w)
                 offsets[g, k, :len(w)] = (off[:, 1] * cols + off[:, 0]) * nth + (k + off[:, 2]) % nth - k
                 weights[g, k, :len(w)] = w
-        free = np.zeros((rows, cols), bool)
-        free[p:p + self.ny, p:p + self.nx] = ~(self.touch | goal)
-        iy, ix = np.nonzero(free)
+        return offsets, weights, counts
+
+    def _solve(self, packed, values, solved, cost_s: float) -> int:
+        """Modified policy iteration of ``values`` (a padded grid, in place) over the states
+        of the ``solved`` cells (a mask of the grid), each costing ``cost_s`` besides its
+        cycle's period: an improvement sweep, then EVAL_SWEEPS sweeps of its policy, each in
+        the next of four orders (x and y up or down), until an improvement changes no value by
+        more than CONVERGED_S. Returns the improvement sweeps made."""
+        offsets, weights, counts = packed
+        rows, cols = self._padded()
+        p, nth = self.pad, self.headings
+        mask = np.zeros((rows, cols), bool)
+        mask[p:p + self.ny, p:p + self.nx] = solved
+        cell_cost = np.where(mask, cost_s, 0.0).reshape(-1)
+        iy, ix = np.nonzero(mask)
         orders = []
         for sx in (1, -1):
             for sy in (1, -1):
                 o = np.lexsort((sx * ix, sy * iy))
                 orders.append(np.ascontiguousarray(iy[o] * cols + ix[o]))
-        flat = self.values.reshape(-1)
+        flat = values.reshape(-1)
         policy = np.zeros(flat.size, np.int64)
         for it in range(MAX_IMPROVEMENTS):
-            delta = sweep(flat, orders[it % 4], nth, self.period_s, offsets, weights, counts, policy, True)
+            delta = sweep(flat, orders[it % 4], nth, self.period_s, cell_cost, offsets, weights,
+                          counts, policy, True)
             for e in range(EVAL_SWEEPS):
-                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, offsets, weights, counts,
-                      policy, False)
+                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, cell_cost, offsets,
+                      weights, counts, policy, False)
             if delta < CONVERGED_S:
                 return it + 1
         return MAX_IMPROVEMENTS
 
     # ---- what steering asks --------------------------------------------------------------
-    def __call__(self, poses) -> np.ndarray:
+    def __call__(self, poses, escape: bool = False) -> np.ndarray:
         """The value (s) at poses (N, 3) x_cm, y_cm, theta_rad: trilinear in the grid; a
-        pose off the grid counts as touching."""
+        pose off the grid counts as touching. ``escape``: the escape value (a pose off the
+        grid is a deep touch)."""
+        grid, off_grid = (self.escape, self.deep_cost_s) if escape else (self.values, self.touch_cost_s)
         poses = np.asarray(poses, float).reshape(-1, 3)
         fy, fx = self._index(poses[:, 0], poses[:, 1])
         fy, fx = fy + self.pad, fx + self.pad
@@ -232,20 +293,22 @@ class SteeringValue:
             iy, ix, it = np.floor(fy) + dy, np.floor(fx) + dx, np.floor(ft) + dt
             w = ((1 - abs(fy - iy)) * (1 - abs(fx - ix)) * (1 - abs(ft - it)))
             inside = (iy >= 0) & (iy < rows) & (ix >= 0) & (ix < cols)
-            v = np.full(len(poses), self.touch_cost_s)
-            v[inside] = self.values[iy[inside].astype(int), ix[inside].astype(int),
-                                    it[inside].astype(int) % self.headings]
+            v = np.full(len(poses), off_grid)
+            v[inside] = grid[iy[inside].astype(int), ix[inside].astype(int),
+                             it[inside].astype(int) % self.headings]
             out += w * v
         return out
 
     def choose(self, start, start_cov, start_state: int | None, planner=None) -> Steer:
         """The gait to run from ``start`` (x_cm, y_cm, theta_deg; spread ``start_cov`` in cm and
         rad; curl state ``start_state``): the least period + expected value after its cycle
-        (its first cycle's motion from that state). ``planner``: that cycle by this planner's
-        gaits (the loop's latest estimates) instead of those the value was solved for, which
-        then only prices what follows. ``risk`` is the planner's chance check of that cycle,
-        for the record; the choice has priced touches in already."""
+        (its first cycle's motion from that state); by the escape value where the body at
+        ``start`` touches. ``planner``: that cycle by this planner's gaits (the loop's latest
+        estimates) instead of those the value was solved for, which then only prices what
+        follows. ``risk`` is the planner's chance check of that cycle, for the record; the
+        choice has priced touches in already."""
         planner = planner or self.planner
+        touching = self.planner.clearance_cm(start[0], start[1]) < self.planner.touch_cm
         pose0 = np.array([start[0], start[1], math.radians(start[2])])
         lz = np.linalg.cholesky(np.asarray(start_cov, float) + 1e-12 * np.eye(3))
         starts = pose0[None, :] + self._z[0] @ lz.T
@@ -254,7 +317,7 @@ class SteeringValue:
             motion, q = g.cycle_from(start_state)
             lq = np.linalg.cholesky(to_rad_cov(q) + 1e-12 * np.eye(3))
             ends = se2.compose(starts, np.asarray(motion, float)[None, :] + self._z[1] @ lq.T)
-            t = g.period_s + float(self(ends).mean())
+            t = g.period_s + float(self(ends, escape=touching).mean())
             if best is None or t < best[0]:
                 best = (t, g)
         t, g = best
