@@ -258,7 +258,6 @@ class SteeringValue:
         p, nth = self.pad, self.headings
         mask = np.zeros((rows, cols), bool)
         mask[p:p + self.ny, p:p + self.nx] = solved
-        cell_cost = np.where(mask, cost_s, 0.0).reshape(-1)
         iy, ix = np.nonzero(mask)
         orders = []
         for sx in (1, -1):
@@ -268,10 +267,10 @@ class SteeringValue:
         flat = values.reshape(-1)
         policy = np.zeros(flat.size, np.int64)
         for it in range(MAX_IMPROVEMENTS):
-            delta = sweep(flat, orders[it % 4], nth, self.period_s, cell_cost, offsets, weights,
+            delta = sweep(flat, orders[it % 4], nth, self.period_s, cost_s, offsets, weights,
                           counts, policy, True)
             for e in range(EVAL_SWEEPS):
-                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, cell_cost, offsets,
+                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, cost_s, offsets,
                       weights, counts, policy, False)
             if delta < CONVERGED_S:
                 return it + 1

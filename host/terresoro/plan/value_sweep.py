@@ -2,8 +2,8 @@
 
 A sweep visits the cells it is given of the padded (y, x, heading) grid, flattened, in that
 order, and sets each state's value to the Bellman backup c + T_g + sum_i w_i V[s + off_i] over
-its transition kernel (c: the cell's own cost; the escape value's touching states cost a
-touch): the least over the gaits (``improve``, recording the gait in ``policy``), or that of
+its transition kernel (c: the cost of being in a state of those cells; the escape value's
+touching states cost a touch, V's none): the least over the gaits (``improve``, recording the gait in ``policy``), or that of
 the gait in ``policy`` (an evaluation sweep of modified policy iteration). Updates are
 in place (Gauss-Seidel), so a sweep carries values along its order. Plain numpy would need a
 shifted copy of the grid per kernel entry: 0.43 s a sweep against 0.03-0.1 s here, and
@@ -15,7 +15,7 @@ import numba
 
 
 @numba.njit(cache=True, nogil=True)
-def sweep(values, cells, headings, period_s, cell_cost, offsets, weights, counts, policy, improve):
+def sweep(values, cells, headings, period_s, cost_s, offsets, weights, counts, policy, improve):
     """One Gauss-Seidel sweep over ``cells`` (flat (y, x) indices, in order); returns the
     largest change of a value (s)."""
     delta = 0.0
@@ -43,7 +43,7 @@ def sweep(values, cells, headings, period_s, cell_cost, offsets, weights, counts
                 best = period_s[g]
                 for i in range(counts[g, k]):
                     best += weights[g, k, i] * values[s + offsets[g, k, i]]
-            best += cell_cost[cells[j]]
+            best += cost_s
             d = abs(best - values[s])
             if d > delta:
                 delta = d
