@@ -1,10 +1,11 @@
 """Steering's closed-loop routes with a perfect model: how often the exp2 robot touches on World 1
 when the steering knows its gaits exactly and measures its pose every cycle, by value
-(plan/steer_value.py, the loop's) against the field's choice (steer.choose, its baseline).
+(plan/steer_value.py, the loop's) against the field's choice (steer.choose, its baseline) and
+the value solved for choices made one cycle ahead (``value-ahead``, SteeringValue's W).
 
     .venv/bin/python bench/steer_routes.py [--generator-seeds 0 1 2 3 4] [--routes 25] [--as-the-loop]
-                                          [--choosers value field] [--gaits L.json [--blind-to-switches]]
-                                          [--touch-cost-s S]
+                                          [--choosers value value-ahead field] [--gaits L.json [--blind-to-switches]]
+                                          [--touch-cost-s S] [--choose-late F]
 
 Each route: from the world's start, a choice from the true pose every cycle; each cycle a draw
 from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes closer
@@ -17,6 +18,9 @@ robot exactly).
 one, from the pose predicted at the running cycle's end with that cycle's spread added
 (uncertain.py's _steer_ahead), rather than from the pose at the start of the cycle chosen.
 Each chooser meets the same draws (one generator per seed and chooser).
+``--choose-late F``: as the loop, but each choice made with F of the running cycle still to
+come (a loop that chose on the last transition of a three-transition cycle: 0.34), the cycle
+split evenly; what choosing later than the loop does could gain.
 ``--gaits L.json``: the robot's library (default: the exp2 primitives' cycles, without switch
 cycles), e.g. ``terresoro sim-characterize --primitives data/primitives/terresoro-exp2.csv``'s,
 whose switch cycles the draws then follow; ``--blind-to-switches``: the choosers are given that
@@ -45,13 +49,18 @@ def chooser(name, planner, touch_cost_s):
     if name == "field":
         return lambda start, cov, state: steer.choose(planner, start, cov, state)
     t0 = time.perf_counter()
-    value = SteeringValue(planner, touch_cost_s=touch_cost_s)
-    print(f"value solved in {time.perf_counter() - t0:.1f} s ({value.improvements} improvement sweeps)")
+    ahead = name == "value-ahead"
+    value = SteeringValue(planner, touch_cost_s=touch_cost_s, ahead=ahead)
+    sweeps = f"{value.improvements} improvement sweeps" + (
+        f", W {value.ahead_improvements}" if ahead else "")
+    print(f"{name} solved in {time.perf_counter() - t0:.1f} s ({sweeps})")
     x, y, theta_deg = planner.world.start
     # What a loop that knew this robot exactly would predict from the start: the bound under
     # a run's time over its first plan's prediction when that plan was made with another library.
-    expected = float(value(np.array([[x, y, math.radians(theta_deg)]]))[0])
-    print(f"value: expected time from the start {expected:.0f} s")
+    start = np.array([[x, y, math.radians(theta_deg)]])
+    expected = (min(float(value.ahead_at(start, a)[0]) for a in range(len(value.period_s)))
+                if ahead else float(value(start)[0]))
+    print(f"{name}: expected time from the start {expected:.0f} s")
     return value.choose
 
 
@@ -62,7 +71,12 @@ def main() -> None:
     ap.add_argument("--as-the-loop", action="store_true",
                     help="choose one cycle ahead, from the pose predicted at the running"
                          " cycle's end")
-    ap.add_argument("--choosers", nargs="+", choices=("value", "field"), default=["value", "field"])
+    ap.add_argument("--choose-late", type=float, default=1.0, metavar="F",
+                    help="with --as-the-loop: choose with this share of the running cycle still"
+                         " to come (default 1: at its start, as the loop does), the cycle split"
+                         " evenly (spread_judges.steered_route's ``left``)")
+    ap.add_argument("--choosers", nargs="+", choices=("value", "value-ahead", "field"),
+                    default=["value", "field"])
     ap.add_argument("--gaits", metavar="L.json", help="the robot's gait library (default: the exp2"
                     " primitives' cycles, without switch cycles)")
     ap.add_argument("--touch-cost-s", type=float, default=TOUCH_COST_S, metavar="S",
@@ -74,6 +88,10 @@ def main() -> None:
         ap.error(f"--routes must be at least 1, not {args.routes}")
     if not args.touch_cost_s > 0:
         ap.error(f"--touch-cost-s must be a positive number of seconds, not {args.touch_cost_s}")
+    if not 0.0 < args.choose_late <= 1.0:
+        ap.error(f"--choose-late must be a share of a cycle in (0, 1], not {args.choose_late}")
+    if args.choose_late < 1.0 and not args.as_the_loop:
+        ap.error("--choose-late is when the loop chooses; it needs --as-the-loop")
     if args.blind_to_switches and not args.gaits:
         ap.error("--blind-to-switches takes the switch cycles of --gaits L.json away; the default"
                  " library has none")
@@ -93,7 +111,7 @@ def main() -> None:
         times = []
         for seed in args.generator_seeds:
             rng = np.random.default_rng(seed)
-            rows = [steered_route(planner, exp2, rng, choose, args.as_the_loop)
+            rows = [steered_route(planner, exp2, rng, choose, args.as_the_loop, left=args.choose_late)
                     for _ in range(args.routes)]
             r, t = sum(row.reached for row in rows), sum(row.touched for row in rows)
             print(f"{name}: generator seed {seed}: {r}/{len(rows)} reached, {t} touched", flush=True)

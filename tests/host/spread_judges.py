@@ -41,14 +41,20 @@ class Route(NamedTuple):
     time_s: float       # the periods of the cycles walked (no gait-switch time: as the value prices)
 
 
-def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700) -> Route:
+def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700,
+                  left: float = 1.0) -> Route:
     """One closed-loop route from the world's start, ``choose(start, start_cov, state)`` (a
     steer.Steer) every cycle, with a perfect measurement. The robot: each
     cycle a draw from the chosen gait's Gaussian (its first cycle's when entered from another
     state), chained by exact SE(2) composition; the body touches where the hub is closer than
     the touch distance. ``as_the_loop``: each choice one cycle ahead, as the loop makes it
     (uncertain.py's _steer_ahead): from the pose predicted at the running cycle's end, with
-    that cycle's spread added; otherwise from the pose at the start of the cycle chosen."""
+    that cycle's spread added; otherwise from the pose at the start of the cycle chosen.
+    ``left`` < 1 (with ``as_the_loop``): the choice made later, with that share of the running
+    cycle still to come, the cycle split into two draws of its Gaussian scaled by 1 - left and
+    left (a robot moving evenly through its cycle, which the exp2 robot does not: its
+    transitions move it up to 1.4 cm and 9 deg each, and largely cancel over the cycle); the
+    body is then judged at the split too."""
     w = planner.world
     pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
     state, touched, time_s = 0, False, 0.0
@@ -59,6 +65,11 @@ def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=7
         if as_the_loop:
             gait = library[running]
             motion, cov = gait.cycle_from(state)
+            if left < 1.0:
+                m, q = np.asarray(motion, float), to_rad_cov(cov)
+                pose = se2.compose(pose, rng.multivariate_normal(m * (1.0 - left), q * (1.0 - left)))
+                touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
+                motion, cov = m * left, np.asarray(cov, float) * left    # the rest of the cycle
             pred, pred_cov = compose_cov(pose, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
             running = choose((pred[0], pred[1], math.degrees(pred[2])), pred_cov, gait.states[-1]).gait
         else:

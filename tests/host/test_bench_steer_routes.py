@@ -14,6 +14,10 @@ REPO = Path(__file__).resolve().parents[2]
     (["--routes", "0"], "--routes"),
     (["--touch-cost-s", "0"], "--touch-cost-s"),
     (["--touch-cost-s", "nan"], "--touch-cost-s"),
+    (["--as-the-loop", "--choose-late", "0"], "--choose-late"),
+    (["--as-the-loop", "--choose-late", "1.5"], "--choose-late"),
+    (["--as-the-loop", "--choose-late", "nan"], "--choose-late"),
+    (["--choose-late", "0.5"], "--choose-late"),
 ])
 def test_bad_input_is_one_line_naming_it_and_a_non_zero_exit(args, names):
     r = subprocess.run([sys.executable, str(REPO / "bench" / "steer_routes.py"), *args],

@@ -183,3 +183,48 @@ def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_choos
               for i in range(25)]
     assert all(r.reached for r in routes)
     assert sum(r.touched for r in routes) <= 1
+
+
+@pytest.fixture(scope="module")
+def world1_exp2_ahead(world1_exp2):
+    planner, exp2, _ = world1_exp2
+    return planner, exp2, SteeringValue(planner, ahead=True)
+
+
+def test_a_choice_made_a_cycle_ahead_is_worth_no_less_than_one_made_where_its_cycle_begins(
+        world1_exp2_ahead):
+    # Judge: W(s, a) (gait a's cycle begun at s, the next gait chosen from s before that cycle
+    # ends) against Q(s, a) = T_a + E V(s + a's kernel), the next gait chosen from where a's
+    # cycle ends, computed here from the kernels and V: a choice made with less knowledge of
+    # the pose is worth no less. And the delay costs on World 1: the loop's choices one cycle
+    # ahead took 399 s a route against V's 387 s from the start (bench/steer_routes.py
+    # --as-the-loop, 100 routes), so W solved as Q (no delay) fails the second assertion.
+    planner, exp2, value = world1_exp2_ahead
+    kernels = transition_kernels(exp2)
+    rng = np.random.default_rng(3)
+    p = value.pad
+    free = np.argwhere(~value.touch)
+    for iy, ix in free[rng.choice(len(free), 300, replace=False)]:
+        k = int(rng.integers(value.headings))
+        for a, g in enumerate(exp2.gaits):
+            off, w = kernels[a][k]
+            nxt = value.values[iy + p + off[:, 1], ix + p + off[:, 0], (k + off[:, 2]) % value.headings]
+            q = g.period_s + float(w @ nxt)
+            assert value.ahead[iy + p, ix + p, k, a] >= q - 1.0       # s: solved to 0.05
+    x, y, theta = planner.world.start
+    start = np.array([[x, y, math.radians(theta)]])
+    ahead = min(float(value.ahead_at(start, a)[0]) for a in range(len(exp2.gaits)))
+    assert ahead > value(start)[0] + 10.0
+    warm = SteeringValue(planner, warm=value, ahead=True)
+    assert warm.ahead_improvements < value.ahead_improvements
+    assert np.abs(warm.ahead[p:-p, p:-p][~value.touch] - value.ahead[p:-p, p:-p][~value.touch]).max() < 1.0
+
+
+def test_steering_ahead_takes_the_exp2_robot_through_world1_as_the_loop_chooses(world1_exp2_ahead):
+    # as the route test of V above: by W, 0 of these 25 routes touched (3 of 100 over four
+    # shared generators, against V's 3)
+    planner, exp2, value = world1_exp2_ahead
+    routes = [steered_route(planner, exp2, np.random.default_rng(i), value.choose, as_the_loop=True)
+              for i in range(25)]
+    assert all(r.reached for r in routes)
+    assert sum(r.touched for r in routes) <= 1

@@ -31,7 +31,7 @@ from terresoro import se2
 
 from .spread import to_rad_cov
 from .steer import COMMIT_CYCLES, Steer, TimeToGo
-from .value_sweep import sweep
+from .value_sweep import ahead_from_values, sweep, sweep_ahead
 
 VALUE_CELL_CM = 1.34         # [cm] two planner cells: a cycle moves the robot 0.2-1.1 cm
 HEADING_BINS = 36            # 10 deg each: a cycle's heading spread is 6-13 deg
@@ -142,10 +142,13 @@ class SteeringValue:
     steering choice it gives. ``warm``: a value of the same world and goal to start from (the
     previous library's); otherwise TimeToGo. ``touch_cost_s``: the price of a touch (benches
     measure others). ``values`` and ``escape``: the padded (y, x, heading) grids of V and of
-    the escape value."""
+    the escape value. ``ahead``: solve W too (``ahead``, the padded (y, x, heading, gait)
+    grid; None otherwise), the value of a loop that chooses each gait one cycle ahead, and
+    choose by it (bench/steer_routes.py's ``value-ahead``; the loop does not, yet: a solve
+    takes 3-4 times as long)."""
 
     def __init__(self, planner, warm: "SteeringValue | None" = None,
-                 touch_cost_s: float = TOUCH_COST_S):
+                 touch_cost_s: float = TOUCH_COST_S, ahead: bool = False):
         t0 = time.perf_counter()
         self.planner, self.library = planner, planner.library
         self.touch_cost_s = touch_cost_s
@@ -175,6 +178,8 @@ class SteeringValue:
         self.escape = self._start_escape(warm)
         self.escape_improvements = self._solve(packed, self.escape, self.touch & ~self.deep,
                                                touch_cost_s)
+        self.ahead, self.ahead_improvements = (self._solve_ahead(packed, warm, goal) if ahead
+                                               else (None, 0))
         self.solve_s = time.perf_counter() - t0
         zr = np.random.default_rng(QUADRATURE_SEED)
         self._z = (zr.standard_normal((QUADRATURE, 3)), zr.standard_normal((QUADRATURE, 3)))
@@ -258,12 +263,7 @@ class SteeringValue:
         p, nth = self.pad, self.headings
         mask = np.zeros((rows, cols), bool)
         mask[p:p + self.ny, p:p + self.nx] = solved
-        iy, ix = np.nonzero(mask)
-        orders = []
-        for sx in (1, -1):
-            for sy in (1, -1):
-                o = np.lexsort((sx * ix, sy * iy))
-                orders.append(np.ascontiguousarray(iy[o] * cols + ix[o]))
+        orders = self._orders(mask)
         flat = values.reshape(-1)
         policy = np.zeros(flat.size, np.int64)
         for it in range(MAX_IMPROVEMENTS):
@@ -276,12 +276,63 @@ class SteeringValue:
                 return it + 1
         return MAX_IMPROVEMENTS
 
+    def _solve_ahead(self, packed, warm, goal):
+        """W, the value chosen one cycle ahead (``ahead``): from ``warm``'s, or from V; the
+        touching, goal and padding states at V's (the touch's price, 0), whatever the gait.
+        Modified policy iteration as ``_solve``. Returns (W, improvement sweeps)."""
+        offsets, weights, counts = packed
+        gaits = len(self.period_s)
+        rows, cols = self._padded()
+        p, nth = self.pad, self.headings
+        ahead = np.repeat(self.values[..., None], gaits, axis=-1)
+        mask = np.zeros((rows, cols), bool)
+        mask[p:p + self.ny, p:p + self.nx] = ~(self.touch | goal)
+        orders = self._orders(mask)
+        flat = ahead.reshape(-1)
+        if (warm is not None and warm.ahead is not None and warm.ahead.shape == ahead.shape
+                and warm.origin == self.origin):
+            ahead[mask] = warm.ahead[mask]
+        else:
+            ahead_from_values(flat, self.values.reshape(-1), orders[0], nth, self.period_s,
+                              offsets, weights, counts)
+        policy = np.zeros(flat.size, np.int64)
+        for it in range(MAX_IMPROVEMENTS):
+            delta = sweep_ahead(flat, orders[it % 4], nth, self.period_s, offsets, weights, counts,
+                                policy, True)
+            for e in range(EVAL_SWEEPS):
+                sweep_ahead(flat, orders[(it + e + 1) % 4], nth, self.period_s, offsets, weights,
+                            counts, policy, False)
+            if delta < CONVERGED_S:
+                return ahead, it + 1
+        return ahead, MAX_IMPROVEMENTS
+
+    def _orders(self, mask):
+        """The flat (y, x) indices of ``mask``'s cells (padded grid) in the four sweep orders
+        (x and y up or down)."""
+        iy, ix = np.nonzero(mask)
+        cols = mask.shape[1]
+        orders = []
+        for sx in (1, -1):
+            for sy in (1, -1):
+                o = np.lexsort((sx * ix, sy * iy))
+                orders.append(np.ascontiguousarray(iy[o] * cols + ix[o]))
+        return orders
+
     # ---- what steering asks --------------------------------------------------------------
     def __call__(self, poses, escape: bool = False) -> np.ndarray:
         """The value (s) at poses (N, 3) x_cm, y_cm, theta_rad: trilinear in the grid; a
         pose off the grid counts as touching. ``escape``: the escape value (a pose off the
         grid is a deep touch)."""
         grid, off_grid = (self.escape, self.deep_cost_s) if escape else (self.values, self.touch_cost_s)
+        return self._interpolated(grid, poses, off_grid)
+
+    def ahead_at(self, poses, gait: int) -> np.ndarray:
+        """W (s) at poses (N, 3) x_cm, y_cm, theta_rad with the ``gait``-th gait's cycle begun
+        there: trilinear in the grid; a pose off the grid counts as touching."""
+        return self._interpolated(self.ahead[..., gait], poses, self.touch_cost_s)
+
+    def _interpolated(self, grid, poses, off_grid: float) -> np.ndarray:
+        """``grid`` (padded y, x, heading) at poses (N, 3), trilinear; ``off_grid`` outside."""
         poses = np.asarray(poses, float).reshape(-1, 3)
         fy, fx = self._index(poses[:, 0], poses[:, 1])
         fy, fx = fy + self.pad, fx + self.pad
@@ -304,21 +355,33 @@ class SteeringValue:
         (its first cycle's motion from that state); by the escape value where the body at
         ``start`` touches. ``planner``: that cycle by this planner's gaits (the loop's latest
         estimates) instead of those the value was solved for, which then only prices what
-        follows. ``risk`` is the planner's chance check of that cycle, for the record; the
-        choice has priced touches in already."""
+        follows. Solved ``ahead``, from a pose that does not touch: the least W over the
+        start's spread (``ahead_at``; the cycle by the gaits solved for). ``risk`` is the
+        planner's chance check of that cycle, for the record; the choice has priced touches in
+        already."""
         planner = planner or self.planner
         touching = self.planner.clearance_cm(start[0], start[1]) < self.planner.touch_cm
         pose0 = np.array([start[0], start[1], math.radians(start[2])])
         lz = np.linalg.cholesky(np.asarray(start_cov, float) + 1e-12 * np.eye(3))
         starts = pose0[None, :] + self._z[0] @ lz.T
+        if self.ahead is None or touching:
+            t, name = self._cycle_choice(starts, start_state, planner, touching)
+        else:
+            ahead = [float(self.ahead_at(starts, a).mean()) for a in range(len(self.period_s))]
+            a = int(np.argmin(ahead))
+            t, name = ahead[a], self.library.gaits[a].name
+        risk = float(planner.risk(start, [(name, COMMIT_CYCLES)], start_cov, start_state)[2].max())
+        return Steer(name, 1, t, risk, risk <= planner.params["epsilon"])
+
+    def _cycle_choice(self, starts, start_state, planner, escape: bool):
+        """(time, gait name) of least period + mean value (``escape``: escape value) after the
+        gait's cycle from the draws ``starts``, by ``planner``'s gaits."""
         best = None
         for g in planner.library.gaits:
             motion, q = g.cycle_from(start_state)
             lq = np.linalg.cholesky(to_rad_cov(q) + 1e-12 * np.eye(3))
             ends = se2.compose(starts, np.asarray(motion, float)[None, :] + self._z[1] @ lq.T)
-            t = g.period_s + float(self(ends, escape=touching).mean())
+            t = g.period_s + float(self(ends, escape=escape).mean())
             if best is None or t < best[0]:
-                best = (t, g)
-        t, g = best
-        risk = float(planner.risk(start, [(g.name, COMMIT_CYCLES)], start_cov, start_state)[2].max())
-        return Steer(g.name, 1, t, risk, risk <= planner.params["epsilon"])
+                best = (t, g.name)
+        return best

@@ -12,6 +12,7 @@ Gauss-Seidel is not expressible in it at all (docs/closed-loop.md, "Steering by 
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
@@ -49,3 +50,61 @@ def sweep(values, cells, headings, period_s, cost_s, offsets, weights, counts, p
                 delta = d
             values[s] = best
     return delta
+
+
+@numba.njit(cache=True, nogil=True)
+def sweep_ahead(values, cells, headings, period_s, offsets, weights, counts, policy, improve):
+    """One Gauss-Seidel sweep of the chosen-ahead value W over ``cells``: ``values`` is the
+    flat padded (y, x, heading, gait a) grid, W(s, a) the time to go from s with gait a's
+    cycle begun there and the next gait b chosen from s, before that cycle ends:
+    W(s, a) = T_a + min_b sum_i w_i W(s + off_i, b) over a's kernel (``improve``, recording b
+    in ``policy``), or with the b in ``policy``. Returns the largest change (s)."""
+    delta = 0.0
+    gaits = period_s.shape[0]
+    acc = np.zeros(gaits)
+    for j in range(cells.shape[0]):
+        base = cells[j] * headings
+        for jk in range(headings):
+            k = headings - 1 - jk          # as in sweep: counter-clockwise turns read updated states
+            s = base + k
+            for a in range(gaits):
+                if improve:
+                    acc[:] = 0.0
+                    for i in range(counts[a, k]):
+                        t = (s + offsets[a, k, i]) * gaits
+                        w = weights[a, k, i]
+                        for b in range(gaits):
+                            acc[b] += w * values[t + b]
+                    arg = 0
+                    for b in range(1, gaits):
+                        if acc[b] < acc[arg]:
+                            arg = b
+                    policy[s * gaits + a] = arg
+                    best = acc[arg]
+                else:
+                    b = policy[s * gaits + a]
+                    best = 0.0
+                    for i in range(counts[a, k]):
+                        best += weights[a, k, i] * values[(s + offsets[a, k, i]) * gaits + b]
+                best += period_s[a]
+                d = abs(best - values[s * gaits + a])
+                if d > delta:
+                    delta = d
+                values[s * gaits + a] = best
+    return delta
+
+
+@numba.njit(cache=True, nogil=True)
+def ahead_from_values(ahead, values, cells, headings, period_s, offsets, weights, counts):
+    """W's cold start from V (flat padded grids): W(s, a) = T_a + sum_i w_i V(s + off_i), a's
+    cycle then choices as V makes them, without the delay."""
+    gaits = period_s.shape[0]
+    for j in range(cells.shape[0]):
+        base = cells[j] * headings
+        for k in range(headings):
+            s = base + k
+            for a in range(gaits):
+                acc = period_s[a]
+                for i in range(counts[a, k]):
+                    acc += weights[a, k, i] * values[s + offsets[a, k, i]]
+                ahead[s * gaits + a] = acc
