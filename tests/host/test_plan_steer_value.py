@@ -172,13 +172,15 @@ def test_steering_by_value_beside_a_wall_leads_away_from_it(world1_exp2, heading
     assert np.dot(end[:2] - (x, y), away) > 0.0
 
 
-def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_chooses(world1_exp2):
+@pytest.mark.parametrize("solved", ["world1_exp2", "world1_exp2_ahead"])
+def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_chooses(request, solved):
     # The truth's own library, a perfect measurement, each choice one cycle ahead from the
     # predicted pose as the loop makes it; each route its own generator, so a choice that
     # differs on one route leaves the others' draws alone. steer.choose (the field and the
     # turning charge) touched on 2 of these 25 routes (8 of 100 over five shared generators);
-    # by value on none (nor on 50 such routes; 3 of 100 over four shared generators).
-    planner, exp2, value = world1_exp2
+    # by V on none (nor on 50 such routes; 3 of 100 over four shared generators); by W
+    # (solved ahead) on none (3 of 100 over four shared generators).
+    planner, exp2, value = request.getfixturevalue(solved)
     routes = [steered_route(planner, exp2, np.random.default_rng(i), value.choose, as_the_loop=True)
               for i in range(25)]
     assert all(r.reached for r in routes)
@@ -219,12 +221,3 @@ def test_a_choice_made_a_cycle_ahead_is_worth_no_less_than_one_made_where_its_cy
     assert warm.ahead_improvements < value.ahead_improvements
     assert np.abs(warm.ahead[p:-p, p:-p][~value.touch] - value.ahead[p:-p, p:-p][~value.touch]).max() < 1.0
 
-
-def test_steering_ahead_takes_the_exp2_robot_through_world1_as_the_loop_chooses(world1_exp2_ahead):
-    # as the route test of V above: by W, 0 of these 25 routes touched (3 of 100 over four
-    # shared generators, against V's 3)
-    planner, exp2, value = world1_exp2_ahead
-    routes = [steered_route(planner, exp2, np.random.default_rng(i), value.choose, as_the_loop=True)
-              for i in range(25)]
-    assert all(r.reached for r in routes)
-    assert sum(r.touched for r in routes) <= 1
