@@ -19,6 +19,8 @@ from the value of a previous library. Steering then chooses, from the predicted 
 spread, the gait of least T_g + E V(pose (+) cycle), the expectation over QUADRATURE draws.
 From a pose where the body touches it chooses by the escape value instead: the time to leave
 the touch, each pose in it costing a touch, and then V from where it left.
+Solved ``ahead`` (benches only), it also solves W, the value of the loop's own timing: each
+gait chosen a cycle ahead, before the running cycle ends, and chooses by it.
 """
 from __future__ import annotations
 

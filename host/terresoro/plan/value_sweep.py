@@ -8,6 +8,8 @@ the gait in ``policy`` (an evaluation sweep of modified policy iteration). Updat
 in place (Gauss-Seidel), so a sweep carries values along its order. Plain numpy would need a
 shifted copy of the grid per kernel entry: 0.43 s a sweep against 0.03-0.1 s here, and
 Gauss-Seidel is not expressible in it at all (docs/closed-loop.md, "Steering by value").
+``sweep_ahead`` is the same for W, the value of choosing each gait a cycle ahead
+(SteeringValue's ``ahead``), whose states carry the gait running there.
 """
 from __future__ import annotations
 
