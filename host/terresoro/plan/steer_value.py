@@ -109,6 +109,20 @@ def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = 
     return out
 
 
+def _iterate(step) -> int:
+    """Modified policy iteration by ``step(order, improve)``, one sweep in the ``order``-th of
+    the four sweep orders returning its largest change: an improvement sweep, then
+    EVAL_SWEEPS sweeps of its policy, each in the next order, until an improvement changes no
+    value by more than CONVERGED_S. Returns the improvement sweeps made."""
+    for it in range(MAX_IMPROVEMENTS):
+        delta = step(it % 4, True)
+        for e in range(EVAL_SWEEPS):
+            step((it + e + 1) % 4, False)
+        if delta < CONVERGED_S:
+            return it + 1
+    return MAX_IMPROVEMENTS
+
+
 def _consistent(pos: np.ndarray) -> np.ndarray:
     """Draws (n, 3) in grid units, each axis's spread about the mean shrunk by the factor s that
     gives the kernel the draws' own variance after the trilinear splat. Splatting a point
@@ -255,58 +269,44 @@ class SteeringValue:
         return offsets, weights, counts
 
     def _solve(self, packed, values, solved, cost_s: float) -> int:
-        """Modified policy iteration of ``values`` (a padded grid, in place) over the states
-        of the ``solved`` cells (a mask of the grid), each costing ``cost_s`` besides its
-        cycle's period: an improvement sweep, then EVAL_SWEEPS sweeps of its policy, each in
-        the next of four orders (x and y up or down), until an improvement changes no value by
-        more than CONVERGED_S. Returns the improvement sweeps made."""
+        """Modified policy iteration (``_iterate``) of ``values`` (a padded grid, in place) over
+        the states of the ``solved`` cells (a mask of the grid), each costing ``cost_s``
+        besides its cycle's period. Returns the improvement sweeps made."""
         offsets, weights, counts = packed
-        rows, cols = self._padded()
-        p, nth = self.pad, self.headings
-        mask = np.zeros((rows, cols), bool)
-        mask[p:p + self.ny, p:p + self.nx] = solved
-        orders = self._orders(mask)
+        orders = self._orders(self._padded_mask(solved))
         flat = values.reshape(-1)
         policy = np.zeros(flat.size, np.int64)
-        for it in range(MAX_IMPROVEMENTS):
-            delta = sweep(flat, orders[it % 4], nth, self.period_s, cost_s, offsets, weights,
-                          counts, policy, True)
-            for e in range(EVAL_SWEEPS):
-                sweep(flat, orders[(it + e + 1) % 4], nth, self.period_s, cost_s, offsets,
-                      weights, counts, policy, False)
-            if delta < CONVERGED_S:
-                return it + 1
-        return MAX_IMPROVEMENTS
+        return _iterate(lambda order, improve: sweep(
+            flat, orders[order], self.headings, self.period_s, cost_s, offsets, weights, counts,
+            policy, improve))
 
     def _solve_ahead(self, packed, warm, goal):
         """W, the value chosen one cycle ahead (``ahead``): from ``warm``'s, or from V; the
         touching, goal and padding states at V's (the touch's price, 0), whatever the gait.
-        Modified policy iteration as ``_solve``. Returns (W, improvement sweeps)."""
+        Modified policy iteration (``_iterate``). Returns (W, improvement sweeps)."""
         offsets, weights, counts = packed
-        gaits = len(self.period_s)
-        rows, cols = self._padded()
-        p, nth = self.pad, self.headings
-        ahead = np.repeat(self.values[..., None], gaits, axis=-1)
-        mask = np.zeros((rows, cols), bool)
-        mask[p:p + self.ny, p:p + self.nx] = ~(self.touch | goal)
+        ahead = np.repeat(self.values[..., None], len(self.period_s), axis=-1)
+        mask = self._padded_mask(~(self.touch | goal))
         orders = self._orders(mask)
         flat = ahead.reshape(-1)
         if (warm is not None and warm.ahead is not None and warm.ahead.shape == ahead.shape
                 and warm.origin == self.origin):
             ahead[mask] = warm.ahead[mask]
         else:
-            ahead_from_values(flat, self.values.reshape(-1), orders[0], nth, self.period_s,
-                              offsets, weights, counts)
+            ahead_from_values(flat, self.values.reshape(-1), orders[0], self.headings,
+                              self.period_s, offsets, weights, counts)
         policy = np.zeros(flat.size, np.int64)
-        for it in range(MAX_IMPROVEMENTS):
-            delta = sweep_ahead(flat, orders[it % 4], nth, self.period_s, offsets, weights, counts,
-                                policy, True)
-            for e in range(EVAL_SWEEPS):
-                sweep_ahead(flat, orders[(it + e + 1) % 4], nth, self.period_s, offsets, weights,
-                            counts, policy, False)
-            if delta < CONVERGED_S:
-                return ahead, it + 1
-        return ahead, MAX_IMPROVEMENTS
+        improvements = _iterate(lambda order, improve: sweep_ahead(
+            flat, orders[order], self.headings, self.period_s, offsets, weights, counts, policy,
+            improve))
+        return ahead, improvements
+
+    def _padded_mask(self, cells):
+        """``cells`` (a mask of the grid) as a mask of the padded grid."""
+        p = self.pad
+        mask = np.zeros(self._padded(), bool)
+        mask[p:p + self.ny, p:p + self.nx] = cells
+        return mask
 
     def _orders(self, mask):
         """The flat (y, x) indices of ``mask``'s cells (padded grid) in the four sweep orders
