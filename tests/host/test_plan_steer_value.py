@@ -205,7 +205,7 @@ def test_a_choice_made_a_cycle_ahead_is_worth_no_less_than_one_made_where_its_cy
     kernels = transition_kernels(exp2)
     rng = np.random.default_rng(3)
     p = value.pad
-    free = np.argwhere(~value.touch)
+    free = np.argwhere(~value.touch & (value.values[p:-p, p:-p, 0] > 0))   # not the goal (0)
     for iy, ix in free[rng.choice(len(free), 300, replace=False)]:
         k = int(rng.integers(value.headings))
         for a, g in enumerate(exp2.gaits):
