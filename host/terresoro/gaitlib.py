@@ -57,6 +57,13 @@ class Gait:
     # The switch cycles a run learned (GaitEstimator.library, ``--learn-out``), from_state ->
     # EntryMotion: the steering's, which takes them over ``entries``; plans keep ``entries``.
     learned_entries: dict = field(default_factory=dict, compare=False, repr=False)
+    # The gait's own cycle transition by transition, in the order it runs them: into states[0]
+    # (from states[-1]), into states[1], ..., into states[-1], which ends the cycle; each
+    # Transition's motion in the body frame at its own start. Empty when not known. Why: the
+    # exp2 robot's transitions take it up to 1.5 cm out and largely back within a cycle
+    # (T3: 1.42, 1.47 cm from the cycle's start after its first two, 0.85 at its end), so a body
+    # that clears the walls at every cycle's end may touch between them (plan/steer_value.py).
+    transitions: tuple = field(default=(), compare=False, repr=False)
 
     @property
     def motion(self) -> tuple[float, float, float]:
@@ -88,6 +95,27 @@ class EntryMotion:
     def to_json(self) -> dict:
         return {"from_state": self.from_state, "cycles": self.cycles,
                 "dx_cm": self.dx_cm, "dy_cm": self.dy_cm, "dtheta_deg": self.dtheta_deg,
+                "covariance": None if self.covariance is None else np.asarray(self.covariance).tolist()}
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One transition of a gait's cycle, into ``to_state``: mean motion in the body frame at
+    its start and covariance over (dx_cm, dy_cm, dtheta_deg) (None if unknown)."""
+    to_state: int
+    dx_cm: float
+    dy_cm: float
+    dtheta_deg: float
+    covariance: np.ndarray | None
+
+    @property
+    def motion(self) -> tuple[float, float, float]:
+        """Mean motion as (dx_cm, dy_cm, dtheta_rad)."""
+        return (self.dx_cm, self.dy_cm, math.radians(self.dtheta_deg))
+
+    def to_json(self) -> dict:
+        return {"to_state": self.to_state, "dx_cm": self.dx_cm, "dy_cm": self.dy_cm,
+                "dtheta_deg": self.dtheta_deg,
                 "covariance": None if self.covariance is None else np.asarray(self.covariance).tolist()}
 
 
@@ -135,6 +163,8 @@ class GaitLibrary:
             if g.learned_entries:
                 entry["learned_entry_motions"] = [g.learned_entries[k].to_json()
                                                   for k in sorted(g.learned_entries)]
+            if g.transitions:
+                entry["transitions"] = [t.to_json() for t in g.transitions]
             out["gaits"].append(entry)
         return out
 
@@ -207,11 +237,12 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
             cov = _covariance(cov, w + "covariance", path)
         entries = _entries(g.get("entry_motions", []), w + "entry_motions", path)
         learned = _entries(g.get("learned_entry_motions", []), w + "learned_entry_motions", path)
+        transitions = _transitions(g.get("transitions", []), states, w + "transitions", path)
         known = {"name", "kind", "states", "period_s", "motion_per_cycle", "covariance", "bits",
-                 "entry_motions", "learned_entry_motions"}
+                 "entry_motions", "learned_entry_motions", "transitions"}
         extra = {k: v for k, v in g.items() if k not in known}
         gaits.append(Gait(gname, kind, tuple(states), period, dx, dy, dth, cov, extra, entries,
-                          learned))
+                          learned, transitions))
     return GaitLibrary(name=str(name), transition_ms=transition_ms, gaits=tuple(gaits),
                        path=Path(path) if not str(path).startswith("<") else None,
                        description=str(doc.get("description", "")),
@@ -237,6 +268,28 @@ def _entries(raw, where: str, path) -> dict:
         cov = e.get("covariance")
         out[s] = EntryMotion(s, dx, dy, dth, None if cov is None else _covariance(cov, w + "covariance", path), n)
     return out
+
+
+def _transitions(raw, states, where: str, path) -> tuple:
+    """``transitions``: none, or one {to_state, dx_cm, dy_cm, dtheta_deg, covariance} per state
+    of the cycle, in its order (Gait.transitions)."""
+    if not isinstance(raw, list):
+        raise GaitLibraryError(f"{path}: field '{where}' must be a list")
+    if raw and len(raw) != len(states):
+        raise GaitLibraryError(f"{path}: field '{where}' must have one entry per state of the cycle"
+                               f" ({len(states)}), got {len(raw)}")
+    out = []
+    for j, (e, state) in enumerate(zip(raw, states)):
+        w = f"{where}[{j}]."
+        to = _require(e, "to_state", w, path)
+        if to != state or isinstance(to, bool):
+            raise GaitLibraryError(f"{path}: field '{w}to_state' must be the cycle's state {state}"
+                                   f" (transitions follow 'states'), got {to!r}")
+        dx, dy, dth = (_number(_require(e, k, w, path), w + k, path) for k in ("dx_cm", "dy_cm", "dtheta_deg"))
+        cov = e.get("covariance")
+        out.append(Transition(state, dx, dy, dth,
+                              None if cov is None else _covariance(cov, w + "covariance", path)))
+    return tuple(out)
 
 
 PSD_ROUNDING_TOLERANCE = 1.5e-6   # [cm^2 or deg^2] what rounding each entry to 1e-6 can move an eigenvalue

@@ -49,6 +49,27 @@ def _doc():
     return json.loads(load_library().path.read_text())
 
 
+def _with_transitions(d, i=0):
+    """Gait i of ``d`` with a transition per state (Gait.transitions); returns that list."""
+    g = d["gaits"][i]
+    g["transitions"] = [{"to_state": s, "dx_cm": 0.1 * k, "dy_cm": -0.2, "dtheta_deg": 1.5,
+                         "covariance": np.diag([0.01, 0.02, 0.5]).tolist()}
+                        for k, s in enumerate(g["states"])]
+    return g["transitions"]
+
+
+def test_transitions_round_trip_in_the_cycles_order(tmp_path):
+    doc = _doc()
+    _with_transitions(doc, 2)
+    (tmp_path / "t.json").write_text(json.dumps(doc))
+    load_library(tmp_path / "t.json").save(tmp_path / "again.json")
+    g = load_library(tmp_path / "again.json").gaits[2]
+    assert [t.to_state for t in g.transitions] == list(g.states)
+    assert g.transitions[1].motion == pytest.approx((0.1, -0.2, np.radians(1.5)))
+    np.testing.assert_allclose(g.transitions[2].covariance, np.diag([0.01, 0.02, 0.5]))
+    assert load_library().gaits[2].transitions == ()      # a library without them
+
+
 @pytest.mark.parametrize("mutate, field", [
     (lambda d: d.pop("transition_ms"), "transition_ms"),
     (lambda d: d["gaits"][0].pop("kind"), "gaits[0].kind"),
@@ -60,6 +81,13 @@ def _doc():
     (lambda d: d["gaits"][4].update(covariance=[[1, 0], [0, 1]]), "gaits[4].covariance"),
     (lambda d: d["gaits"][4].update(name="T1"), "gaits[4].name"),
     (lambda d: d["gaits"][4].update(name="TOOLONGNAME"), "gaits[4].name"),
+    (lambda d: d["gaits"][0].update(transitions={"to_state": 2}), "gaits[0].transitions"),
+    (lambda d: _with_transitions(d).pop(), "gaits[0].transitions"),
+    (lambda d: _with_transitions(d)[1].update(to_state=3), "gaits[0].transitions[1].to_state"),
+    (lambda d: _with_transitions(d)[0].update(dx_cm="far"), "gaits[0].transitions[0].dx_cm"),
+    (lambda d: _with_transitions(d)[0].pop("dtheta_deg"), "gaits[0].transitions[0].dtheta_deg"),
+    (lambda d: _with_transitions(d)[2].update(covariance=[[1, 2], [3, 4]]),
+     "gaits[0].transitions[2].covariance"),
 ])
 def test_bad_library_names_the_field(mutate, field):
     doc = _doc()
