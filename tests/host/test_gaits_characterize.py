@@ -7,7 +7,7 @@ import pytest
 from terresoro import se2
 from terresoro.gaitlib import load_library, parse_library
 from terresoro.gaits.characterize import ModelRunner, characterize_gait, characterize_library, cycle_motions
-from terresoro.primitives import EdgeModel, learn, read_primitives
+from terresoro.primitives import EdgeModel, edge_index, learn, read_primitives
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "primitives"
 
@@ -62,3 +62,23 @@ def test_characterized_library_has_measured_motion_covariance_and_says_what_was_
         pred = ns.chain(g.states)
         assert np.all(np.abs(m.mean(axis=0)[:2] - pred[:2]) < 5 * sd[:2] / np.sqrt(200) + 0.05)
         assert g.extra["characterization"]["cycles"] == 200
+
+
+def test_transitions_are_each_edge_of_the_cycle_in_the_order_the_cycle_runs_them(ns):
+    # noise-free: each transition is its edge's mean; the first enters states[0] from states[-1]
+    exact = EdgeModel(ns.mean, np.zeros_like(ns.cov), ns.count)
+    lib = load_library()
+    out, _ = characterize_library(lib, ModelRunner(exact, np.random.default_rng(0)), cycles=4,
+                                  provenance="exact")
+    for g in parse_library(out.to_json()).gaits:
+        st = list(g.states)
+        assert [t.to_state for t in g.transitions] == st
+        for t, frm, to in zip(g.transitions, [st[-1]] + st[:-1], st):
+            e = ns.mean[edge_index(frm, to)]
+            np.testing.assert_allclose(t.motion, e, atol=1e-3)
+            np.testing.assert_allclose(t.covariance, 0.0, atol=1e-6)
+        # and they chain to the cycle's motion (entered at states[0], as cycle_motions measures it)
+        pose = np.zeros(3)
+        for t in g.transitions[1:] + g.transitions[:1]:
+            pose = se2.compose(pose, np.array(t.motion))
+        np.testing.assert_allclose(pose, g.motion, atol=2e-3)

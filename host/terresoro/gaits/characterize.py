@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from terresoro import se2
-from terresoro.gaitlib import EntryMotion, Gait, GaitLibrary
+from terresoro.gaitlib import EntryMotion, Gait, GaitLibrary, Transition
 from terresoro.primitives import EdgeModel, path_edges
 
 from .library import covariance_deg
@@ -55,12 +55,37 @@ def cycle_motions(states: Sequence[int], poses: np.ndarray, cycles: int) -> np.n
     return se2.between(starts, ends)
 
 
-def characterize_gait(states: Sequence[int], runner: Runner, cycles: int, on_step=None) -> np.ndarray:
-    """Run one gait ``cycles`` times in a row; returns the (cycles, 3) per-cycle motions."""
+def transition_motions(states: Sequence[int], poses: np.ndarray, cycles: int) -> list[np.ndarray]:
+    """Per-transition body-frame motions from the poses of ``states * cycles + [states[0]]``:
+    one (cycles, 3) array per state, in Gait.transitions' order (into states[0], from states[-1];
+    into states[1]; ...)."""
+    n = len(states)
+    poses = np.asarray(poses, dtype=float)
+    steps = se2.between(poses[:-1], poses[1:])          # step k enters states[(k + 1) % n]
+    return [steps[np.arange(n - 1, n * cycles, n)]] + [steps[np.arange(j - 1, n * cycles, n)]
+                                                       for j in range(1, n)]
+
+
+def run_cycles(states: Sequence[int], runner: Runner, cycles: int, on_step=None) -> np.ndarray:
+    """Run one gait ``cycles`` times in a row; returns the poses of ``states * cycles + [states[0]]``."""
     if cycles < 2:
         raise ValueError(f"need at least 2 cycles to estimate a covariance, got {cycles}")
-    sequence = list(states) * cycles + [states[0]]
-    return cycle_motions(states, runner(sequence, on_step=on_step), cycles)
+    return np.asarray(runner(list(states) * cycles + [states[0]], on_step=on_step), dtype=float)
+
+
+def characterize_gait(states: Sequence[int], runner: Runner, cycles: int, on_step=None) -> np.ndarray:
+    """Run one gait ``cycles`` times in a row; returns the (cycles, 3) per-cycle motions."""
+    return cycle_motions(states, run_cycles(states, runner, cycles, on_step), cycles)
+
+
+def transitions_of(states: Sequence[int], per_transition: list[np.ndarray]) -> tuple:
+    """Gait.transitions from ``transition_motions``: each one's mean and covariance."""
+    out = []
+    for state, m in zip(states, per_transition):
+        mean = m.mean(axis=0)
+        out.append(Transition(int(state), round(float(mean[0]), 4), round(float(mean[1]), 4),
+                              round(math.degrees(mean[2]), 3), np.round(covariance_deg(m), 6)))
+    return tuple(out)
 
 
 def switch_pairs(library: GaitLibrary) -> list[tuple[Gait, Gait]]:
@@ -123,7 +148,8 @@ def characterize_library(library: GaitLibrary, runner: Runner, cycles: int, prov
     gaits, raw = [], {}
     for i, g in enumerate(library.gaits):
         bar = progress(f"{g.name} ({i + 1}/{len(library.gaits)})", len(g.states) * cycles) if progress else None
-        motions = characterize_gait(g.states, runner, cycles, on_step=bar)
+        poses = run_cycles(g.states, runner, cycles, on_step=bar)
+        motions = cycle_motions(g.states, poses, cycles)
         if bar is not None and hasattr(bar, "close"):
             bar.close()
         raw[g.name] = motions
@@ -134,7 +160,8 @@ def characterize_library(library: GaitLibrary, runner: Runner, cycles: int, prov
         gaits.append(replace(g, dx_cm=round(float(mean[0]), 4), dy_cm=round(float(mean[1]), 4),
                              dtheta_deg=round(math.degrees(mean[2]), 3),
                              covariance=np.round(covariance_deg(motions), 6), extra=extra,
-                             entries={}))
+                             entries={},
+                             transitions=transitions_of(g.states, transition_motions(g.states, poses, cycles))))
     note = ""
     if switches:
         measured = characterize_entries(library, runner, cycles, progress)
@@ -144,6 +171,7 @@ def characterize_library(library: GaitLibrary, runner: Runner, cycles: int, prov
                 f" states differ.")
     out = replace(library, name=name or library.name, gaits=tuple(gaits), path=None,
                   provenance=f"CHARACTERIZED: each gait run {cycles} cycles on {provenance}; "
-                             f"motion_per_cycle is the mean per-cycle motion, covariance over cycles."
+                             f"motion_per_cycle is the mean per-cycle motion, covariance over cycles;"
+                             f" transitions: each transition of the cycle, mean and covariance over cycles."
                              f"{note} Gaits from: {library.provenance}")
     return out, raw
