@@ -5,7 +5,7 @@ the value solved for choices made one cycle ahead (``value-ahead``, SteeringValu
 
     .venv/bin/python bench/steer_routes.py [--generator-seeds 0 1 2 3 4] [--routes 25] [--as-the-loop]
                                           [--choosers value value-ahead field] [--gaits L.json [--blind-to-switches]]
-                                          [--touch-cost-s S] [--choose-late F]
+                                          [--touch-cost-s S] [--choose-late F] [--robot primitives]
 
 Each route: from the world's start, a choice from the true pose every cycle; each cycle a draw
 from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes closer
@@ -21,6 +21,11 @@ Each chooser meets the same draws (one generator per seed and chooser).
 ``--choose-late F``: as the loop, but each choice made with F of the running cycle still to
 come (a loop that chose on the last transition of a three-transition cycle: 0.34), the cycle
 split evenly; what choosing later than the loop does could gain.
+``--robot primitives``: each transition of a cycle drawn from the exp2 primitives' edge
+(sim/motion.TruthModel, one per route) and the body judged by its footprint in the curl state
+entered (sim/collision), as the simulator judges it, at spread_judges.JUDGED_AT of each
+transition: the touches inside a cycle count too. ``--gaits`` is then what the choosers know
+(the default: the exp2 cycles and their transitions, Gait.transitions).
 ``--gaits L.json``: the robot's library (default: the exp2 primitives' cycles, without switch
 cycles), e.g. ``terresoro sim-characterize --primitives data/primitives/terresoro-exp2.csv``'s,
 whose switch cycles the draws then follow; ``--blind-to-switches``: the choosers are given that
@@ -39,8 +44,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "host"))     # the tests' judge and the exp2 library
 
-from spread_judges import exp2_library, steered_route   # noqa: E402
+from spread_judges import exp2_library, primitive_route, steered_route   # noqa: E402
 from terresoro.gaitlib import GaitLibraryError, load_library  # noqa: E402
+from terresoro.localize.robot import load_robot  # noqa: E402
+from terresoro.primitives import learn, read_many  # noqa: E402
+from terresoro.sim.collision import CollisionChecker  # noqa: E402
+from terresoro.sim.motion import TruthModel  # noqa: E402
 from terresoro.plan import Planner, load_world, steer  # noqa: E402
 from terresoro.plan.steer_value import TOUCH_COST_S, SteeringValue  # noqa: E402
 
@@ -83,6 +92,11 @@ def main() -> None:
                     help="the value's price of a touch (default: the loop's, %(default)s s)")
     ap.add_argument("--blind-to-switches", action="store_true",
                     help="the choosers get the library without its switch cycles")
+    ap.add_argument("--robot", choices=("gaussian", "primitives"), default="gaussian",
+                    help="gaussian: each cycle a draw of the gait's Gaussian, touching where the"
+                         " hub is within the touch distance at a cycle's end; primitives: each"
+                         " transition a draw of the exp2 primitives' edge, touching where the"
+                         " footprint of its state is on an obstacle (as the simulator judges)")
     args = ap.parse_args()
     if args.routes < 1:
         ap.error(f"--routes must be at least 1, not {args.routes}")
@@ -92,6 +106,9 @@ def main() -> None:
         ap.error(f"--choose-late must be a share of a cycle in (0, 1], not {args.choose_late}")
     if args.choose_late < 1.0 and not args.as_the_loop:
         ap.error("--choose-late is when the loop chooses; it needs --as-the-loop")
+    if args.choose_late < 1.0 and args.robot == "primitives":
+        ap.error("--choose-late splits a cycle's Gaussian; with --robot primitives a cycle is"
+                 " its transitions")
     if args.blind_to_switches and not args.gaits:
         ap.error("--blind-to-switches takes the switch cycles of --gaits L.json away; the default"
                  " library has none")
@@ -105,14 +122,22 @@ def main() -> None:
     if args.blind_to_switches:
         told = replace(exp2, gaits=tuple(replace(g, entries={}) for g in exp2.gaits))
     told_planner = Planner(world, told, collision_check="chance")
+    if args.robot == "primitives":
+        edges = learn(read_many([REPO / "data" / "primitives" / "terresoro-exp2.csv"]))
+        footprint = CollisionChecker(world, load_robot().body)
     for name in args.choosers:
         choose = chooser(name, told_planner, args.touch_cost_s)
         total = reached = touched = 0
         times = []
         for seed in args.generator_seeds:
             rng = np.random.default_rng(seed)
-            rows = [steered_route(planner, exp2, rng, choose, args.as_the_loop, left=args.choose_late)
-                    for _ in range(args.routes)]
+            if args.robot == "primitives":
+                rows = [primitive_route(planner, exp2, TruthModel(edges, seed=seed * 100_000 + k),
+                                        footprint, choose, args.as_the_loop)
+                        for k in range(args.routes)]
+            else:
+                rows = [steered_route(planner, exp2, rng, choose, args.as_the_loop,
+                                      left=args.choose_late) for _ in range(args.routes)]
             r, t = sum(row.reached for row in rows), sum(row.touched for row in rows)
             print(f"{name}: generator seed {seed}: {r}/{len(rows)} reached, {t} touched", flush=True)
             total, reached, touched = total + len(rows), reached + r, touched + t

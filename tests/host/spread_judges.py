@@ -1,6 +1,6 @@
 """Judges and worlds the spread and steering tests share: Monte Carlo of a gait sequence by
 exact SE(2) composition (not the first-order formula under test), closed-loop routes steered
-through such draws, and the open field with a box round the start whose right wall has a gap
+through such draws or through the primitives' transitions (judged by the body's footprint), and the open field with a box round the start whose right wall has a gap
 of a given width; the exp2 robot's library."""
 import math
 from dataclasses import replace
@@ -12,11 +12,12 @@ import numpy as np
 import yaml
 
 from terresoro import se2
-from terresoro.gaitlib import load_library
+from terresoro.gaitlib import Transition, load_library
 from terresoro.plan import load_world
 from terresoro.plan.gait_covariance import cycle_covariance
 from terresoro.plan.spread import compose_cov, to_rad_cov
-from terresoro.primitives import learn, read_many
+from terresoro.primitives import edge_index, learn, read_many
+from terresoro.sim.motion import interpolate
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -82,6 +83,43 @@ def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=7
     return Route(False, touched, time_s)
 
 
+# Where along a transition the primitives' judge places the footprint (shares of its motion):
+# the simulator judges every 1/30 s of a 450 ms transition; four places find the touches of
+# its mid-transition excursions at a fraction of the cost.
+JUDGED_AT = (0.25, 0.5, 0.75, 1.0)
+
+
+def primitive_route(planner, library, truth, footprint, choose, as_the_loop=False,
+                    max_cycles=700) -> Route:
+    """One closed-loop route judged as the simulator judges it: each transition of a cycle a
+    draw of the truth's edge (sim.motion.TruthModel, seeded for this route), the body touching
+    where the footprint of the curl state entered (sim.collision.CollisionChecker) lies on an
+    obstacle of the world's mask at JUDGED_AT of the transition; the choices as steered_route
+    makes them (a perfect measurement; ``as_the_loop``: a cycle ahead, from the pose
+    ``library`` predicts at the running cycle's end)."""
+    w = planner.world
+    pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
+    state, touched, time_s = 0, False, 0.0
+    running = choose(w.start, planner.start_cov(), 0).gait if as_the_loop else None
+    for _ in range(max_cycles):
+        if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
+            return Route(True, touched, time_s)
+        if as_the_loop:
+            gait = library[running]
+            motion, cov = gait.cycle_from(state)
+            pred, pred_cov = compose_cov(pose, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
+            running = choose((pred[0], pred[1], math.degrees(pred[2])), pred_cov, gait.states[-1]).gait
+        else:
+            gait = library[choose((pose[0], pose[1], math.degrees(pose[2])), planner.start_cov(),
+                                  state).gait]
+        for to in gait.states:
+            step = truth.draw(state, to)
+            touched |= any(footprint.hits(interpolate(pose, step, f), to) for f in JUDGED_AT)
+            pose, state = se2.compose(pose, step), to
+        time_s += gait.period_s
+    return Route(False, touched, time_s)
+
+
 def boxed_world(tmp_path, gap_cm):
     """The open field with a box round the start whose right wall has a gap of gap_cm."""
     doc = yaml.safe_load((REPO / "worlds" / "open.yaml").read_text())
@@ -104,12 +142,20 @@ def boxed_world(tmp_path, gap_cm):
 
 def exp2_library():
     """The sim library's gaits moving as the exp2 primitives say: each cycle's mean and
-    first-order covariance from its transitions (plan.gait_covariance)."""
+    first-order covariance from its transitions (plan.gait_covariance), and those transitions
+    (Gait.transitions: each edge's mean and covariance)."""
     sim = load_library(REPO / "gaits" / "sim.json")
     model = learn(read_many([REPO / "data" / "primitives" / "terresoro-exp2.csv"]))
+    to_deg = np.diag([1.0, 1.0, math.degrees(1.0)])
     gaits = []
     for g in sim.gaits:
         mean, cov = cycle_covariance(g.states, model)
+        steps = []
+        for frm, to in zip((g.states[-1],) + g.states[:-1], g.states):
+            e = edge_index(frm, to)
+            steps.append(Transition(to, float(model.mean[e][0]), float(model.mean[e][1]),
+                                    math.degrees(float(model.mean[e][2])), to_deg @ model.cov[e] @ to_deg))
         gaits.append(replace(g, dx_cm=float(mean[0]), dy_cm=float(mean[1]),
-                             dtheta_deg=math.degrees(float(mean[2])), covariance=cov, entries={}))
+                             dtheta_deg=math.degrees(float(mean[2])), covariance=cov, entries={},
+                             transitions=tuple(steps)))
     return replace(sim, gaits=tuple(gaits))

@@ -18,6 +18,8 @@ REPO = Path(__file__).resolve().parents[2]
     (["--as-the-loop", "--choose-late", "1.5"], "--choose-late"),
     (["--as-the-loop", "--choose-late", "nan"], "--choose-late"),
     (["--choose-late", "0.5"], "--choose-late"),
+    (["--as-the-loop", "--choose-late", "0.5", "--robot", "primitives"], "--robot primitives"),
+    (["--robot", "exact"], "--robot"),
 ])
 def test_bad_input_is_one_line_naming_it_and_a_non_zero_exit(args, names):
     r = subprocess.run([sys.executable, str(REPO / "bench" / "steer_routes.py"), *args],

@@ -4,23 +4,29 @@ and routes it gives.
 Judges: a kernel's moments against the gait's Gaussian turned to the heading (exact rotation
 of mean and covariance, not the draws the kernel was made of); a cold solve and a warm one of
 the same library must agree (the warm start must not change the answer); routes of the exp2
-robot through World 1 drawn from the gaits' Gaussians and chained by exact SE(2) composition
-(spread_judges.steered_route), not the grid the value was solved on.
+robot through World 1 drawn transition by transition from its primitives and judged by its
+footprint, as the simulator judges them (spread_judges.primitive_route), not the grid the
+value was solved on; the touches inside a cycle against the planner's distance field.
 """
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from terresoro import se2
-from terresoro.gaitlib import load_library
+from terresoro.gaitlib import Transition, load_library
 from terresoro.plan import Planner, load_world
+from terresoro.localize.robot import load_robot
 from terresoro.plan.spread import to_rad_cov
 from terresoro.plan.steer_value import (DEEP_TOUCHES, HEADING_BINS, TOUCH_COST_S, VALUE_CELL_CM,
                                         SteeringValue, transition_kernels)
+from terresoro.primitives import learn, read_many
+from terresoro.sim.collision import CollisionChecker
+from terresoro.sim.motion import TruthModel
 
-from spread_judges import exp2_library, steered_route
+from spread_judges import exp2_library, primitive_route
 
 REPO = Path(__file__).resolve().parents[2]
 SIM = load_library(REPO / "gaits" / "sim.json")
@@ -172,17 +178,27 @@ def test_steering_by_value_beside_a_wall_leads_away_from_it(world1_exp2, heading
     assert np.dot(end[:2] - (x, y), away) > 0.0
 
 
+@pytest.fixture(scope="module")
+def exp2_truth():
+    """The exp2 primitives' edges (the simulator's truth model) and the robot's footprint on
+    World 1 (the simulator's collision judge)."""
+    return (learn(read_many([REPO / "data" / "primitives" / "terresoro-exp2.csv"])),
+            CollisionChecker(load_world(REPO / "worlds" / "world1.yaml"), load_robot().body))
+
+
 @pytest.mark.parametrize("solved", ["world1_exp2", "world1_exp2_ahead"])
-def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_chooses(request, solved):
+def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_chooses(
+        request, solved, exp2_truth):
     # The truth's own library, a perfect measurement, each choice one cycle ahead from the
-    # predicted pose as the loop makes it; each route its own generator, so a choice that
-    # differs on one route leaves the others' draws alone. steer.choose (the field and the
-    # turning charge) touched on 2 of these 25 routes (8 of 100 over five shared generators);
-    # by V on none (nor on 50 such routes; 3 of 100 over four shared generators); by W
-    # (solved ahead) on none (3 of 100 over four shared generators).
+    # predicted pose as the loop makes it; judged as the simulator judges (each transition a
+    # draw of its primitives' edge, the footprint of the state entered on the world's mask:
+    # spread_judges.primitive_route), each route its own truth model. By V on 1 of these 30
+    # routes (1.9 % of 1200 such routes with the touches inside a cycle priced, 2.8 % without
+    # them); by W (solved ahead, which does not price them) on 0.
     planner, exp2, value = request.getfixturevalue(solved)
-    routes = [steered_route(planner, exp2, np.random.default_rng(i), value.choose, as_the_loop=True)
-              for i in range(25)]
+    edges, footprint = exp2_truth
+    routes = [primitive_route(planner, exp2, TruthModel(edges, seed=i), footprint, value.choose,
+                              as_the_loop=True) for i in range(30)]
     assert all(r.reached for r in routes)
     assert sum(r.touched for r in routes) <= 1
 
@@ -221,3 +237,70 @@ def test_a_choice_made_a_cycle_ahead_is_worth_no_less_than_one_made_where_its_cy
     assert warm.ahead_improvements < value.ahead_improvements
     assert np.abs(warm.ahead[p:-p, p:-p][~value.touch] - value.ahead[p:-p, p:-p][~value.touch]).max() < 1.0
 
+
+
+
+def _out_and_back(library, name, reach_cm):
+    """``library`` with transitions (Gait.transitions) that keep every gait's body still but
+    gait ``name``'s, which goes ``reach_cm`` ahead (body x) in its first transition and back
+    in its second; spreads of a few hundredths of a cm."""
+    tiny = np.diag([1e-4, 1e-4, 1e-3])
+
+    def steps(g):
+        out = [Transition(s, 0.0, 0.0, 0.0, tiny) for s in g.states]
+        if g.name == name:
+            out[0], out[1] = (Transition(g.states[0], reach_cm, 0.0, 0.0, tiny),
+                              Transition(g.states[1], -reach_cm, 0.0, 0.0, tiny))
+        return tuple(out)
+    return replace(library, gaits=tuple(replace(g, transitions=steps(g)) for g in library.gaits))
+
+
+def _blind(library):
+    """``library`` without transitions: no touch inside a cycle is priced."""
+    return replace(library, gaits=tuple(replace(g, transitions=()) for g in library.gaits))
+
+
+def test_a_touch_inside_a_cycle_is_priced_where_its_transitions_take_the_hub(world1_exp2):
+    # judge: the hub's clearance at the first transition's end, from the planner's distance
+    # field at the exact point (not the value's grid), far enough inside or outside the touch
+    # distance that the grid's rounding cannot decide it
+    planner, exp2, _ = world1_exp2
+    reach = 3.0
+    lib = _out_and_back(exp2, exp2.gaits[0].name, reach)
+    value = SteeringValue(planner.with_library(lib))
+    within = value._within_grid(0)
+    rng = np.random.default_rng(4)
+    p = value.pad
+    checked = {True: 0, False: 0}
+    for _ in range(4000):
+        iy, ix, k = rng.integers(value.ny), rng.integers(value.nx), rng.integers(value.headings)
+        x = value.origin[0] + (ix + 0.5) * value.h
+        y = value.origin[1] + (iy + 0.5) * value.h
+        if value.touch[iy, ix]:
+            continue                        # a touching start: not the question
+        th = k * value.dth
+        c = planner.clearance_cm(x + reach * math.cos(th), y + reach * math.sin(th))
+        if abs(c - planner.touch_cm) < 1.5:
+            continue
+        touches = c < planner.touch_cm
+        assert within[iy + p, ix + p, k] == (1.0 if touches else 0.0), (x, y, k, c)
+        assert value._within_grid(1)[iy + p, ix + p, k] == 0.0      # a gait kept still
+        checked[touches] += 1
+    assert checked[True] > 30 and checked[False] > 300, checked
+    assert SteeringValue(planner.with_library(_blind(lib))).within.shape == (1,)
+
+
+def test_steering_by_value_does_not_run_a_cycle_whose_transitions_touch(world1_exp2):
+    # Beside World 1's left border at y 72 cm, 1.5 cm outside the touch distance, facing it:
+    # the gait a value blind to transitions chooses there, given a first transition 3 cm
+    # towards the border (and back in its second), is not chosen by one that knows them.
+    planner, exp2, _ = world1_exp2
+    xs = np.linspace(2.0, 34.0, 3201)
+    d, g = planner.costmap.distance_at(xs, np.full_like(xs, 72.0))
+    i = int(np.argmin(np.abs(d - planner.touch_cm - 1.5)))
+    start = (float(xs[i]), 72.0, math.degrees(math.atan2(-g[i][1], -g[i][0])))
+    blind = _blind(exp2)
+    state = exp2.gaits[0].states[-1]
+    first = SteeringValue(planner.with_library(blind)).choose(start, planner.start_cov(), state).gait
+    lib = _out_and_back(blind, first, 3.0)
+    assert SteeringValue(planner.with_library(lib)).choose(start, planner.start_cov(), state).gait != first

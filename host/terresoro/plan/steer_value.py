@@ -19,6 +19,9 @@ from the value of a previous library. Steering then chooses, from the predicted 
 spread, the gait of least T_g + E V(pose (+) cycle), the expectation over QUADRATURE draws.
 From a pose where the body touches it chooses by the escape value instead: the time to leave
 the touch, each pose in it costing a touch, and then V from where it left.
+Where the library gives each gait's transitions (Gait.transitions), a cycle also costs the
+chance that the body touches inside it, at one of its transitions' ends, at the touch's price
+(WITHIN_DRAWS; V and the choice, not the escape value or W).
 Solved ``ahead`` (benches only), it also solves W, the value of the loop's own timing: each
 gait chosen a cycle ahead, before the running cycle ends, and chooses by it.
 """
@@ -33,7 +36,7 @@ from terresoro import se2
 
 from .spread import to_rad_cov
 from .steer import COMMIT_CYCLES, Steer, TimeToGo
-from .value_sweep import ahead_from_values, sweep, sweep_ahead
+from .value_sweep import ahead_from_values, sweep, sweep_ahead, within_cycle_touch
 
 VALUE_CELL_CM = 1.34         # [cm] two planner cells: a cycle moves the robot 0.2-1.1 cm
 HEADING_BINS = 36            # 10 deg each: a cycle's heading spread is 6-13 deg
@@ -70,6 +73,21 @@ CONVERGED_S = 0.05           # [s] solved when an improvement sweep changes no v
 MAX_IMPROVEMENTS = 400       # a bound on the solve (World 1 from TimeToGo: 27)
 QUADRATURE = 128             # draws of the start's spread and the cycle for a choice's expectation
 QUADRATURE_SEED = 12345
+# A cycle's own transitions (Gait.transitions, where the library has them) may take the body
+# closer to a wall than either end of the cycle: the exp2 robot's T3 is 1.42 and 1.47 cm from
+# its start after its first two transitions and 0.85 cm at its end. Judged as the simulator
+# judges (each transition a draw of the exp2 primitives' edge, the footprint of the state
+# entered on the world's mask, perfect measurement, choices as the loop makes them), V without
+# them touched on 10 of 400 World 1 routes, in 414 s a route, and with them on 2, in 441 s
+# (a touch priced at 4000 s instead: 9, 433 s). So each (state, gait) carries the chance that
+# the hub is within the touch distance at the end of one of the cycle's transitions before its
+# last, over WITHIN_DRAWS draws of them; the backup prices it as a touch. One gait without
+# transitions: no gait's are used.
+WITHIN_DRAWS = 64
+WITHIN_SEED = 1
+
+
+NO_WITHIN = np.zeros(1)      # the sweep's ``within`` when no touch inside a cycle is priced
 
 
 def transition_kernels(library, cell_cm: float = VALUE_CELL_CM, headings: int = HEADING_BINS):
@@ -190,10 +208,12 @@ class SteeringValue:
         self.period_s = np.array([g.period_s for g in self.library.gaits])
         packed = self._packed(kernels)
         self.values = self._start_values(warm, goal, xs, ys)
-        self.improvements = self._solve(packed, self.values, ~(self.touch | goal), 0.0)
+        free = ~(self.touch | goal)
+        self.within = self._within_cycle()
+        self.improvements = self._solve(packed, self.values, free, 0.0, self.within)
         self.escape = self._start_escape(warm)
         self.escape_improvements = self._solve(packed, self.escape, self.touch & ~self.deep,
-                                               touch_cost_s)
+                                               touch_cost_s, NO_WITHIN)
         self.ahead, self.ahead_improvements = (self._solve_ahead(packed, warm, goal) if ahead
                                                else (None, 0))
         self.solve_s = time.perf_counter() - t0
@@ -268,17 +288,50 @@ class SteeringValue:
                 weights[g, k, :len(w)] = w
         return offsets, weights, counts
 
-    def _solve(self, packed, values, solved, cost_s: float) -> int:
+    def _solve(self, packed, values, solved, cost_s: float, within) -> int:
         """Modified policy iteration (``_iterate``) of ``values`` (a padded grid, in place) over
         the states of the ``solved`` cells (a mask of the grid), each costing ``cost_s``
-        besides its cycle's period. Returns the improvement sweeps made."""
+        besides its cycle's period and ``within`` its touches inside the cycle (NO_WITHIN:
+        none). Returns the improvement sweeps made."""
         offsets, weights, counts = packed
         orders = self._orders(self._padded_mask(solved))
         flat = values.reshape(-1)
         policy = np.zeros(flat.size, np.int64)
         return _iterate(lambda order, improve: sweep(
             flat, orders[order], self.headings, self.period_s, cost_s, offsets, weights, counts,
-            policy, improve))
+            policy, improve, within, self.touch_cost_s))
+
+    def _within_cycle(self):
+        """Per state of the grid and gait, flat (padded y, x, heading, gait; 0 in the padding),
+        the chance of a touch inside the gait's cycle (WITHIN_DRAWS); NO_WITHIN when a gait has
+        no transitions. Touching cells too: a choice reads it between cell centres. The cycle is the gait's own: a switch's first transition is another
+        edge, priced here as the gait's own first."""
+        gaits = self.library.gaits
+        if not all(g.transitions for g in gaits):
+            return NO_WITHIN
+        rows, cols = self._padded()
+        rng = np.random.default_rng(WITHIN_SEED)
+        m = max(len(g.transitions) for g in gaits) - 1
+        offsets = np.zeros((len(gaits), self.headings, WITHIN_DRAWS * m), np.int64)
+        for gi, g in enumerate(gaits):
+            ends = np.zeros((WITHIN_DRAWS, m, 3))
+            pose = np.zeros((WITHIN_DRAWS, 3))
+            for i in range(m):
+                if i < len(g.transitions) - 1:          # a shorter cycle repeats its last end
+                    t = g.transitions[i]
+                    pose = se2.compose(pose, rng.multivariate_normal(
+                        np.asarray(t.motion, float), to_rad_cov(t.covariance), size=WITHIN_DRAWS))
+                ends[:, i] = pose
+            for k in range(self.headings):
+                c, s = math.cos(k * self.dth), math.sin(k * self.dth)
+                dx = np.rint((c * ends[..., 0] - s * ends[..., 1]) / self.h).astype(np.int64)
+                dy = np.rint((s * ends[..., 0] + c * ends[..., 1]) / self.h).astype(np.int64)
+                offsets[gi, k] = (dy * cols + dx).reshape(-1)
+        touch = ~self._padded_mask(~self.touch)                  # the padding touches
+        out = np.zeros(rows * cols * self.headings * len(gaits))
+        every = self._orders(self._padded_mask(np.ones_like(self.touch)))[0]
+        within_cycle_touch(touch.reshape(-1), every, self.headings, offsets, WITHIN_DRAWS, out)
+        return out
 
     def _solve_ahead(self, packed, warm, goal):
         """W, the value chosen one cycle ahead (``ahead``): from ``warm``'s, or from V; the
@@ -379,11 +432,21 @@ class SteeringValue:
         """(time, gait name) of least period + mean value (``escape``: escape value) after the
         gait's cycle from the draws ``starts``, by ``planner``'s gaits."""
         best = None
+        names = self.library.names()
         for g in planner.library.gaits:
             motion, q = g.cycle_from(start_state)
             lq = np.linalg.cholesky(to_rad_cov(q) + 1e-12 * np.eye(3))
             ends = se2.compose(starts, np.asarray(motion, float)[None, :] + self._z[1] @ lq.T)
-            t = g.period_s + float(self(ends, escape=escape).mean())
+            after = self(ends, escape=escape)
+            if not escape and self.within.shape[0] > 1:
+                p = self._interpolated(self._within_grid(names.index(g.name)), starts, 1.0)
+                after = p * self.touch_cost_s + (1.0 - p) * after
+            t = g.period_s + float(after.mean())
             if best is None or t < best[0]:
                 best = (t, g.name)
         return best
+
+    def _within_grid(self, gait: int):
+        """The chance of a touch inside the ``gait``-th gait's cycle, as a padded (y, x,
+        heading) grid (a view of ``within``)."""
+        return self.within.reshape(self._padded() + (self.headings, len(self.period_s)))[..., gait]

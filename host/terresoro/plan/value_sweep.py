@@ -18,9 +18,23 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
-def sweep(values, cells, headings, period_s, cost_s, offsets, weights, counts, policy, improve):
+def _backup(values, s, k, g, period_s, offsets, weights, counts, within, touch_cost_s):
+    """period + p touch + (1 - p) sum_i w_i V[s + off_i] of gait g from state s (heading bin
+    k), p the chance of a touch within the cycle (``within``; none when it is empty)."""
+    p = within[s * period_s.shape[0] + g] if within.shape[0] > 1 else 0.0
+    acc = 0.0
+    for i in range(counts[g, k]):
+        acc += weights[g, k, i] * values[s + offsets[g, k, i]]
+    return period_s[g] + p * touch_cost_s + (1.0 - p) * acc
+
+
+@numba.njit(cache=True, nogil=True)
+def sweep(values, cells, headings, period_s, cost_s, offsets, weights, counts, policy, improve,
+          within, touch_cost_s):
     """One Gauss-Seidel sweep over ``cells`` (flat (y, x) indices, in order); returns the
-    largest change of a value (s)."""
+    largest change of a value (s). ``within``: per (state, gait) the chance that the body
+    touches inside the cycle, before its end, priced at ``touch_cost_s`` (an array of one
+    element: none)."""
     delta = 0.0
     gaits = period_s.shape[0]
     for j in range(cells.shape[0]):
@@ -34,18 +48,15 @@ def sweep(values, cells, headings, period_s, cost_s, offsets, weights, counts, p
                 best = 1e300
                 arg = 0
                 for g in range(gaits):
-                    acc = period_s[g]
-                    for i in range(counts[g, k]):
-                        acc += weights[g, k, i] * values[s + offsets[g, k, i]]
+                    acc = _backup(values, s, k, g, period_s, offsets, weights, counts, within,
+                                  touch_cost_s)
                     if acc < best:
                         best = acc
                         arg = g
                 policy[s] = arg
             else:
-                g = policy[s]
-                best = period_s[g]
-                for i in range(counts[g, k]):
-                    best += weights[g, k, i] * values[s + offsets[g, k, i]]
+                best = _backup(values, s, k, policy[s], period_s, offsets, weights, counts,
+                               within, touch_cost_s)
             best += cost_s
             d = abs(best - values[s])
             if d > delta:
@@ -110,3 +121,27 @@ def ahead_from_values(ahead, values, cells, headings, period_s, offsets, weights
                 for i in range(counts[a, k]):
                     acc += weights[a, k, i] * values[s + offsets[a, k, i]]
                 ahead[s * gaits + a] = acc
+
+
+@numba.njit(cache=True, nogil=True)
+def within_cycle_touch(touch, cells, headings, offsets, draws, out):
+    """Per state of ``cells`` (flat (y, x) indices of the padded grid) and gait g, the share of
+    ``draws`` draws of g's cycle whose hub is on a touching cell (``touch``, the flat padded
+    (y, x) mask) at the end of any transition before the last: ``offsets`` (gaits, headings,
+    draws * m) flat (y, x) offsets of those ends, m per draw. ``out`` (states * gaits)."""
+    gaits = offsets.shape[0]
+    m = offsets.shape[2] // draws
+    n = touch.shape[0]
+    for j in range(cells.shape[0]):
+        c = cells[j]
+        for k in range(headings):
+            s = c * headings + k
+            for g in range(gaits):
+                hits = 0
+                for d in range(draws):
+                    for i in range(m):
+                        q = c + offsets[g, k, d * m + i]
+                        if q < 0 or q >= n or touch[q]:
+                            hits += 1
+                            break
+                out[s * gaits + g] = hits / draws
