@@ -5,6 +5,7 @@ Short tasks at 0.4 camera scale, like test_loop_sim.py; seeds fixed (the lockste
 a seed fix the run).
 """
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -258,3 +259,30 @@ def test_steerings_value_is_solved_again_only_when_a_gait_moved():
     assert not _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 1.2), 1.0, 1.5)
     assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) * 2.0), 1.0, 1.5)
     assert _gaits_moved(lib, with_r(covariance=np.asarray(r.covariance) / 2.0), 1.0, 1.5)
+
+
+def test_the_transitions_of_a_cycle_are_learned_from_the_poses_measured_between_them(tmp_path):
+    # The exp2 truth, its own cycles, but the transitions the sim library measured on the NS
+    # robot (gaits/sim.json): each transition is learned from the poses the loop measures where
+    # it begins and where the next begins. Judge: the exp2 primitives' own edge means.
+    sim = gaitlib.load_library(session.SIM_LIBRARY)
+    exp2 = exp2_library()
+    lib = replace(exp2, gaits=tuple(replace(g, transitions=sim[g.name].transitions) for g in exp2.gaits))
+    path, learned = tmp_path / "exp2-ns-transitions.json", tmp_path / "learned.json"
+    path.write_text(json.dumps(lib.to_json()))
+    summary, _ = run(tmp_path, "world1", seed=5, goal=(30.0, 90.0), loop="uncertainty",
+                     gaits=str(path), primitives=["data/primitives/terresoro-exp2.csv"],
+                     learn_out=str(learned))
+    truth = exp2_library()
+    out = gaitlib.load_library(learned)
+    judged = 0
+    for key, n in summary["transitions_learned"].items():
+        name, j = key.split("/")
+        if n < 20:
+            continue
+        got, want, prior = (np.array(x[name].transitions[int(j)].motion[:2]) for x in (out, truth, lib))
+        assert np.linalg.norm(got - want) < 0.35, (key, n, got, want)
+        assert np.linalg.norm(got - want) < np.linalg.norm(prior - want) - 0.1 or \
+            np.linalg.norm(prior - want) < 0.3, (key, got, want, prior)
+        judged += 1
+    assert judged >= 4, summary["transitions_learned"]

@@ -14,7 +14,7 @@ import pytest
 from terresoro import se2
 from terresoro.gaitlib import load_library
 from terresoro.plan.gait_estimate import GaitEstimator
-from terresoro.primitives import cycle_edges
+from terresoro.primitives import cycle_edges, edge_index
 from terresoro.sim.motion import TruthModel
 
 REPO = Path(__file__).resolve().parents[2]
@@ -325,3 +325,29 @@ def test_a_gait_learned_a_few_times_is_believed_as_noisy_as_the_robot_shows_in_s
         steering = est.library(evidence_d2=11.34, learned_spread=True)["R"]
         ratios.append(np.trace(steering.covariance) / np.trace(14.0 * np.asarray(SIM["R"].covariance)))
     assert 0.75 < float(np.median(ratios)) < 1.3
+
+
+def test_a_cycles_transitions_are_learned_apart_from_the_noise_scale_into_the_steerings_library():
+    # exp2's truth from the sim library's transitions (the NS robot's): each transition's
+    # estimate comes to the exp2 edge's mean (the truth model's own, not the estimator's),
+    # the pooled noise scale is the cycles' alone, and only the steering's library takes them
+    truth = TruthModel(EXP2, seed=3)
+    rng = np.random.default_rng(3)
+    est = GaitEstimator(SIM)
+    g = SIM["T3"]
+    before = [(a, b) for a, b in zip((g.states[-1],) + g.states[:-1], g.states)]
+    for _ in range(80):
+        for j, (a, b) in enumerate(before):
+            step = truth.draw(a, b) + rng.normal(0, [0.1, 0.1, math.radians(0.5)])
+            est.update_transition("T3", j, (step[0], step[1], math.degrees(step[2])))
+    assert est.noise_scale() == 1.0                 # nothing pooled: no cycle learned
+    got = est.library(learned_spread=True)["T3"].transitions
+    for t, (a, b) in zip(got, before):
+        want = truth.model.mean[edge_index(a, b)]
+        assert abs(t.dx_cm - want[0]) < 0.15 and abs(t.dy_cm - want[1]) < 0.15, (t, want)
+        assert abs(math.radians(t.dtheta_deg) - want[2]) < math.radians(1.5)
+    assert est.library()["T3"].transitions == g.transitions            # the plans' library
+    assert est.library(learned_spread=True)["R"].transitions == SIM["R"].transitions   # none learned
+    plain = GaitEstimator(REF)                      # a library without transitions learns none
+    plain.update_transition("T3", 0, (0.1, 0.0, 1.0))
+    assert not plain.transition_post

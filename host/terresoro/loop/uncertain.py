@@ -103,6 +103,9 @@ class UncertaintyLoop(ClosedLoop):
         self.cycle_start: dict | None = None        # measured pose where the running cycle began
         self.prev_last_state: int | None = None     # the state the running cycle was entered from
         self.learned_cycle: int | None = None       # the last cycle given to the estimator
+        # the transition running now: (gait, j, measured pose where it began, whether it is
+        # the j-th of the gait's own cycle), learned when the next begins (_on_transition_begun)
+        self.entered: tuple | None = None
         if steering not in STEERING:
             raise ValueError(f"steering must be one of {STEERING}, got {steering!r}")
         self.steer_mode = steering
@@ -154,6 +157,9 @@ class UncertaintyLoop(ClosedLoop):
         the estimates changed; None while nothing is learned (the library's own)."""
         if not self.learn or not (any(p.n for p in self.estimator.post.values()) or self.estimator.entry_post):
             return None
+        # (the transitions learned are taken as they stand when the cycles' estimates change:
+        # only a solve of steering's value reads them, and keyed on them the library and its
+        # planner were made again at every transition, which took the loop's time 4-fold)
         key = (tuple((p.n, p.rejected, p.reseeded) for p in self.estimator.post.values()),
                tuple((k, p.n) for k, p in self.estimator.entry_post.items()))
         if self._steer_cache is None or self._steer_cache[0] != key:
@@ -600,6 +606,7 @@ class UncertaintyLoop(ClosedLoop):
         if ev.kind == "STATE_ENTERED":
             if ev.step_index < len(s.plan.steps):
                 s.step, s.gait = ev.step_index, s.plan.steps[ev.step_index].gait
+                self._on_transition_begun(s.gait, ev.state)
         elif ev.kind == "CYCLE_DONE":
             self._on_cycle(ev, frame, t)
         elif ev.kind == "STEP_DONE":
@@ -612,9 +619,30 @@ class UncertaintyLoop(ClosedLoop):
         elif ev.kind == "PLAN_DONE":
             self.cycle_start = None
             self.prev_last_state = None
+            self.entered = None
             self._new_plan(frame.t_s, "plan_ended", settle_from=t)
         elif ev.kind == "STOPPED" and ev.reason != "REPLACED":
             raise LoopFailure(f"the firmware stopped the plan itself (reason {ev.reason})")
+
+    def _on_transition_begun(self, gait: str, state: int) -> None:
+        """A transition of ``gait`` into ``state`` begins (STATE_ENTERED), so the one before it
+        has ended: learn that one's motion, from the poses measured where it began and here,
+        when it was a transition of its gait's own cycle (Gait.transitions; steering's value
+        prices the touches inside a cycle by them)."""
+        s = self.s
+        pose = list(s.est.pose) if s.est is not None and s.est.ok else None
+        states = self.library[gait].states
+        j = states.index(state) if state in states else None
+        before, self.entered = self.entered, None
+        if j is None or pose is None:
+            return
+        if self.learn and before is not None and before[3]:
+            a = np.array([before[2][0], before[2][1], math.radians(before[2][2])])
+            tw = se2.between(a, np.array([pose[0], pose[1], math.radians(pose[2])]))
+            self.estimator.update_transition(before[0], before[1], (tw[0], tw[1], math.degrees(tw[2])))
+        # the first transition of a cycle is the gait's own when it leaves the gait's last state
+        own = j > 0 or (before is not None and before[0] == gait and before[1] == len(states) - 1)
+        self.entered = (gait, j, pose, own)
 
     def _on_cycle(self, ev, frame, t) -> None:
         s = self.s
@@ -738,6 +766,7 @@ class UncertaintyLoop(ClosedLoop):
         out["plans_stalled"] = self.plans_stalled
         out["learned"] = {n: self.estimator.snapshot(n) for n in self.estimator.post}
         out["noise_scale"] = round(self.estimator.noise_scale(), 3)
+        out["transitions_learned"] = {f"{g}/{j}": p.n for (g, j), p in sorted(self.estimator.transition_post.items())}
         return out
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from terresoro import se2
-from terresoro.gaitlib import EntryMotion, GaitLibrary
+from terresoro.gaitlib import EntryMotion, GaitLibrary, Transition
 
 from .spread import compose_cov, to_rad, to_rad_cov
 
@@ -97,6 +97,9 @@ class GaitEstimator:
         # (gait, from_state) -> the estimate of that gait's first cycle entered from another
         # state (a switch, Gait.cycle_from), made on its first such cycle
         self.entry_post: dict[tuple[str, int], _NIW] = {}
+        # (gait, j) -> the estimate of the j-th transition of that gait's own cycle
+        # (Gait.transitions), for gaits whose library gives them, made on its first measurement
+        self.transition_post: dict[tuple[str, int], _NIW] = {}
         self._prior_cycles = float(prior_cycles)
         self._unknown = None if default_cov is None else np.asarray(default_cov, dtype=float)
         # the robot's noise against the library's, pooled over every cycle learned (noise_scale)
@@ -130,6 +133,24 @@ class GaitEstimator:
             motion, cov = g.cycle_from(from_state, learned=True)
             self.entry_post[key] = self._prior((motion[0], motion[1], math.degrees(motion[2])), cov)
         self._learn(self.entry_post[key], np.asarray(twist, dtype=float))
+
+    def update_transition(self, gait: str, j: int, twist) -> None:
+        """Learn from one measured transition of ``gait``'s own cycle, into its ``j``-th state
+        (Gait.transitions; nothing for a gait without them). Its prior is the library's. No
+        gate, as for the switch cycles: a glitch of the localizer widens a transition's spread,
+        which prices touches inside a cycle higher, not lower."""
+        g = self.base[gait]
+        if not g.transitions:
+            return
+        key = (gait, int(j))
+        if key not in self.transition_post:
+            t = g.transitions[j]
+            self.transition_post[key] = self._prior((t.dx_cm, t.dy_cm, t.dtheta_deg), t.covariance)
+        # not pooled: a transition is measured between two poses taken mid-cycle, so the
+        # localizer's noise is a larger share of it than of a cycle (the sim library's
+        # transitions have sd 0.01-0.3 cm), and pooled it took the noise scale, and with it
+        # every spread steering plans with, up many-fold
+        self._learn(self.transition_post[key], np.asarray(twist, dtype=float), pooled=False)
 
     def update(self, gait: str, twist, follows: bool = True) -> bool:
         """Learn from one measured cycle of ``gait`` (dx_cm, dy_cm, dtheta_deg); ``follows``:
@@ -201,12 +222,12 @@ class GaitEstimator:
         for g, _ in run:
             self.post[g].rejected += 1
 
-    def _learn(self, p: _NIW, x) -> None:
+    def _learn(self, p: _NIW, x, pooled: bool = True) -> None:
         """One conjugate update, after forgetting (the module's docstring); the cycle counts
-        towards the pooled noise scale too."""
+        towards the pooled noise scale too (``pooled``)."""
         e = x - p.mu
         lam = self.forgetting
-        if p.cov0 is not None:
+        if pooled and p.cov0 is not None:
             d2 = float(e @ np.linalg.solve(p.cov0 * (1.0 + 1.0 / p.kappa), e))
             self._scale_sum = lam * self._scale_sum + d2 / D
             self._scale_n = lam * self._scale_n + 1.0
@@ -309,11 +330,30 @@ class GaitEstimator:
                     g = replace(g, learned_entries={**g.learned_entries, **entries})
             elif learned_spread and (entries or g.learned_entries):
                 g = replace(g, entries={**g.entries, **g.learned_entries, **entries})
+            if learned_spread and g.transitions:
+                g = replace(g, transitions=self._transitions(g, scale))
             gaits.append(g)     # the base's own object where nothing was taken
         learned = {n: p.n for n, p in self.post.items() if p.n}
         note = (f" Learned online (terresoro.plan.gait_estimate, forgetting {self.forgetting}):"
                 f" cycles per gait {learned}.") if learned else ""
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
+
+    def _transitions(self, g, scale: float) -> tuple:
+        """Gait ``g``'s transitions as learned: each one's estimate, its spread with the prior's
+        share at ``scale`` (the pooled noise scale; ``library``'s ``learned_spread``), one not
+        measured yet at the library's spread times that scale."""
+        out = []
+        for j, t in enumerate(g.transitions):
+            base = (t.dx_cm, t.dy_cm, t.dtheta_deg)
+            p = self.transition_post.get((g.name, j))
+            if p is None:
+                mean, cov = base, (None if t.covariance is None or scale <= 1.0
+                                   else np.round(np.asarray(t.covariance) * scale, 6))
+            else:           # measured: always the estimate (no evidence rule)
+                mean, cov = self._take(p, base, t.covariance, None, True, scale)
+            out.append(Transition(t.to_state, round(float(mean[0]), 4), round(float(mean[1]), 4),
+                                  round(float(mean[2]), 3), t.covariance if cov is None else cov))
+        return tuple(out)
 
     def _entries(self, g, evidence_d2, scale: float = 1.0) -> dict:
         """The learned switch cycles of gait ``g`` as EntryMotions (``library``'s rule)."""
