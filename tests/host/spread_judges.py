@@ -42,20 +42,15 @@ class Route(NamedTuple):
     time_s: float       # the periods of the cycles walked (no gait-switch time: as the value prices)
 
 
-def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700,
-                  left: float = 1.0) -> Route:
+def _route(planner, library, choose, as_the_loop, max_cycles, walk) -> Route:
     """One closed-loop route from the world's start, ``choose(start, start_cov, state)`` (a
-    steer.Steer) every cycle, with a perfect measurement. The robot: each
-    cycle a draw from the chosen gait's Gaussian (its first cycle's when entered from another
-    state), chained by exact SE(2) composition; the body touches where the hub is closer than
-    the touch distance. ``as_the_loop``: each choice one cycle ahead, as the loop makes it
-    (uncertain.py's _steer_ahead): from the pose predicted at the running cycle's end, with
-    that cycle's spread added; otherwise from the pose at the start of the cycle chosen.
-    ``left`` < 1 (with ``as_the_loop``): the choice made later, with that share of the running
-    cycle still to come, the cycle split into two draws of its Gaussian scaled by 1 - left and
-    left (a robot moving evenly through its cycle, which the exp2 robot does not: its
-    transitions move it up to 1.4 cm and 9 deg each, and largely cancel over the cycle); the
-    body is then judged at the split too."""
+    steer.Steer) every cycle, with a perfect measurement; ``walk(pose, state, gait, choose_next)``
+    walks one cycle of ``gait`` entered from ``state`` the robot's way and returns (pose,
+    touched), calling ``choose_next(pose, motion, cov)`` where the loop would choose, with the
+    running cycle's ``motion`` and ``cov`` still to come. ``as_the_loop``: each choice made so,
+    one cycle ahead (uncertain.py's _steer_ahead), from the pose predicted at the running
+    cycle's end with its spread added; otherwise from the pose at the start of the cycle
+    chosen."""
     w = planner.world
     pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
     state, touched, time_s = 0, False, 0.0
@@ -63,24 +58,46 @@ def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=7
     for _ in range(max_cycles):
         if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
             return Route(True, touched, time_s)
-        if as_the_loop:
-            gait = library[running]
-            motion, cov = gait.cycle_from(state)
-            if left < 1.0:
-                m, q = np.asarray(motion, float), to_rad_cov(cov)
-                pose = se2.compose(pose, rng.multivariate_normal(m * (1.0 - left), q * (1.0 - left)))
-                touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
-                motion, cov = m * left, np.asarray(cov, float) * left    # the rest of the cycle
-            pred, pred_cov = compose_cov(pose, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
-            running = choose((pred[0], pred[1], math.degrees(pred[2])), pred_cov, gait.states[-1]).gait
-        else:
-            gait = library[choose((pose[0], pose[1], math.degrees(pose[2])), planner.start_cov(),
-                                  state).gait]
-            motion, cov = gait.cycle_from(state)
-        pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
+        gait = library[running if as_the_loop else choose(
+            (pose[0], pose[1], math.degrees(pose[2])), planner.start_cov(), state).gait]
+        chosen = []
+
+        def choose_next(at, motion, cov):
+            if as_the_loop:
+                pred, pred_cov = compose_cov(at, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
+                chosen.append(choose((pred[0], pred[1], math.degrees(pred[2])), pred_cov,
+                                     gait.states[-1]).gait)
+        pose, hit = walk(pose, state, gait, choose_next)
+        touched |= hit
+        running = chosen[0] if as_the_loop else None
         state, time_s = gait.states[-1], time_s + gait.period_s
-        touched |= planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
     return Route(False, touched, time_s)
+
+
+def steered_route(planner, library, rng, choose, as_the_loop=False, max_cycles=700,
+                  left: float = 1.0) -> Route:
+    """A route (``_route``) of a robot whose every cycle is a draw from the chosen gait's
+    Gaussian (its first cycle's when entered from another state), chained by exact SE(2)
+    composition; the body touches where the hub is closer than the touch distance at a
+    cycle's end. ``left`` < 1 (with ``as_the_loop``): the choice made later, with that share of
+    the running cycle still to come, the cycle split into two draws of its Gaussian scaled by
+    1 - left and left (a robot moving evenly through its cycle, which the exp2 robot does not:
+    its transitions move it up to 1.4 cm and 9 deg each, and largely cancel over the cycle);
+    the body is then judged at the split too."""
+    split = left if as_the_loop else 1.0
+
+    def walk(pose, state, gait, choose_next):
+        motion, cov = gait.cycle_from(state)
+        hit = False
+        if split < 1.0:
+            m, q = np.asarray(motion, float), to_rad_cov(cov)
+            pose = se2.compose(pose, rng.multivariate_normal(m * (1.0 - split), q * (1.0 - split)))
+            hit = planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
+            motion, cov = m * split, np.asarray(cov, float) * split    # the rest of the cycle
+        choose_next(pose, motion, cov)
+        pose = se2.compose(pose, rng.multivariate_normal(np.asarray(motion), to_rad_cov(cov)))
+        return pose, hit or planner.clearance_cm(pose[0], pose[1]) < planner.touch_cm
+    return _route(planner, library, choose, as_the_loop, max_cycles, walk)
 
 
 # Where along a transition the primitives' judge places the footprint (shares of its motion):
@@ -91,33 +108,20 @@ JUDGED_AT = (0.25, 0.5, 0.75, 1.0)
 
 def primitive_route(planner, library, truth, footprint, choose, as_the_loop=False,
                     max_cycles=700) -> Route:
-    """One closed-loop route judged as the simulator judges it: each transition of a cycle a
+    """A route (``_route``) judged as the simulator judges it: each transition of a cycle a
     draw of the truth's edge (sim.motion.TruthModel, seeded for this route), the body touching
     where the footprint of the curl state entered (sim.collision.CollisionChecker) lies on an
-    obstacle of the world's mask at JUDGED_AT of the transition; the choices as steered_route
-    makes them (a perfect measurement; ``as_the_loop``: a cycle ahead, from the pose
-    ``library`` predicts at the running cycle's end)."""
-    w = planner.world
-    pose = np.array([w.start[0], w.start[1], math.radians(w.start[2])])
-    state, touched, time_s = 0, False, 0.0
-    running = choose(w.start, planner.start_cov(), 0).gait if as_the_loop else None
-    for _ in range(max_cycles):
-        if math.hypot(pose[0] - w.goal[0], pose[1] - w.goal[1]) <= w.goal_radius_cm:
-            return Route(True, touched, time_s)
-        if as_the_loop:
-            gait = library[running]
-            motion, cov = gait.cycle_from(state)
-            pred, pred_cov = compose_cov(pose, planner.start_cov(), np.asarray(motion), to_rad_cov(cov))
-            running = choose((pred[0], pred[1], math.degrees(pred[2])), pred_cov, gait.states[-1]).gait
-        else:
-            gait = library[choose((pose[0], pose[1], math.degrees(pose[2])), planner.start_cov(),
-                                  state).gait]
+    obstacle of the world's mask at JUDGED_AT of the transition. ``library`` predicts the
+    running cycle's end for a choice made as the loop makes it."""
+    def walk(pose, state, gait, choose_next):
+        choose_next(pose, *gait.cycle_from(state))
+        hit = False
         for to in gait.states:
             step = truth.draw(state, to)
-            touched |= any(footprint.hits(interpolate(pose, step, f), to) for f in JUDGED_AT)
+            hit |= any(footprint.hits(interpolate(pose, step, f), to) for f in JUDGED_AT)
             pose, state = se2.compose(pose, step), to
-        time_s += gait.period_s
-    return Route(False, touched, time_s)
+        return pose, hit
+    return _route(planner, library, choose, as_the_loop, max_cycles, walk)
 
 
 def boxed_world(tmp_path, gap_cm):
