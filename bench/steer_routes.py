@@ -6,6 +6,7 @@ the value solved for choices made one cycle ahead (``value-ahead``, SteeringValu
     .venv/bin/python bench/steer_routes.py [--generator-seeds 0 1 2 3 4] [--routes 25] [--as-the-loop]
                                           [--choosers value value-ahead field] [--gaits L.json [--blind-to-switches]]
                                           [--touch-cost-s S] [--choose-late F] [--robot primitives]
+                                          [--blind-to-transitions]
 
 Each route: from the world's start, a choice from the true pose every cycle; each cycle a draw
 from the chosen gait's Gaussian (exact SE(2) composition); touching where the hub comes closer
@@ -25,7 +26,9 @@ split evenly; what choosing later than the loop does could gain.
 (sim/motion.TruthModel, one per route) and the body judged by its footprint in the curl state
 entered (sim/collision), as the simulator judges it, at spread_judges.JUDGED_AT of each
 transition: the touches inside a cycle count too. ``--gaits`` is then what the choosers know
-(the default: the exp2 cycles and their transitions, Gait.transitions).
+(the default: the exp2 cycles and their transitions, Gait.transitions);
+``--blind-to-transitions`` takes the transitions away from the choosers (none of the touches
+inside a cycle priced).
 ``--gaits L.json``: the robot's library (default: the exp2 primitives' cycles, without switch
 cycles), e.g. ``terresoro sim-characterize --primitives data/primitives/terresoro-exp2.csv``'s,
 whose switch cycles the draws then follow; ``--blind-to-switches``: the choosers are given that
@@ -92,6 +95,9 @@ def main() -> None:
                     help="the value's price of a touch (default: the loop's, %(default)s s)")
     ap.add_argument("--blind-to-switches", action="store_true",
                     help="the choosers get the library without its switch cycles")
+    ap.add_argument("--blind-to-transitions", action="store_true",
+                    help="the choosers get the library without its transitions (no touch inside"
+                         " a cycle priced)")
     ap.add_argument("--robot", choices=("gaussian", "primitives"), default="gaussian",
                     help="gaussian: each cycle a draw of the gait's Gaussian, touching where the"
                          " hub is within the touch distance at a cycle's end; primitives: each"
@@ -120,7 +126,9 @@ def main() -> None:
     planner = Planner(world, exp2, collision_check="chance")
     told = exp2
     if args.blind_to_switches:
-        told = replace(exp2, gaits=tuple(replace(g, entries={}) for g in exp2.gaits))
+        told = replace(told, gaits=tuple(replace(g, entries={}) for g in told.gaits))
+    if args.blind_to_transitions:
+        told = replace(told, gaits=tuple(replace(g, transitions=()) for g in told.gaits))
     told_planner = Planner(world, told, collision_check="chance")
     if args.robot == "primitives":
         edges = learn(read_many([REPO / "data" / "primitives" / "terresoro-exp2.csv"]))

@@ -78,8 +78,9 @@ QUADRATURE_SEED = 12345
 # its start after its first two transitions and 0.85 cm at its end. Judged as the simulator
 # judges (each transition a draw of the exp2 primitives' edge, the footprint of the state
 # entered on the world's mask, perfect measurement, choices as the loop makes them), V without
-# them touched on 10 of 400 World 1 routes, in 414 s a route, and with them on 2, in 441 s
-# (a touch priced at 4000 s instead: 9, 433 s). So each (state, gait) carries the chance that
+# them touched on 34 of 1200 World 1 routes (2.8 %), in 417 s a route, and with them on 23
+# (1.9 %), in 441 s; a touch priced at 4000 s instead bought less (9 of 400, 433 s;
+# bench/steer_routes.py --robot primitives). So each (state, gait) carries the chance that
 # the hub is within the touch distance at the end of one of the cycle's transitions before its
 # last, over WITHIN_DRAWS draws of them; the backup prices it as a touch. One gait without
 # transitions: no gait's are used.
