@@ -331,28 +331,30 @@ class GaitEstimator:
             elif learned_spread and (entries or g.learned_entries):
                 g = replace(g, entries={**g.entries, **g.learned_entries, **entries})
             if learned_spread and g.transitions:
-                g = replace(g, transitions=self._transitions(g, scale))
+                g = replace(g, transitions=self._transitions(g))
             gaits.append(g)     # the base's own object where nothing was taken
         learned = {n: p.n for n, p in self.post.items() if p.n}
         note = (f" Learned online (terresoro.plan.gait_estimate, forgetting {self.forgetting}):"
                 f" cycles per gait {learned}.") if learned else ""
         return replace(self.base, gaits=tuple(gaits), provenance=self.base.provenance + note)
 
-    def _transitions(self, g, scale: float) -> tuple:
-        """Gait ``g``'s transitions as learned: each one's estimate, its spread with the prior's
-        share at ``scale`` (the pooled noise scale; ``library``'s ``learned_spread``), one not
-        measured yet at the library's spread times that scale."""
+    def _transitions(self, g) -> tuple:
+        """Gait ``g``'s transitions as learned: each one's estimate where it has been measured,
+        the library's where not; their spreads as they are, not at the pooled noise scale as
+        the cycles' (``library``'s ``learned_spread``). Why: a transition is measured from a
+        gait's first cycle on, and at the scale of the exp2 robot's first cycles (20-35 against
+        the sim library) the library's transitions spread 5-6 times wider, their touches priced
+        near every wall: mismatch_exp2 seed 113's first run hovered near the start and ended
+        "no progress" at 107.6 cm; with the spreads as they are it walked on."""
         out = []
         for j, t in enumerate(g.transitions):
-            base = (t.dx_cm, t.dy_cm, t.dtheta_deg)
             p = self.transition_post.get((g.name, j))
             if p is None:
-                mean, cov = base, (None if t.covariance is None or scale <= 1.0
-                                   else np.round(np.asarray(t.covariance) * scale, 6))
-            else:           # measured: always the estimate (no evidence rule)
-                mean, cov = self._take(p, base, t.covariance, None, True, scale)
+                out.append(t)
+                continue
+            mean, cov = p.mu, np.round(p.predictive_cov(), 6)
             out.append(Transition(t.to_state, round(float(mean[0]), 4), round(float(mean[1]), 4),
-                                  round(float(mean[2]), 3), t.covariance if cov is None else cov))
+                                  round(float(mean[2]), 3), cov))
         return tuple(out)
 
     def _entries(self, g, evidence_d2, scale: float = 1.0) -> dict:
