@@ -205,8 +205,10 @@ def test_steering_by_value_takes_the_exp2_robot_through_world1_as_the_loop_choos
 
 @pytest.fixture(scope="module")
 def world1_exp2_ahead(world1_exp2):
+    # W does not price the touches inside a cycle, so neither does the V it is solved with
     planner, exp2, _ = world1_exp2
-    return planner, exp2, SteeringValue(planner, ahead=True)
+    blind = planner.with_library(_blind(exp2))
+    return blind, exp2, SteeringValue(blind, ahead=True)
 
 
 def test_a_choice_made_a_cycle_ahead_is_worth_no_less_than_one_made_where_its_cycle_begins(
