@@ -120,7 +120,17 @@ class UncertaintyLoop(ClosedLoop):
         self._value_age = 0                          # choices made from it
         # a value is solved at once where the clock stands still while the host computes
         # (lockstep), in the background where the robot walks on (loop/value_solver.py)
-        self._solver = ValueSolver(background=rig.clock_mode != "lockstep")
+        self._solver = ValueSolver(background=rig.clock_mode != "lockstep",
+                                   within=self.STEER_WITHIN_CYCLE)
+
+    # Steering's value prices only the touches at the cycles' ends, not those inside a cycle
+    # (SteeringValue's ``within``), though the gaits' transitions are learned (item 3) and the
+    # value can. Why: judged as the simulator judges with a perfect model (bench/steer_routes.py
+    # --robot primitives) the price took World 1's touches from 2.8 % to 1.9 % of 1200 routes,
+    # but in the loop, on the first seeds of mismatch_exp2 (seventeenth session, partial),
+    # first runs were slower (726-802 s against main's 567-577 s on seeds 100-101) and one had
+    # a contact (seed 100, 2 frames), where main's had none: not shown better in the loop yet.
+    STEER_WITHIN_CYCLE = False
 
     # ---- planning -------------------------------------------------------------------------
     def _current_planner(self) -> Planner:

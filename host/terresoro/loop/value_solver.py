@@ -20,8 +20,9 @@ from terresoro.plan.steer_value import SteeringValue
 class ValueSolver:
     """Solves SteeringValues one at a time: inline (``background`` False) or in a thread."""
 
-    def __init__(self, background: bool):
+    def __init__(self, background: bool, within: bool = True):
         self.background = bool(background)
+        self.within = bool(within)          # SteeringValue's: the touches inside a cycle priced
         self._thread: threading.Thread | None = None
         self._result: SteeringValue | None = None
         self._error: BaseException | None = None
@@ -35,13 +36,13 @@ class ValueSolver:
         None, begun in the background (``ready`` gives it when done). One solve at a time:
         a request while one is under way is a programming error."""
         if not self.background:
-            return SteeringValue(planner, warm=warm)
+            return SteeringValue(planner, warm=warm, within=self.within)
         if self._thread is not None:
             raise RuntimeError("a steering value is being solved already")
 
         def solve():
             try:
-                self._result = SteeringValue(planner, warm=warm)
+                self._result = SteeringValue(planner, warm=warm, within=self.within)
             except BaseException as exc:       # handed to the loop's thread by ready()
                 self._error = exc
         self._thread = threading.Thread(target=solve, name="steering-value", daemon=True)

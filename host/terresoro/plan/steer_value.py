@@ -180,10 +180,11 @@ class SteeringValue:
     the escape value. ``ahead``: solve W too (``ahead``, the padded (y, x, heading, gait)
     grid; None otherwise), the value of a loop that chooses each gait one cycle ahead, and
     choose by it (bench/steer_routes.py's ``value-ahead``; the loop does not, yet: a solve
-    takes 3-4 times as long)."""
+    takes 3-4 times as long). ``within``: price the touches inside a cycle where the library
+    gives the gaits' transitions (WITHIN_DRAWS); False: only at the cycles' ends."""
 
     def __init__(self, planner, warm: "SteeringValue | None" = None,
-                 touch_cost_s: float = TOUCH_COST_S, ahead: bool = False):
+                 touch_cost_s: float = TOUCH_COST_S, ahead: bool = False, within: bool = True):
         t0 = time.perf_counter()
         self.planner, self.library = planner, planner.library
         self.touch_cost_s = touch_cost_s
@@ -210,7 +211,7 @@ class SteeringValue:
         packed = self._packed(kernels)
         self.values = self._start_values(warm, goal, xs, ys)
         free = ~(self.touch | goal)
-        self.within = self._within_cycle()
+        self.within = self._within_cycle() if within else NO_WITHIN
         self.improvements = self._solve(packed, self.values, free, 0.0, self.within)
         self.escape = self._start_escape(warm)
         self.escape_improvements = self._solve(packed, self.escape, self.touch & ~self.deep,
