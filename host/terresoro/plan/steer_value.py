@@ -331,7 +331,7 @@ class SteeringValue:
                 offsets[gi, k] = (dy * cols + dx).reshape(-1)
         touch = ~self._padded_mask(~self.touch)                  # the padding touches
         out = np.zeros(rows * cols * self.headings * len(gaits))
-        every = self._orders(self._padded_mask(np.ones_like(self.touch)))[0]
+        every = np.flatnonzero(self._padded_mask(np.ones_like(self.touch)))     # flat (y, x)
         within_cycle_touch(touch.reshape(-1), every, self.headings, offsets, WITHIN_DRAWS, out)
         return out
 

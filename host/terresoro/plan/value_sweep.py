@@ -9,7 +9,8 @@ in place (Gauss-Seidel), so a sweep carries values along its order. Plain numpy 
 shifted copy of the grid per kernel entry: 0.43 s a sweep against 0.03-0.1 s here, and
 Gauss-Seidel is not expressible in it at all (docs/closed-loop.md, "Steering by value").
 ``sweep_ahead`` is the same for W, the value of choosing each gait a cycle ahead
-(SteeringValue's ``ahead``), whose states carry the gait running there.
+(SteeringValue's ``ahead``), whose states carry the gait running there. ``within_cycle_touch``
+gives the chance of a touch inside each state's cycle of each gait, which ``sweep`` prices.
 """
 from __future__ import annotations
 
@@ -21,7 +22,13 @@ import numpy as np
 def _backup(values, s, k, g, period_s, offsets, weights, counts, within, touch_cost_s):
     """period + p touch + (1 - p) sum_i w_i V[s + off_i] of gait g from state s (heading bin
     k), p the chance of a touch within the cycle (``within``; none when it is empty)."""
-    p = within[s * period_s.shape[0] + g] if within.shape[0] > 1 else 0.0
+    if within.shape[0] <= 1:
+        # summed from the period on, as before ``within`` was: the same values to the bit
+        acc = period_s[g]
+        for i in range(counts[g, k]):
+            acc += weights[g, k, i] * values[s + offsets[g, k, i]]
+        return acc
+    p = within[s * period_s.shape[0] + g]
     acc = 0.0
     for i in range(counts[g, k]):
         acc += weights[g, k, i] * values[s + offsets[g, k, i]]
