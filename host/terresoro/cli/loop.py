@@ -51,9 +51,12 @@ def cmd_plan_and_send(args) -> int:
     # Every run keeps its record: without --out, a new time-stamped folder under out/.
     out = Path(args.out) if args.out else session.default_out()
     inputs = {"--world": args.world, "--gaits": args.gaits, "--robot": args.robot,
-              "--primitives": args.primitives, "--elf": args.elf, "--calibration": args.calibration}
+              "--primitives": args.primitives, "--elf": args.elf, "--calibration": args.calibration,
+              "--camera": args.camera}
+    # --learn-out is written at the run's end: over an input (--learn-out worlds/world1.yaml
+    # replaced the world file with a gait library) or over one of the run's own files
     for name in session.RUN_FILES:
-        refuse_inputs({"--out": out / name}, inputs)
+        refuse_inputs({"--out": out / name, "--learn-out": args.learn_out}, inputs)
     opts = session.Options(
         world=args.world, sim=args.sim, port=args.port, camera=args.camera,
         calibration=args.calibration, gaits=args.gaits,

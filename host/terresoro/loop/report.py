@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from terresoro.outfile import atomic_path  # noqa: E402
+from terresoro.outfile import OutputError, atomic_path, check_output, refuse_inputs  # noqa: E402
 from terresoro.plan.costmap import build_costmap  # noqa: E402
 from terresoro.plan.world import WorldError, check_planner_params, inflation_cm, load_world  # noqa: E402
 
@@ -76,9 +76,31 @@ def report_run_dir(run_dir, out=None, world_path=None) -> Path:
     """Draw RUN_DIR/report.png (or out) from the folder; returns the path written."""
     records, summary = read_run(run_dir)
     world = run_world(summary, world_path)
-    out = Path(out) if out is not None else Path(run_dir) / "report.png"
+    if out is None:
+        out = Path(run_dir) / "report.png"
+    else:
+        out = Path(out)
+        _check_figure_out(out, run_dir, world)
     write_report(out, world, records, summary)
     return out
+
+
+def _check_figure_out(out: Path, run_dir, world) -> None:
+    """ReportError unless ``--out`` names a new figure: a folder that exists, a format
+    matplotlib writes, and none of the run's record or its world. Why: a figure is a PNG like
+    the world's map, and ``--out`` over it replaced the map; into a folder it wrote FOLDER.png
+    and said it wrote FOLDER."""
+    record = [p for p in sorted(Path(run_dir).iterdir()) if p.is_file() and p.name != "report.png"]
+    try:
+        refuse_inputs({"--out": out}, {"--world": world.path, "the world's image": world.image_file,
+                                       "the run folder": record})
+        check_output(out, "--out")
+    except OutputError as exc:
+        raise ReportError(str(exc)) from None
+    kinds = plt.figure().canvas.get_supported_filetypes()
+    plt.close("all")
+    if out.suffix.lower().lstrip(".") not in kinds:
+        raise ReportError(f"--out {out}: not a figure format (give one of {', '.join(sorted(kinds))})")
 
 
 def _margin_outlines(ax, world, records):
