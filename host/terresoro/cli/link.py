@@ -145,7 +145,8 @@ def _stop(link) -> str:
 
 def cmd_firmware_sim(args) -> int:
     if args.trace:
-        from terresoro.outfile import check_output
+        from terresoro.outfile import check_output, refuse_inputs
+        refuse_inputs({"--trace": args.trace}, {"--elf": args.elf, "--binary": args.binary})
         check_output(args.trace, "--trace")
     try:
         if args.avr:

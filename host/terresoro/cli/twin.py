@@ -32,6 +32,7 @@ def cmd_twin(args) -> int:
     from terresoro.gaitlib import DEFAULT_LIBRARY, GaitLibraryError, load_library
     from terresoro.link import FirmwareNotFound, LinkError
     from terresoro.localize.robot import RobotFileError, load_robot
+    from terresoro.outfile import check_output, refuse_inputs
     from terresoro.plan.world import WorldError, load_world
     from terresoro.twin.optics import DEFAULT_DISTORTION
     from terresoro.twin.twin import Twin
@@ -41,6 +42,11 @@ def cmd_twin(args) -> int:
         library = load_library(DEFAULT_LIBRARY)
     except (WorldError, RobotFileError, GaitLibraryError) as exc:
         raise CommandError(str(exc)) from None
+    if args.trace:          # the firmware truncates it at its start: never over an input
+        refuse_inputs({"--trace": args.trace},
+                      {"--world": args.world, "the world's image": world.image_file, "--robot": args.robot,
+                       "--primitives": args.primitives, "--elf": args.elf})
+        check_output(args.trace, "--trace")
     pose = args.camera_pose
     if pose not in ("oblique", "square"):
         pose = _floats(pose, 4, "--camera-pose (oblique, square or HEIGHT_CM,ROLL,PITCH,YAW)")
