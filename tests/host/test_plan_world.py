@@ -80,6 +80,8 @@ def _write(tmp_path, doc):
     (lambda d: d.update(resolution=-1), "'resolution'"),
     (lambda d: d.update(origin=[0, 0]), "'origin'"),
     (lambda d: d.update(origin=[0, 0, 0.5]), "'origin'"),
+    # a NaN origin was taken, and the error blamed 'start' (the map's y range "nan..nan")
+    (lambda d: d.update(origin=[0, float("nan"), 0]), "'origin'"),
     (lambda d: d.update(negate=2), "'negate'"),
     (lambda d: d.update(free_thresh=0.9), "'free_thresh'"),
     (lambda d: d.pop("start"), "'start'"),

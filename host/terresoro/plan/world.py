@@ -225,8 +225,9 @@ def parse_world(doc, path: str | Path, image: np.ndarray | None = None) -> World
     res_m = _num(_get(doc, "resolution", path), "resolution", path, positive=True)
     origin = _get(doc, "origin", path)
     if (not isinstance(origin, list) or len(origin) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)):
-        raise WorldError(f"{path}: field 'origin' must be [x, y, yaw] in metres and radians")
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                       for v in origin)):
+        raise WorldError(f"{path}: field 'origin' must be [x, y, yaw], finite numbers in metres and radians")
     if abs(origin[2]) > 1e-9:
         raise WorldError(f"{path}: field 'origin': a rotated map (yaw {origin[2]}) is not supported")
     negate = doc.get("negate", 0)
