@@ -252,6 +252,13 @@ CASES = [
      ["cell_cm", "cells"], ["p.json"]),
     ("plan-goal-off-map", ["plan", "--world", W, "--goal", "-5,62", "--out", "{tmp}/p.json"], 1,
      ["goal", "off the map"], ["p.json"]),
+    # a point far off the map: a numpy cast warning as a second line, and 300 digits
+    ("plan-goal-huge", ["plan", "--world", W, "--goal", "1e308,5", "--out", "{tmp}/p.json"], 1,
+     ["goal (1e+308, 5) cm is off the map"], ["p.json"]),
+    ("plan-start-huge", ["plan", "--world", W, "--start", "1e300,5,0", "--out", "{tmp}/p.json"], 1,
+     ["start (1e+300, 5) cm is off the map"], ["p.json"]),
+    ("twin-camera-size-huge", ["twin", "--world", W, "--camera-size", "99999x99999"], 2,
+     ["--camera-size", "over the limit"], []),
     ("pas-goal-three-numbers", SIM + ["--goal", "1", "2", "3"], 2, ["--goal"], ["run"]),
     # the option's own range, not the world file's field (it named worlds/world1.yaml)
     ("pas-epsilon-half", SIM + ["--epsilon", "0.5"], 2, ["--epsilon", "(0, 0.5)"], ["run"]),

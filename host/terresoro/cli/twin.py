@@ -19,12 +19,16 @@ def _floats(text: str, n: int, what: str):
 
 
 def _size(text: str):
+    from terresoro.loop.session import MAX_FRAME_PIXELS
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise CommandError(f"--camera-size: expected WxH like 1920x1080, got {text!r}") from None
     if w < 64 or h < 64:
         raise CommandError(f"--camera-size: {w}x{h} is too small (64x64 at least)")
+    if w * h > MAX_FRAME_PIXELS:        # every frame is rendered at this size: 99999x99999 hung
+        raise CommandError(f"--camera-size: {w}x{h} is {w * h:,} pixels, over the limit of"
+                           f" {MAX_FRAME_PIXELS:,}")
     return w, h
 
 

@@ -48,10 +48,11 @@ class CostMap:
         return self.occupied.shape
 
     def cell_of(self, x_cm, y_cm):
-        """(iy, ix) integer indices of the cells holding points (x, y); may be off the grid."""
-        ix = np.floor((np.asarray(x_cm) - self.origin_cm[0]) / self.cell_cm).astype(np.intp)
-        iy = np.floor((np.asarray(y_cm) - self.origin_cm[1]) / self.cell_cm).astype(np.intp)
-        return iy, ix
+        """(iy, ix) integer indices of the cells holding points (x, y); may be off the grid.
+        A point far off the map (or not finite) gets an index far off it, not an overflowed
+        cast (--goal 1e308,5 warned "invalid value encountered in cast")."""
+        return (_index(y_cm, self.origin_cm[1], self.cell_cm),
+                _index(x_cm, self.origin_cm[0], self.cell_cm))
 
     def occupied_at(self, x_cm, y_cm):
         """Vectorised c-space test; points off the grid count as occupied."""
@@ -162,6 +163,19 @@ def build_costmap(world: World, params: dict) -> CostMap:
                    params["cost_weight"], grad)
 
 
+# Cell indices beyond this many cells are clamped to it: off every grid by far more than any
+# window a caller reads around a cell, and well inside the range of np.intp.
+FAR_OFF_CELLS = 2 ** 40
+
+
+def _index(v_cm, origin_cm: float, cell_cm: float):
+    """The cell index of coordinates ``v_cm`` along an axis (FAR_OFF_CELLS bounds it; NaN is
+    taken as far off below)."""
+    q = np.floor((np.asarray(v_cm, dtype=float) - origin_cm) / cell_cm)
+    q = np.clip(np.nan_to_num(q, nan=-FAR_OFF_CELLS), -FAR_OFF_CELLS, FAR_OFF_CELLS)
+    return q.astype(np.intp)
+
+
 def _free_space_graph(occupied: np.ndarray, cost: np.ndarray, cell: float, weight: float):
     """Symmetric sparse graph over free cells, 8-connected; goal-independent, built once."""
     h, w = occupied.shape
@@ -223,7 +237,7 @@ def _goal_cell(costmap: CostMap, goal_xy, occupied,
     iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
     h, w = costmap.shape
     if not (0 <= iy < h and 0 <= ix < w):
-        raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm is off the map")
+        raise ValueError(f"goal ({goal_xy[0]:.6g}, {goal_xy[1]:.6g}) cm is off the map")
     if occupied[iy, ix]:
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in {what}")
     return iy, ix
