@@ -31,6 +31,11 @@ N_EDGES = N_STATES * (N_STATES - 1)   # 240
 # Each state lasts this long from the start of its transition: the firmware's TSR_TRANSITION_MS
 # (firmware/core/config.h; a test checks they agree). A gait cycle of n states lasts n times this.
 TRANSITION_MS = 450
+# Bounds on one row's motion. The measured transitions move the 22 cm body at most 3.3 cm and
+# 0.28 rad (terresoro-exp2.csv); a row beyond these is in another unit (mm, pixels, degrees),
+# and 1e300 overflowed the covariances to inf with only numpy's warnings to say so.
+MAX_TRANSITION_CM = 50.0          # [cm] |dx_cm|, |dy_cm|
+MAX_TRANSITION_RAD = math.pi      # [rad] |dtheta_rad|
 COLUMNS = ("trial", "edge", "from_state", "to_state", "from_bits", "to_bits",
            "dx_cm", "dy_cm", "dtheta_rad")
 
@@ -180,7 +185,14 @@ def read_primitives(path: str | Path) -> PrimitivesTable:
                                       f"state {s} is {state_bits(s)!r}")
         trial.append(t)
         edge.append(e)
-        motion.append((get_float("dx_cm"), get_float("dy_cm"), get_float("dtheta_rad")))
+        row_motion = (get_float("dx_cm"), get_float("dy_cm"), get_float("dtheta_rad"))
+        for c, v, bound, unit in (("dx_cm", row_motion[0], MAX_TRANSITION_CM, "cm"),
+                                  ("dy_cm", row_motion[1], MAX_TRANSITION_CM, "cm"),
+                                  ("dtheta_rad", row_motion[2], MAX_TRANSITION_RAD, "rad")):
+            if abs(v) > bound:
+                raise PrimitivesError(f"{path}: line {lineno}: column '{c}' is {v:g}, beyond the"
+                                      f" {bound:.4g} {unit} one transition can move (another unit?)")
+        motion.append(row_motion)
     return PrimitivesTable(np.array(trial, dtype=int), np.array(edge, dtype=int),
                            np.array(motion, dtype=float).reshape(-1, 3), comments, str(path))
 

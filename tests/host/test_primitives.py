@@ -62,6 +62,9 @@ def test_write_then_read_round_trips(tmp_path):
     (lambda l: l.replace("1,0,0,1,0000,0001", "1,0,0,1,0000,0011"), "column 'to_bits'"),
     (lambda l: l.replace("-0.142981", "abc"), "column 'dx_cm' must be a finite number"),
     (lambda l: l.replace("dtheta_rad", "dtheta"), "missing column"),
+    # out of any transition's reach: written in mm, or overflowing the covariances to inf
+    (lambda l: l.replace("-0.142981", "-142.981"), "column 'dx_cm' is -142.981, beyond the 50 cm"),
+    (lambda l: l.replace("-0.142981", "1e300"), "column 'dx_cm' is 1e\\+300"),
 ])
 def test_bad_rows_name_file_line_and_column(tmp_path, mutate, message):
     src = (DATA / "terresoro-ns.csv").read_text()
