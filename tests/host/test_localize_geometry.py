@@ -114,6 +114,15 @@ def test_default_robot_file():
     (lambda d: d["marker_hsv"].__setitem__("high", [90, 255, 255]), "H low 100 is above high 90"),
     (lambda d: d["body"].pop("hub_radius_cm"), "body.hub_radius_cm"),
     (lambda d: d["body"].__setitem__("limb_length_cm", -2), "body.limb_length_cm"),
+    # found by feeding the commands bad robot files: a numpy warning first, out of memory, an
+    # internal error, or taken as it was
+    (lambda d: d["markers_cm"].__setitem__(0, [2.5, float("inf")]), r"'markers_cm\[0\]' must hold finite"),
+    (lambda d: d["marker_hsv"].__setitem__("low", [float("nan"), 0, 0]), "'marker_hsv.low' must hold finite"),
+    (lambda d: d["body"].__setitem__("limb_length_cm", 1e9), "'body.limb_length_cm' is 1e\\+09, over 100 cm"),
+    (lambda d: d["body"].__setitem__("limb_width_cm", float("inf")), "'body.limb_width_cm' must be a finite"),
+    (lambda d: d["body"].__setitem__("curled_length_factor", 2), "'body.curled_length_factor' is 2, over 1"),
+    (lambda d: d["body"].__setitem__("colour_bgr", [40, 120, 999]), "'body.colour_bgr' must be 3 whole numbers"),
+    (lambda d: d.__setitem__("marker_colour_bgr", [1.5, 0, 0]), "'marker_colour_bgr' must be 3 whole numbers"),
 ])
 def test_robot_file_errors_name_the_field(tmp_path, edit, message):
     import yaml

@@ -68,23 +68,44 @@ def _fail(path, msg):
     raise RobotFileError(f"{path}: {msg}")
 
 
+# A body dimension beyond this is in another unit (mm): the footprint grid and the rendered
+# body scale with it (limb_length_cm 1e9 ran the simulator out of memory). TerreSoRo is 22 cm
+# across, limb tip to limb tip.
+MAX_BODY_CM = 100.0      # [cm]
+
+
 def _number_list(path, raw, key, n=None):
     if not isinstance(raw, (list, tuple)) or (n is not None and len(raw) != n):
         want = f"a list of {n} numbers" if n else "a list of numbers"
         _fail(path, f"'{key}' must be {want}, got {raw!r}")
-    try:
-        return [float(v) for v in raw]
+    try:        # (float(): PyYAML reads 1e9, without a point, as a string)
+        values = [float(v) for v in raw if not isinstance(v, bool)]
     except (TypeError, ValueError):
-        _fail(path, f"'{key}' must hold numbers, got {raw!r}")
+        values = []
+    if len(values) != len(raw) or not all(math.isfinite(v) for v in values):
+        _fail(path, f"'{key}' must hold finite numbers, got {raw!r}")
+    return values
 
 
-def _positive(path, raw, key):
+def _colour(path, raw, key):
+    """A BGR colour: three whole numbers 0..255."""
+    bgr = _number_list(path, raw, key, 3)
+    if not all(v == int(v) and 0 <= v <= 255 for v in bgr):
+        _fail(path, f"'{key}' must be 3 whole numbers 0..255 (B, G, R), got {raw!r}")
+    return tuple(int(v) for v in bgr)
+
+
+def _positive(path, raw, key, most: float = math.inf, unit: str = ""):
     try:
-        v = float(raw)
+        v = math.nan if isinstance(raw, bool) else float(raw)
     except (TypeError, ValueError):
-        _fail(path, f"'{key}' must be a number, got {raw!r}")
+        v = math.nan
+    if not math.isfinite(v):
+        _fail(path, f"'{key}' must be a finite number, got {raw!r}")
     if not v > 0:
         _fail(path, f"'{key}' must be positive, got {v}")
+    if v > most:
+        _fail(path, f"'{key}' is {v:g}, over {most:g}{unit}")
     return v
 
 
@@ -100,7 +121,7 @@ def robot_from_dict(data: dict, path: str | Path = "<robot>") -> Robot:
         _fail(path, f"'markers_cm' must list at least 3 markers as [x, y], got {raw!r}")
     markers = np.array([_number_list(path, m, f"markers_cm[{i}]", 2) for i, m in enumerate(raw)])
     d = np.hypot(*(markers[:, None, :] - markers[None, :, :]).transpose(2, 0, 1))
-    radius = _positive(path, data.get("marker_radius_cm", 0.6), "marker_radius_cm")
+    radius = _positive(path, data.get("marker_radius_cm", 0.6), "marker_radius_cm", MAX_BODY_CM, " cm")
     close = np.argwhere(np.triu(d < 3 * radius, 1))
     if len(close):
         i, j = close[0]
@@ -127,11 +148,12 @@ def robot_from_dict(data: dict, path: str | Path = "<robot>") -> Robot:
     try:
         angles = tuple(_number_list(path, b["limb_angles_deg"], "body.limb_angles_deg", 4))
         body = Body(
-            colour_bgr=tuple(int(v) for v in _number_list(path, b["colour_bgr"], "body.colour_bgr", 3)),
-            hub_radius_cm=_positive(path, b["hub_radius_cm"], "body.hub_radius_cm"),
-            limb_length_cm=_positive(path, b["limb_length_cm"], "body.limb_length_cm"),
-            limb_width_cm=_positive(path, b["limb_width_cm"], "body.limb_width_cm"),
-            curled_length_factor=_positive(path, b["curled_length_factor"], "body.curled_length_factor"),
+            colour_bgr=_colour(path, b["colour_bgr"], "body.colour_bgr"),
+            hub_radius_cm=_positive(path, b["hub_radius_cm"], "body.hub_radius_cm", MAX_BODY_CM, " cm"),
+            limb_length_cm=_positive(path, b["limb_length_cm"], "body.limb_length_cm", MAX_BODY_CM, " cm"),
+            limb_width_cm=_positive(path, b["limb_width_cm"], "body.limb_width_cm", MAX_BODY_CM, " cm"),
+            # a curled limb's tip comes closer to the hub, never further
+            curled_length_factor=_positive(path, b["curled_length_factor"], "body.curled_length_factor", 1.0),
             limb_angles_deg=angles,
         )
     except KeyError as exc:
@@ -141,7 +163,7 @@ def robot_from_dict(data: dict, path: str | Path = "<robot>") -> Robot:
         _fail(path, f"a marker reaches {far + radius:.2f} cm from the hub centre, "
                     f"outside the hub (body.hub_radius_cm = {body.hub_radius_cm})")
     colour = data.get("marker_colour_bgr", (255, 140, 20))
-    colour = tuple(int(v) for v in _number_list(path, colour, "marker_colour_bgr", 3))
+    colour = _colour(path, colour, "marker_colour_bgr")
     return Robot(name=str(data.get("name", Path(str(path)).stem)), markers_cm=markers,
                  marker_radius_cm=radius, hsv_low=tuple(low), hsv_high=tuple(high), body=body,
                  marker_colour_bgr=colour, path=Path(path) if path != "<robot>" else None)
