@@ -12,6 +12,7 @@ import numpy as np
 import yaml
 
 from terresoro.cli import CommandError, argtypes
+from terresoro.localize.plane import MAX_PX_PER_CM
 from terresoro.outfile import atomic_path, check_output, refuse_inputs
 
 
@@ -28,7 +29,8 @@ def add_commands(sub):
     to = p.add_mutually_exclusive_group(required=True)
     to.add_argument("--calibration", metavar="C.yaml",
                     help="calibration file (plane homography, optional camera intrinsics)")
-    to.add_argument("--px-per-cm", type=argtypes.positive, metavar="S", help="plain scale, pixels per cm")
+    to.add_argument("--px-per-cm", type=argtypes.float_range(0.0, MAX_PX_PER_CM, lo_open=True), metavar="S",
+                    help="plain scale, pixels per cm")
     p.add_argument("--fps", type=argtypes.float_range(0.0, argtypes.MAX_FPS, lo_open=True), metavar="F",
                    help="frame rate: timestamps of a frames folder (default 30) or a video "
                         "(default: the file's), or the rate asked of a camera")
@@ -229,6 +231,9 @@ def cmd_calibrate_colors(args):
     frame = cv2.imread(args.frame, cv2.IMREAD_COLOR)
     if frame is None:
         raise CommandError(f"{args.frame}: not a readable image")
+    if args.radius_px > max(frame.shape[:2]):     # its disc is allocated: 100000 px asked for 40 GB
+        raise CommandError(f"--radius-px {args.radius_px:g}: larger than the frame"
+                           f" ({frame.shape[1]}x{frame.shape[0]})")
     try:
         r = colours_from_samples(frame, np.array(args.points), args.radius_px)
     except ValueError as exc:

@@ -32,6 +32,11 @@ from terresoro.docfile import read_yaml
 from terresoro.outfile import atomic_write
 
 
+# A plain scale beyond this is not a camera over an arena: a 1920 px frame would see under 2 cm of
+# floor (the paper's camera: 9.4 px/cm). 1e300 overflowed the marker gates (an internal error).
+MAX_PX_PER_CM = 1000.0       # [px/cm]
+
+
 class CalibrationError(ValueError):
     """A calibration file that cannot be used; the message names the file and the field."""
 
@@ -186,8 +191,9 @@ def load_calibration(path) -> Calibration:
                 raise CalibrationError(f"{path}: 'plane.px_per_cm' needs 'plane.image_size: [W, H]'")
             size = _size(path, size, "plane.image_size")
             scale = p["px_per_cm"]
-            if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < math.inf:
-                raise CalibrationError(f"{path}: 'plane.px_per_cm' must be a positive number, got {scale!r}")
+            if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale <= MAX_PX_PER_CM:
+                raise CalibrationError(f"{path}: 'plane.px_per_cm' must be a number in (0, {MAX_PX_PER_CM:g}],"
+                                       f" got {scale!r}")
             cal.plane = ScaleMapping(float(scale), size[1])
         else:
             raise CalibrationError(f"{path}: 'plane' needs 'homography_px_to_cm' or 'px_per_cm'")
