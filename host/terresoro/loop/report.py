@@ -97,8 +97,9 @@ def _check_figure_out(out: Path, run_dir, world) -> None:
         check_output(out, "--out")
     except OutputError as exc:
         raise ReportError(str(exc)) from None
-    kinds = plt.figure().canvas.get_supported_filetypes()
-    plt.close("all")
+    probe = plt.figure()
+    kinds = probe.canvas.get_supported_filetypes()
+    plt.close(probe)
     if out.suffix.lower().lstrip(".") not in kinds:
         raise ReportError(f"--out {out}: not a figure format (give one of {', '.join(sorted(kinds))})")
 
