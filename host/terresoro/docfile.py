@@ -7,9 +7,26 @@ class with a message that names the file. This module sits below the ground floo
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import yaml
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading numbers as YAML 1.2 does. Why: PyYAML follows YAML 1.1,
+    where a float needs a decimal point, so ``cell_cm: 1e-3`` (and ``--set cell_cm=1e-3``) was
+    the string '1e-3' and refused as "must be a positive number, got '1e-3'"."""
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"""^(?:
+     [-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+
+    |[-+]?\.[0-9_]+[eE][-+]?[0-9]+)$""", re.X), list("-+0123456789."))
+
+
+def load_yaml_text(text: str):
+    """A YAML document (the project's loader: safe, YAML 1.2 numbers); yaml.YAMLError if bad."""
+    return yaml.load(text, Loader=_Loader)
 
 
 def _read_text(path: Path, what: str, error: type[Exception]) -> str:
@@ -38,6 +55,6 @@ def read_yaml(path: str | Path, what: str, error: type[Exception]):
     path = Path(path)
     text = _read_text(path, what, error)
     try:
-        return yaml.safe_load(text)
+        return load_yaml_text(text)
     except yaml.YAMLError as exc:
         raise error(f"{path}: not valid YAML ({exc})") from None

@@ -61,6 +61,9 @@ def test_start_override_and_bad_inputs(tmp_path, capsys):
     assert "start (3.0, 50.0) cm is in the c-space obstacle" in capsys.readouterr().err
     assert main(["plan", "--world", world, "--set", "cell_cm=-1", "--out", str(out)]) == 2
     assert "--set: field 'cell_cm' must be a positive number" in capsys.readouterr().err
+    # a number in e-notation without a point is a number (PyYAML's YAML 1.1 read it as a string)
+    assert main(["plan", "--world", world, "--set", "cell_cm=1e0", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["planner"]["cell_cm"] == 1.0
 
 
 def test_plan_file_errors_name_the_field(tmp_path):

@@ -108,6 +108,14 @@ def test_bad_world_names_file_and_field(tmp_path, edit, field):
     assert str(path) in str(exc.value) and field in str(exc.value), str(exc.value)
 
 
+def test_numbers_in_e_notation_without_a_point_are_numbers(tmp_path):
+    # YAML 1.1 (PyYAML's) reads 3e0 as a string: "must be a finite number, got '3e0'"
+    path = _write(tmp_path, _doc())
+    path.write_text(path.read_text().replace("goal_radius_cm: 3.0", "goal_radius_cm: 3e0"))
+    assert "3e0" in path.read_text()
+    assert load_world(path).goal_radius_cm == 3.0
+
+
 def test_missing_image_file_and_bad_yaml(tmp_path):
     path = _write(tmp_path, _doc(image="nowhere.png"))
     with pytest.raises(WorldError, match=r"field 'image': file .*nowhere.png not found"):

@@ -33,10 +33,15 @@ def add_commands(subparsers) -> None:
 
 def _override(text: str):
     import yaml
+
+    from terresoro.docfile import load_yaml_text
     key, sep, value = text.partition("=")
     if not sep:
         raise CommandError(f"--set needs KEY=VALUE, got {text!r}")
-    return key.strip(), yaml.safe_load(value)
+    try:
+        return key.strip(), load_yaml_text(value)
+    except yaml.YAMLError:
+        return key.strip(), value       # the parameter's own check names it
 
 
 def cmd_plan(args) -> int:

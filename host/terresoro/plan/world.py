@@ -112,7 +112,7 @@ def check_planner_params(params: dict, where: str) -> dict:
         raise WorldError(
             f"{where}: fields 'cost_decay_cm' ({out['cost_decay_cm']}) and 'occupancy_threshold'"
             f" ({out['occupancy_threshold']}) inflate obstacles by only {inflation:.2f} cm;"
-            f" need at least robot_radius_cm + cell_cm = {needed:.2f} cm")
+            f" need at least robot_radius_cm + cell_cm = {needed:.4g} cm")
     return out
 
 
