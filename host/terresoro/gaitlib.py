@@ -210,8 +210,12 @@ def parse_library(doc: dict, path: str | Path = "<gait library>") -> GaitLibrary
     for i, g in enumerate(raw):
         w = f"gaits[{i}]."
         gname = _require(g, "name", w, path)
-        if not isinstance(gname, str) or not gname or len(gname) > MAX_NAME_LEN or not gname.isascii():
-            raise GaitLibraryError(f"{path}: field '{w}name' must be 1..{MAX_NAME_LEN} ASCII characters")
+        # the firmware generator's rule (firmware/tools/gen_gait_table.py): printable, no space;
+        # any ASCII passed here (a NUL too, which ends the name in the library hash's bytes)
+        if (not isinstance(gname, str) or not gname or len(gname) > MAX_NAME_LEN
+                or not all(0x21 <= ord(c) <= 0x7e for c in gname)):
+            raise GaitLibraryError(f"{path}: field '{w}name' must be 1..{MAX_NAME_LEN} printable ASCII"
+                                   f" characters (no space), got {gname!r}")
         if gname in seen:
             raise GaitLibraryError(f"{path}: field '{w}name': gait {gname!r} appears twice")
         seen.add(gname)

@@ -81,6 +81,9 @@ def test_transitions_round_trip_in_the_cycles_order(tmp_path):
     (lambda d: d["gaits"][4].update(covariance=[[1, 0], [0, 1]]), "gaits[4].covariance"),
     (lambda d: d["gaits"][4].update(name="T1"), "gaits[4].name"),
     (lambda d: d["gaits"][4].update(name="TOOLONGNAME"), "gaits[4].name"),
+    # names the firmware's table generator refuses (a space; a NUL ends the name in the hash)
+    (lambda d: d["gaits"][4].update(name="T 4"), "gaits[4].name"),
+    (lambda d: d["gaits"][4].update(name="T\x004"), "gaits[4].name"),
     (lambda d: d["gaits"][0].update(transitions={"to_state": 2}), "gaits[0].transitions"),
     (lambda d: _with_transitions(d).pop(), "gaits[0].transitions"),
     (lambda d: _with_transitions(d)[1].update(to_state=3), "gaits[0].transitions[1].to_state"),
