@@ -258,6 +258,49 @@ def test_host_killed_mid_plan_watchdog_stops_the_limbs(native_firmware, tmp_path
     assert last_limb_drives(native_firmware) == ["C"] * 4
 
 
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` runs (an exited one not yet reaped is a zombie: not running)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+STARTER = """
+import subprocess, sys, time
+fw = subprocess.Popen([sys.argv[1], "--pty"], stdout=subprocess.PIPE, text=True)
+print(fw.pid, fw.stdout.readline().strip(), flush=True)
+time.sleep(60)
+"""
+
+
+@NATIVE_ONLY
+def test_the_pty_firmware_ends_when_the_process_that_started_it_is_killed(firmware_binary):
+    # A host killed outright (SIGKILL, as a test's timeout kills) signals nothing on, and the pty
+    # firmware it had started served on for hours: found after a twin test timed out.
+    starter = subprocess.Popen([sys.executable, "-c", STARTER, str(firmware_binary)],
+                               stdout=subprocess.PIPE, text=True)
+    pid = None
+    try:
+        pid, word, port = starter.stdout.readline().split()       # "PID PTY /dev/pts/N"
+        pid = int(pid)
+        assert word == "PTY" and port.startswith("/dev/"), port
+        time.sleep(0.3)
+        assert _running(pid), "the firmware ended while its starter lived"
+        starter.kill()
+        starter.wait(timeout=5)
+        deadline = time.monotonic() + 3.0        # it looks every 100 passes of about 1 ms
+        while _running(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _running(pid), "the firmware still runs 3 s after its starter was killed"
+    finally:
+        if starter.poll() is None:
+            starter.kill()
+        if isinstance(pid, int) and _running(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 def test_firmware_killed_mid_plan_raises_port_lost(link, native_firmware):
     plan_id = link.send_plan([("R", 100)])
     link.wait_for(lambda e: e.kind == "CYCLE_DONE", timeout=5)

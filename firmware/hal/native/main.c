@@ -4,7 +4,8 @@
  *
  * --stdio (default): frames on stdin/stdout (exits when stdin closes).
  * --pty: opens a pseudo-terminal, prints "PTY /dev/pts/N", serves frames on it until
- *        SIGINT/SIGTERM; a host may close and reopen the slave at any time.
+ *        SIGINT/SIGTERM or until the process that started it is gone; a host may close and
+ *        reopen the slave at any time.
  * --speed S: the firmware clock runs S times faster than wall time.
  * --trace FILE: line-buffered limb trace (docs/protocol.md, "Trace format").
  * --lockstep-fd N: the clock is the host's: it stands still until a line "ADVANCE T" on fd N
@@ -37,6 +38,13 @@
 
 static volatile sig_atomic_t g_quit = 0;
 static void on_signal(int sig) { (void)sig; g_quit = 1; }
+
+/* The process that started the program. A pty serves until a signal, and a host killed
+ * outright (SIGKILL: a test's timeout) sent none: its firmware walked on for hours. So the
+ * free-running loop ends when the program is reparented. (Not PR_SET_PDEATHSIG: that fires
+ * when the starting *thread* ends, and a host may start the firmware from a worker thread.) */
+static pid_t g_parent;
+#define PARENT_CHECK_EVERY 100 /* free-running loop passes (about 1 ms each) */
 
 static void usage(FILE *f)
 {
@@ -207,6 +215,7 @@ int main(int argc, char **argv)
     native_hal_t nh;
     static fw_t fw;
     int in_fd, slave_keep = -1;
+    unsigned long passes = 0;
     struct sigaction sa;
 
     memset(&opts, 0, sizeof opts);
@@ -214,6 +223,7 @@ int main(int argc, char **argv)
     opts.watchdog_ms = -1;
     opts.lockstep_fd = -1;
     if (parse_args(argc, argv, &opts) < 0) return 2;
+    g_parent = getppid();
 
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_signal;
@@ -241,6 +251,7 @@ int main(int argc, char **argv)
     while (!g_quit && opts.lockstep_fd < 0) {
         struct pollfd p;
         uint8_t buf[512];
+        if (++passes % PARENT_CHECK_EVERY == 0 && getppid() != g_parent) break; /* host gone */
         p.fd = in_fd;
         p.events = POLLIN;
         p.revents = 0;
