@@ -18,7 +18,7 @@ class _Loader(yaml.SafeLoader):
     where a float needs a decimal point, so ``cell_cm: 1e-3`` (and ``--set cell_cm=1e-3``) was
     the string '1e-3' and refused as "must be a positive number, got '1e-3'". (ruamel.yaml
     reads YAML 1.2 whole; for this one rule it would be a second YAML library beside PyYAML,
-    which OpenCV's and Ray's stacks bring anyway.)"""
+    which Ray requires anyway.)"""
 
 
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"""^(?:
