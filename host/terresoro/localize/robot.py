@@ -78,7 +78,7 @@ def _number_list(path, raw, key, n=None):
     if not isinstance(raw, (list, tuple)) or (n is not None and len(raw) != n):
         want = f"a list of {n} numbers" if n else "a list of numbers"
         _fail(path, f"'{key}' must be {want}, got {raw!r}")
-    try:        # (float(): PyYAML reads 1e9, without a point, as a string)
+    try:        # (float(): a number written as a string, '11', is taken as before)
         values = [float(v) for v in raw if not isinstance(v, bool)]
     except (TypeError, ValueError):
         values = []
