@@ -270,6 +270,9 @@ CASES = [
                                "--out", "{tmp}/run"], 2, ["start-in-wall.yaml", "(45.0, 62.0)", "overlap"], ["run"]),
     ("pas-classic-goal-in-obstacle", SIM + ["--loop", "classic", "--goal", "45,62"], 2,
      ["--goal", "c-space obstacle"], ["run"]),
+    # graded down from it in 0.5 cm steps: 1e300 - 0.5 is 1e300, and the run never started
+    ("pas-classic-margin-huge", SIM + ["--loop", "classic", "--margin-cm", "1e300"], 2,
+     ["--margin-cm", "half the world's extent"], ["run"]),
     ("pas-steer-unknown", SIM + ["--steer", "sometimes"], 2, ["--steer", "sometimes"], ["run"]),
     ("pas-classic-steer", SIM + ["--loop", "classic", "--steer", "always"], 2,
      ["--steer", "uncertainty loop"], ["run"]),

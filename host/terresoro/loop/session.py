@@ -437,6 +437,11 @@ def make_planners(world, library, margin_cm: float, step_cm: float = MARGIN_STEP
     """
     if margin_cm < 0:
         raise SessionError(f"--margin-cm must be >= 0, got {margin_cm}")
+    # beyond this no cell of the world is free; and 1e300 - 0.5 is 1e300: the loop below spun
+    most = max(world.size_cm) / 2.0
+    if margin_cm > most:
+        raise SessionError(f"--margin-cm {margin_cm:g}: over half the world's extent ({most:.1f} cm),"
+                           f" where no cell would be free")
     base = Planner(world, library)
     decay, thr = base.params["cost_decay_cm"], base.params["occupancy_threshold"]
     d0 = decay * math.log(1.0 / thr)
