@@ -85,6 +85,9 @@ count = int_range(1)                     # how many of something: >= 1
 positive = float_range(0.0, lo_open=True)
 non_negative = float_range(0.0)
 finite = float_range()
+# a direction in degrees: past a turn each way it is a typo (gaits synthesize --direction 1e300
+# left HiGHS searching for minutes)
+heading_deg = float_range(-360.0, 360.0)
 xy = point(2, "X,Y")                     # a world point in cm
 uv = point(2, "U,V")                     # a pixel position
 pose = point(3, "X,Y,THETA")             # cm, cm, degrees

@@ -48,7 +48,8 @@ def add_commands(subparsers) -> None:
     s.add_argument("--primitives", nargs="+", required=True, help="primitives CSV file(s) to learn from")
     s.add_argument("--out", required=True, help="gait library JSON to write")
     s.add_argument("--name", default="synthesized", help="library name")
-    s.add_argument("--direction", type=argtypes.finite, default=0.0, help="T1 heading, deg in the body frame (0 = +x)")
+    s.add_argument("--direction", type=argtypes.heading_deg, default=0.0,
+                   help="T1 heading, deg in the body frame (0 = +x), -360..360")
     s.add_argument("--eps-theta", type=argtypes.non_negative, default=None, help="translation: |total rotation| bound, deg")
     s.add_argument("--eps-p", type=argtypes.non_negative, default=None, help="rotation: |total x|, |total y| bound, cm")
     s.add_argument("--alpha-t", type=argtypes.finite, default=None, help="translation reward per cm along the heading")

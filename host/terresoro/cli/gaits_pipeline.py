@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from terresoro.cli import CommandError
+from terresoro.cli import CommandError, argtypes
 
 from .gaits import (GEN_GAIT_TABLE, REPO, _learn, _run, print_speed_gaits, synthesis_objectives,
                     synthesize_fastest_cli)
@@ -52,7 +52,8 @@ def add_parser(sub) -> None:
     p.add_argument("--no-build", action="store_true", help="with --sim: do not build the native program")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     # synthesis flags, the same as `gaits synthesize --cost speed`
-    p.add_argument("--direction", type=float, default=0.0, help="T1's heading, deg (T_k: + 90 (k-1))")
+    p.add_argument("--direction", type=argtypes.heading_deg, default=0.0,
+                   help="T1's heading, deg (T_k: + 90 (k-1)), -360..360")
     p.add_argument("--cw", action="store_true", help="rotation gait turns clockwise")
     p.add_argument("--max-drift", type=float, default=None, help="T: |rotation| per second bound, deg/s (default 3)")
     p.add_argument("--max-translation", type=float, default=None, help="R: |translation| per second bound, cm/s (0.5)")
