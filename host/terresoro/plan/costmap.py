@@ -54,21 +54,26 @@ class CostMap:
         return (_index(y_cm, self.origin_cm[1], self.cell_cm),
                 _index(x_cm, self.origin_cm[0], self.cell_cm))
 
-    def occupied_at(self, x_cm, y_cm):
-        """Vectorised c-space test; points off the grid count as occupied."""
+    def on_grid(self, x_cm, y_cm):
+        """Vectorised: whether the points lie on the grid."""
         iy, ix = self.cell_of(x_cm, y_cm)
         h, w = self.shape
-        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        flat = np.where(inside, iy * w + ix, 0)
-        return ~inside | self.occupied.ravel()[flat]
+        return (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+
+    def _read(self, grid: np.ndarray, x_cm, y_cm):
+        """``grid`` (bool, the grid's shape) at the points; points off the grid count as True."""
+        iy, ix = self.cell_of(x_cm, y_cm)
+        inside = self.on_grid(x_cm, y_cm)
+        flat = np.where(inside, iy * self.shape[1] + ix, 0)
+        return ~inside | grid.ravel()[flat]
+
+    def occupied_at(self, x_cm, y_cm):
+        """Vectorised c-space test; points off the grid count as occupied."""
+        return self._read(self.occupied, x_cm, y_cm)
 
     def touching_at(self, x_cm, y_cm):
         """Like occupied_at, for the thinner 'body may touch' grid (the start's escape test)."""
-        iy, ix = self.cell_of(x_cm, y_cm)
-        h, w = self.shape
-        inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        flat = np.where(inside, iy * w + ix, 0)
-        return ~inside | self.touching.ravel()[flat]
+        return self._read(self.touching, x_cm, y_cm)
 
     def flat_index(self, x_cm, y_cm):
         """Row of each point in the padded flat tables (distance_flat, gradient_flat); points
@@ -234,10 +239,9 @@ def weighted_cost_to_go(costmap: CostMap, goal_xy, extra: np.ndarray) -> np.ndar
 def _goal_cell(costmap: CostMap, goal_xy, occupied,
                what: str = "the c-space obstacle (closer than the inflation distance to an obstacle)"):
     """The goal's cell (iy, ix); ValueError when it is off the map or in ``occupied`` (``what``)."""
-    iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
-    h, w = costmap.shape
-    if not (0 <= iy < h and 0 <= ix < w):
+    if not costmap.on_grid(goal_xy[0], goal_xy[1]):
         raise ValueError(f"goal ({goal_xy[0]:.6g}, {goal_xy[1]:.6g}) cm is off the map")
+    iy, ix = costmap.cell_of(goal_xy[0], goal_xy[1])
     if occupied[iy, ix]:
         raise ValueError(f"goal ({goal_xy[0]:.1f}, {goal_xy[1]:.1f}) cm lies in {what}")
     return iy, ix

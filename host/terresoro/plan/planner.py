@@ -477,9 +477,7 @@ class Planner:
         Chance check: the c-space is the "body may touch" grid itself; a start whose own spread
         breaks the chance constraint is let out by successors that do not come closer."""
         xy = (np.array([x0]), np.array([y0]))
-        iy, ix = self.costmap.cell_of(x0, y0)
-        h, w = self.costmap.shape
-        if not (0 <= iy < h and 0 <= ix < w):     # (--start 1e300,5,0 printed 300 digits)
+        if not self.costmap.on_grid(x0, y0):     # (--start 1e300,5,0 printed 300 digits)
             raise StartBlocked(f"start ({x0:.6g}, {y0:.6g}) cm is off the map")
         if self.chance:
             # The body touches only closer than its radius; between that and radius + 1 cell
